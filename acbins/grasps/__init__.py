@@ -1,0 +1,1 @@
+"""Grasps: the success oracle and candidate sampling."""

@@ -1,0 +1,1 @@
+"""Off-screen depth rendering: camera poses, backends, back-projection, point sampling."""

@@ -1,0 +1,1 @@
+"""Grasp sources: Acronym-style folders and files."""

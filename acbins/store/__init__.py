@@ -1,0 +1,1 @@
+"""The Zarr store: schema, writer and reader."""

@@ -1,0 +1,1 @@
+"""Built-in objects and Acronym-style grasp folders (`acbins synth`)."""

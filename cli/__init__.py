@@ -1,0 +1,1 @@
+"""The `acbins` command line (typer): thin wrappers over the library and the pipeline."""

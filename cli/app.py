@@ -1,0 +1,43 @@
+"""The `acbins` typer app. Each command lives in its own module and stays thin: it parses,
+calls the library or the pipeline, and prints. Heavy imports happen inside the commands so that
+`acbins --help` is instant."""
+
+from __future__ import annotations
+
+import typer
+
+from acbins import __version__
+from acbins.cli.check_labels import check_labels
+from acbins.cli.synth import synth
+
+app = typer.Typer(
+    name="acbins",
+    help="Datasets, models and evaluation for approach-constrained grasp learning (GoNet).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"acbins {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """acbins: render, label, shard, train and evaluate approach-constrained grasp datasets."""
+
+
+app.command("synth")(synth)
+app.command("check-labels")(check_labels)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
