@@ -126,6 +126,7 @@ def record() -> dict:
         "pitch": PITCH_DEFINITION,
         "yaw": YAW_DEFINITION,
         "yaw_convention": YAW_CONVENTION,
+        "yaw_edge_cases": "signed zeros as +0; at the poles yaw is 0; yaw < 2pi (seam: last bin)",
         "bin_index": BIN_INDEX,
         "quaternion_order": QUATERNION_ORDER,
         "control_points_m": CONTROL_POINTS.tolist(),

@@ -1,0 +1,497 @@
+"""Acronym grasp files: read (HDF5 and the older JSON), validate, write, and load their meshes.
+
+Format (Eppner et al., ICRA 2021, NVlabs/acronym; see shared REFERENCES.md, ACRONYM): an HDF5
+file ``<Category>_<hash>_<scale>.h5`` with ``grasps/transforms`` f8 (G, 4, 4) in the object
+frame (the mesh frame after ``object/scale``), ``grasps/qualities/flex/object_in_gripper`` i8
+(G,), the FleX quality arrays beside it, ``gripper/type`` and ``gripper/configuration``,
+``object/file`` (bytes, relative to the folder holding ``meshes/``), ``object/scale`` and the
+object's physical properties. No attributes. The older JSON files hold ``object``,
+``object_scale``, ``transforms`` and ``quality_flex_object_in_gripper``.
+
+Everything wrong with a file is reported as :class:`acbins.errors.SourceError` naming the file
+and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import trimesh
+
+from acbins.errors import SourceError
+from acbins.se3 import rigidity_error
+from acbins.sources.folder import GRASP_DIR, object_id
+
+# HDF5 keys of Acronym's layout.
+TRANSFORMS_KEY = "grasps/transforms"
+QUALITIES_GROUP = "grasps/qualities/flex"
+SUCCESS_NAME = "object_in_gripper"
+SUCCESS_KEY = f"{QUALITIES_GROUP}/{SUCCESS_NAME}"
+MESH_FILE_KEY = "object/file"
+SCALE_KEY = "object/scale"
+OBJECT_GROUP = "object"
+GRIPPER_GROUP = "gripper"
+
+# Keys of the older JSON format.
+JSON_MESH_FILE_KEY = "object"
+JSON_SCALE_KEY = "object_scale"
+JSON_TRANSFORMS_KEY = "transforms"
+JSON_QUALITY_PREFIX = "quality_flex_"
+JSON_SUCCESS_KEY = JSON_QUALITY_PREFIX + SUCCESS_NAME
+
+# Acronym's own transforms are rigid to ~1e-10; the older JSON files were written with fewer
+# digits, so the tolerance is loose enough for those and tight enough to catch a scaled or
+# sheared matrix.
+RIGID_ATOL = 1e-4
+
+# What Acronym ships for the Franka Panda: 0.04 m opening per finger.
+DEFAULT_GRIPPER_TYPE = "panda"
+DEFAULT_GRIPPER_CONFIGURATION = (0.04,)
+
+
+@dataclass(frozen=True, eq=False)
+class GraspFile:
+    """One Acronym grasp file, validated.
+
+    ``transforms`` are grasp poses (G, 4, 4) float64 in the object frame (metres; the mesh frame
+    after ``scale`` is applied); ``success`` (G,) is ``object_in_gripper == 1``. ``mesh_file``
+    is ``object/file`` as stored (relative to ``root``, the folder holding ``meshes/``) and
+    ``mesh_path`` the absolute path it resolves to.
+    """
+
+    path: Path
+    id: str
+    category: str
+    mesh_file: str
+    mesh_path: Path
+    scale: float
+    transforms: np.ndarray
+    success: np.ndarray
+    qualities: dict[str, np.ndarray] = field(default_factory=dict)
+    object_info: dict[str, Any] = field(default_factory=dict)
+    gripper: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_grasps(self) -> int:
+        return int(self.transforms.shape[0])
+
+
+@dataclass
+class _Raw:
+    """What a reader found, before validation, with the key names of the file's format."""
+
+    transforms: np.ndarray
+    labels: np.ndarray
+    qualities: dict[str, np.ndarray]
+    mesh_file: str
+    scale: np.ndarray
+    object_info: dict[str, Any]
+    gripper: dict[str, Any]
+    transforms_key: str
+    labels_key: str
+    scale_key: str
+    quality_key: Any  # name -> key in the file, for messages
+
+
+def default_root(path: str | Path) -> Path:
+    """The source root a grasp file's ``object/file`` is relative to: the grandparent of the
+    file when it sits in ``<root>/grasps/``, else the folder holding the file."""
+    path = Path(path)
+    return path.parent.parent if path.parent.name == GRASP_DIR else path.parent
+
+
+def read_grasp_file(path: str | Path, root: str | Path | None = None) -> GraspFile:
+    """Read and validate an Acronym grasp file (``.h5``/``.hdf5`` or the older ``.json``).
+
+    ``root`` is the folder that ``object/file`` is relative to; by default
+    :func:`default_root` (``<root>/grasps/<file>`` gives ``<root>``, otherwise the file's own
+    folder). The mesh itself is not opened here (see :func:`load_mesh`).
+    Raises :class:`SourceError` naming the file and what is wrong with it.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise SourceError(path, "grasp file does not exist")
+    if not path.is_file():
+        raise SourceError(path, "grasp file is not a regular file")
+    suffix = path.suffix.lower()
+    try:
+        if suffix in (".h5", ".hdf5"):
+            raw = _read_h5(path)
+        elif suffix == ".json":
+            raw = _read_json(path)
+        else:
+            raise SourceError(
+                path, f"unsupported grasp file suffix {path.suffix!r} (expected .h5 or .json)"
+            )
+    except SourceError:
+        raise
+    except Exception as exc:  # h5py/numpy raise many kinds; the user needs file + cause
+        raise SourceError(path, f"cannot read grasp file ({type(exc).__name__}: {exc})") from exc
+    return _validate(path, raw, default_root(path) if root is None else Path(root))
+
+
+def _decode(value: Any) -> Any:
+    """Bytes/0-d string arrays to ``str``; anything else unchanged."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "OSU" and value.size == 1:
+        value = value.reshape(-1)[0]
+    if isinstance(value, bytes | np.bytes_):
+        return bytes(value).decode("utf-8")
+    if isinstance(value, np.str_):
+        return str(value)
+    return value
+
+
+def _plain(value: Any) -> Any:
+    """A dataset's value as the reader returns it: ``str``, a Python number for 0-d numbers,
+    else a numpy array."""
+    value = _decode(value)
+    if isinstance(value, str):
+        return value
+    arr = np.asarray(value)
+    return arr.item() if arr.ndim == 0 else arr
+
+
+def _h5_get(path: Path, f: h5py.File, key: str) -> Any:
+    obj = f.get(key)
+    if obj is None:
+        raise SourceError(path, f"missing key '{key}'")
+    if not isinstance(obj, h5py.Dataset):
+        raise SourceError(path, f"'{key}' is a group, expected a dataset")
+    return obj[()]
+
+
+def _h5_datasets(f: h5py.File, key: str) -> dict[str, Any]:
+    """The datasets directly under group ``key`` (empty when it is absent), sorted by name."""
+    group = f.get(key)
+    if not isinstance(group, h5py.Group):
+        return {}
+    return {
+        name: group[name][()]
+        for name in sorted(group)
+        if isinstance(group.get(name), h5py.Dataset)
+    }
+
+
+def _open_h5(path: Path) -> h5py.File:
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        msg = str(exc)
+        if "truncated" in msg:
+            why = "truncated HDF5 file"
+        elif "signature" in msg:
+            why = "not an HDF5 file"
+        else:
+            why = "unreadable HDF5 file"
+        raise SourceError(path, f"{why} ({msg})") from exc
+
+
+def _read_h5(path: Path) -> _Raw:
+    with _open_h5(path) as f:
+        transforms = _h5_get(path, f, TRANSFORMS_KEY)
+        labels = _h5_get(path, f, SUCCESS_KEY)
+        mesh_file = _decode(_h5_get(path, f, MESH_FILE_KEY))
+        scale = _h5_get(path, f, SCALE_KEY)
+        qualities = {k: np.asarray(v) for k, v in _h5_datasets(f, QUALITIES_GROUP).items()}
+        object_info = {
+            k: _plain(v)
+            for k, v in _h5_datasets(f, OBJECT_GROUP).items()
+            if k not in ("file", "scale")
+        }
+        gripper = {k: _plain(v) for k, v in _h5_datasets(f, GRIPPER_GROUP).items()}
+    return _Raw(
+        transforms=np.asarray(transforms),
+        labels=np.asarray(labels),
+        qualities=qualities,
+        mesh_file=mesh_file,
+        scale=np.asarray(scale),
+        object_info=object_info,
+        gripper=gripper,
+        transforms_key=TRANSFORMS_KEY,
+        labels_key=SUCCESS_KEY,
+        scale_key=SCALE_KEY,
+        quality_key=lambda name: f"{QUALITIES_GROUP}/{name}",
+    )
+
+
+def _read_json(path: Path) -> _Raw:
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SourceError(path, f"not a JSON file ({exc})") from exc
+    if not isinstance(data, dict):
+        raise SourceError(path, f"JSON top level is a {type(data).__name__}, expected an object")
+    for key in (JSON_MESH_FILE_KEY, JSON_SCALE_KEY, JSON_TRANSFORMS_KEY, JSON_SUCCESS_KEY):
+        if key not in data:
+            raise SourceError(path, f"missing key '{key}'")
+
+    def numeric(key: str) -> np.ndarray:
+        try:
+            arr = np.asarray(data[key], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise SourceError(path, f"'{key}' is not a numeric array ({exc})") from exc
+        return arr
+
+    qualities = {
+        key[len(JSON_QUALITY_PREFIX) :]: numeric(key)
+        for key in sorted(data)
+        if key.startswith(JSON_QUALITY_PREFIX)
+    }
+    mesh_file = data[JSON_MESH_FILE_KEY]
+    if not isinstance(mesh_file, str):
+        raise SourceError(path, f"'{JSON_MESH_FILE_KEY}' must be a string, got {mesh_file!r}")
+    return _Raw(
+        transforms=numeric(JSON_TRANSFORMS_KEY),
+        labels=qualities[SUCCESS_NAME],
+        qualities=qualities,
+        mesh_file=mesh_file,
+        scale=numeric(JSON_SCALE_KEY),
+        object_info={},
+        gripper={},
+        transforms_key=JSON_TRANSFORMS_KEY,
+        labels_key=JSON_SUCCESS_KEY,
+        scale_key=JSON_SCALE_KEY,
+        quality_key=lambda name: JSON_QUALITY_PREFIX + name,
+    )
+
+
+def _check_transforms(path: str | Path, key: str, T: np.ndarray, exc: type[Exception]) -> None:
+    """Shape (G, 4, 4), finite, rigid; raises ``exc`` (SourceError or ValueError)."""
+
+    def fail(reason: str):
+        return SourceError(path, reason) if exc is SourceError else exc(f"{path}: {reason}")
+
+    if T.dtype.kind not in "fiu":
+        raise fail(f"'{key}' has dtype {T.dtype}, expected numbers")
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise fail(f"'{key}' has shape {T.shape}, expected (G, 4, 4)")
+    G = T.shape[0]
+    bad = ~np.isfinite(T).all(axis=(1, 2))
+    if bad.any():
+        raise fail(
+            f"'{key}': {int(bad.sum())} of {G} transforms are not finite "
+            f"(first at index {int(np.argmax(bad))})"
+        )
+    err = rigidity_error(T)
+    bad = err > RIGID_ATOL
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise fail(
+            f"'{key}': {int(bad.sum())} of {G} transforms are not rigid "
+            f"(first at index {first}, error {err[first]:.3g} > {RIGID_ATOL:g})"
+        )
+
+
+def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
+    T = raw.transforms
+    _check_transforms(path, raw.transforms_key, T, SourceError)
+    G = T.shape[0]
+
+    labels = raw.labels
+    if labels.dtype.kind not in "biuf":
+        raise SourceError(path, f"'{raw.labels_key}' has dtype {labels.dtype}, expected numbers")
+    if labels.ndim != 1 or labels.shape[0] != G:
+        raise SourceError(
+            path,
+            f"'{raw.labels_key}' has shape {labels.shape}, expected ({G},): "
+            f"one label per transform",
+        )
+    odd = (labels != 0) & (labels != 1)
+    if odd.any():
+        first = int(np.argmax(odd))
+        raise SourceError(
+            path,
+            f"'{raw.labels_key}' must be 0 or 1; {int(odd.sum())} labels are not "
+            f"(first at index {first}: {labels[first]!r})",
+        )
+    for name, values in raw.qualities.items():
+        if values.ndim < 1 or values.shape[0] != G:
+            raise SourceError(
+                path,
+                f"'{raw.quality_key(name)}' has shape {values.shape}, expected ({G}, ...): "
+                f"one value per transform",
+            )
+
+    if raw.scale.size != 1 or raw.scale.dtype.kind not in "fiu":
+        raise SourceError(path, f"'{raw.scale_key}' must be one number, got {raw.scale!r}")
+    scale = float(raw.scale.reshape(-1)[0])
+    if not (np.isfinite(scale) and scale > 0):
+        raise SourceError(path, f"'{raw.scale_key}' must be a finite number > 0, got {scale!r}")
+
+    mesh_file = raw.mesh_file
+    if not isinstance(mesh_file, str) or not mesh_file.strip():
+        raise SourceError(path, f"'{MESH_FILE_KEY}' (the mesh file) is empty: {mesh_file!r}")
+
+    oid = object_id(path)
+    return GraspFile(
+        path=path,
+        id=oid,
+        category=oid.split("_", 1)[0],
+        mesh_file=mesh_file,
+        # abspath, not resolve(): normalise without following symlinks the user set up
+        mesh_path=Path(os.path.abspath(root / mesh_file)),
+        scale=scale,
+        transforms=np.ascontiguousarray(T, dtype=np.float64),
+        success=labels == 1,
+        qualities=raw.qualities,
+        object_info=raw.object_info,
+        gripper=raw.gripper,
+    )
+
+
+def load_mesh(grasp_file: GraspFile | str | Path) -> trimesh.Trimesh:
+    """The object's mesh in the object frame: ``object/file`` loaded as one mesh (a scene's
+    geometries concatenated) with ``object/scale`` applied, never re-centred (metres).
+
+    A path is read with :func:`read_grasp_file` first. Raises :class:`SourceError` naming the
+    mesh path and the grasp file when the mesh is missing, unreadable, or has no faces.
+    """
+    gf = grasp_file if isinstance(grasp_file, GraspFile) else read_grasp_file(grasp_file)
+    mesh_path = gf.mesh_path
+    named = f"(mesh {gf.mesh_file!r} named by {gf.path})"
+    if not mesh_path.is_file():
+        raise SourceError(mesh_path, f"mesh file does not exist {named}")
+    try:
+        # process=True merges duplicate vertices and drops degenerate faces; it never moves
+        # vertices, so the grasps' frame is kept.
+        mesh = trimesh.load(mesh_path, force="mesh", process=True)
+    except Exception as exc:  # trimesh's loaders raise anything from ValueError to ImportError
+        raise SourceError(
+            mesh_path, f"unreadable mesh ({type(exc).__name__}: {exc}) {named}"
+        ) from exc
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise SourceError(mesh_path, f"not a triangle mesh ({type(mesh).__name__}) {named}")
+    if len(mesh.faces) == 0 or len(mesh.vertices) == 0:
+        raise SourceError(mesh_path, f"mesh is empty: no faces {named}")
+    if not np.isfinite(mesh.vertices).all():
+        raise SourceError(mesh_path, f"mesh has non-finite vertices {named}")
+    mesh.apply_scale(gf.scale)
+    return mesh
+
+
+# --- writing ----------------------------------------------------------------------------------
+
+
+def _h5_value(value: Any) -> tuple[Any, Any]:
+    """(data, dtype) for a dataset in Acronym's dtypes: strings as variable-length UTF-8,
+    floats f8, integers and bools i8."""
+    value = _decode(value)
+    if isinstance(value, str):
+        return value, h5py.string_dtype("utf-8")
+    arr = np.asarray(value)
+    if arr.dtype.kind in "biu":
+        return arr.astype(np.int64), np.int64
+    if arr.dtype.kind == "f":
+        return arr.astype(np.float64), np.float64
+    raise ValueError(f"cannot write a value of dtype {arr.dtype} to an Acronym file")
+
+
+def _create(group: h5py.Group, name: str, value: Any) -> None:
+    data, dtype = _h5_value(value)
+    kwargs: dict[str, Any] = {}
+    if isinstance(data, np.ndarray) and data.ndim >= 1 and data.size > 0:
+        # Acronym's arrays are gzip (level 4) with h5py's automatic chunks; scalars contiguous.
+        kwargs["compression"] = "gzip"
+    # track_times=False: no timestamps in object headers, so identical input gives identical
+    # bytes.
+    group.create_dataset(name, data=data, dtype=dtype, track_times=False, **kwargs)
+
+
+def _group(parent: h5py.Group, name: str) -> h5py.Group:
+    """A sub-group without timestamps (h5py's ``create_group`` has no ``track_times``)."""
+    gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+    gcpl.set_obj_track_times(False)
+    return h5py.Group(h5py.h5g.create(parent.id, name.encode("utf-8"), gcpl=gcpl))
+
+
+def write_grasp_file(
+    path: str | Path,
+    transforms: np.ndarray,
+    success: np.ndarray,
+    mesh_file: str,
+    scale: float,
+    *,
+    qualities: dict[str, np.ndarray] | None = None,
+    object_info: dict[str, Any] | None = None,
+    gripper: dict[str, Any] | None = None,
+) -> Path:
+    """Write grasps in Acronym's HDF5 layout and dtypes; returns the path.
+
+    ``transforms`` (G, 4, 4) are grasp poses in the object frame (metres, mesh frame after
+    ``scale``), ``success`` (G,) bool becomes ``object_in_gripper`` i8; ``mesh_file`` is stored
+    as ``object/file`` (relative to the folder holding ``meshes/``). ``qualities`` are more
+    arrays under ``grasps/qualities/flex/``, ``object_info`` more datasets under ``object/``
+    (com, inertia, mass, volume, density, friction), ``gripper`` overrides
+    ``{"type": "panda", "configuration": [0.04]}``. Only what is given is written.
+
+    The same input gives byte-identical files (no timestamps, keys written in sorted order).
+    The file is written next to ``path`` and renamed into place, so a reader never sees half
+    of one. Raises ``ValueError`` on input that :func:`read_grasp_file` would reject.
+    """
+    path = Path(path)
+    T = np.asarray(transforms)
+    _check_transforms(path, TRANSFORMS_KEY, T, ValueError)
+    G = T.shape[0]
+    success = np.asarray(success)
+    if success.shape != (G,):
+        raise ValueError(f"{path}: success has shape {success.shape}, expected ({G},)")
+    if success.dtype.kind not in "biuf" or ((success != 0) & (success != 1)).any():
+        raise ValueError(f"{path}: success must be booleans (or 0/1)")
+    labels = (success == 1).astype(np.int64)
+    scale = float(scale)
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"{path}: scale must be a finite number > 0, got {scale!r}")
+    if not isinstance(mesh_file, str) or not mesh_file.strip():
+        raise ValueError(f"{path}: mesh_file must be a non-empty string, got {mesh_file!r}")
+
+    extra = dict(qualities or {})
+    if SUCCESS_NAME in extra:
+        given = np.asarray(extra.pop(SUCCESS_NAME))
+        if given.shape != (G,) or not np.array_equal(given == 1, labels == 1):
+            raise ValueError(f"{path}: qualities['{SUCCESS_NAME}'] disagrees with success")
+    for name, values in extra.items():
+        if np.ndim(values) < 1 or np.shape(values)[0] != G:
+            raise ValueError(
+                f"{path}: qualities[{name!r}] has shape {np.shape(values)}, expected ({G}, ...)"
+            )
+    info = dict(object_info or {})
+    clash = {"file", "scale"} & set(info)
+    if clash:
+        raise ValueError(f"{path}: object_info may not hold {sorted(clash)}: pass them directly")
+    grip: dict[str, Any] = {
+        "type": DEFAULT_GRIPPER_TYPE,
+        "configuration": np.asarray(DEFAULT_GRIPPER_CONFIGURATION, dtype=np.float64),
+    }
+    grip.update(gripper or {})
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fcpl = h5py.h5p.create(h5py.h5p.FILE_CREATE)
+        fcpl.set_obj_track_times(False)  # the root group's header, too, without timestamps
+        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+        fapl.set_fclose_degree(h5py.h5f.CLOSE_STRONG)
+        fid = h5py.h5f.create(os.fsencode(tmp), h5py.h5f.ACC_TRUNC, fcpl=fcpl, fapl=fapl)
+        with h5py.File(fid) as f:
+            grasps = _group(f, "grasps")
+            _create(grasps, "transforms", T.astype(np.float64))
+            flex = _group(_group(grasps, "qualities"), "flex")
+            for name in sorted({*extra, SUCCESS_NAME}):
+                _create(flex, name, labels if name == SUCCESS_NAME else extra[name])
+            g = _group(f, "gripper")
+            for name in sorted(grip):
+                _create(g, name, grip[name])
+            o = _group(f, "object")
+            for name in sorted({*info, "file", "scale"}):
+                value = {"file": mesh_file, "scale": np.float64(scale)}.get(name)
+                _create(o, name, info[name] if value is None else value)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
