@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 from pathlib import Path
 
 import pytest
@@ -96,7 +97,7 @@ def test_list_grasp_files_empty_grasps_folder(tmp_path):
 def test_list_grasp_files_duplicate_ids(tmp_path):
     _touch(tmp_path / "grasps" / "Mug_a_1.0.h5")
     _touch(tmp_path / "grasps" / "Mug_a_1.0.json")
-    with pytest.raises(SourceError, match="Mug_a_1.0"):
+    with pytest.raises(SourceError, match=re.escape("Mug_a_1.0")):
         list_grasp_files(tmp_path)
 
 

@@ -14,8 +14,10 @@ and the problem.
 
 from __future__ import annotations
 
+import io
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -96,7 +98,7 @@ class _Raw:
     transforms_key: str
     labels_key: str
     scale_key: str
-    quality_key: Any  # name -> key in the file, for messages
+    quality_key: Callable[[str], str]  # quality name -> its key in the file, for messages
 
 
 def default_root(path: str | Path) -> Path:
@@ -172,9 +174,7 @@ def _h5_datasets(f: h5py.File, key: str) -> dict[str, Any]:
     if not isinstance(group, h5py.Group):
         return {}
     return {
-        name: group[name][()]
-        for name in sorted(group)
-        if isinstance(group.get(name), h5py.Dataset)
+        name: group[name][()] for name in sorted(group) if isinstance(group.get(name), h5py.Dataset)
     }
 
 
@@ -308,7 +308,7 @@ def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
         raise SourceError(
             path,
             f"'{raw.labels_key}' must be 0 or 1; {int(odd.sum())} labels are not "
-            f"(first at index {first}: {labels[first]!r})",
+            f"(first at index {first}: {labels[first].item()!r})",
         )
     for name, values in raw.qualities.items():
         if values.ndim < 1 or values.shape[0] != G:
@@ -345,6 +345,30 @@ def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
     )
 
 
+# Text mesh formats trimesh decodes itself: it tries UTF-8, then needs the optional
+# charset_normalizer, which is not a dependency here.
+_TEXT_MESH_SUFFIXES = (".obj", ".off")
+
+
+def _load_trimesh(mesh_path: Path) -> Any:
+    """``trimesh.load`` as one mesh, never re-centred (``process=True`` only merges duplicate
+    vertices). A text mesh that is not UTF-8 (e.g. a Latin-1 comment in an OBJ) is read as
+    Latin-1, where trimesh would otherwise fail importing charset_normalizer."""
+    try:
+        return trimesh.load(mesh_path, force="mesh", process=True)
+    except ModuleNotFoundError:
+        if mesh_path.suffix.lower() not in _TEXT_MESH_SUFFIXES:
+            raise
+    text = mesh_path.read_bytes().decode("latin-1")  # every byte is a character: never fails
+    return trimesh.load(
+        io.BytesIO(text.encode("utf-8")),
+        file_type=mesh_path.suffix.lower()[1:],
+        resolver=trimesh.resolvers.FilePathResolver(mesh_path),  # finds the .mtl beside it
+        force="mesh",
+        process=True,
+    )
+
+
 def load_mesh(grasp_file: GraspFile | str | Path) -> trimesh.Trimesh:
     """The object's mesh in the object frame: ``object/file`` loaded as one mesh (a scene's
     geometries concatenated) with ``object/scale`` applied, never re-centred (metres).
@@ -355,12 +379,12 @@ def load_mesh(grasp_file: GraspFile | str | Path) -> trimesh.Trimesh:
     gf = grasp_file if isinstance(grasp_file, GraspFile) else read_grasp_file(grasp_file)
     mesh_path = gf.mesh_path
     named = f"(mesh {gf.mesh_file!r} named by {gf.path})"
-    if not mesh_path.is_file():
+    if not mesh_path.exists():
         raise SourceError(mesh_path, f"mesh file does not exist {named}")
+    if not mesh_path.is_file():
+        raise SourceError(mesh_path, f"mesh path is not a file {named}")
     try:
-        # process=True merges duplicate vertices and drops degenerate faces; it never moves
-        # vertices, so the grasps' frame is kept.
-        mesh = trimesh.load(mesh_path, force="mesh", process=True)
+        mesh = _load_trimesh(mesh_path)
     except Exception as exc:  # trimesh's loaders raise anything from ValueError to ImportError
         raise SourceError(
             mesh_path, f"unreadable mesh ({type(exc).__name__}: {exc}) {named}"

@@ -54,9 +54,7 @@ def list_grasp_files(root: str | Path) -> list[Path]:
         (
             p
             for p in grasp_dir.iterdir()
-            if p.is_file()
-            and not p.name.startswith(".")
-            and p.suffix.lower() in GRASP_SUFFIXES
+            if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in GRASP_SUFFIXES
         ),
         key=lambda p: p.name,
     )
