@@ -4,12 +4,12 @@ Every per-object array (``grasps/*``, ``views/*``, ``labels/*``) has its leading
 ``object`` (one row per object) or ``object_view`` (V rows per object), and its shard holds
 exactly one object's rows: one task writes one whole shard, never part of one (zarr 3 loses data
 when two writers update parts of the same shard; zarr-python issues 3514 and 3682). Inside a
-``views``/``labels`` shard each view is its own chunk, so a data loader reading one view reads
-only that chunk and the shard index.
+``views``/``labels`` shard a chunk holds up to ``VIEWS_PER_CHUNK`` views, so a data loader
+reading one view decodes a tenth of the shard, not all of it.
 
 ``objects/*`` is written once, by the single process that creates the store, before any worker
-starts; it is one chunk per array (one shard file per object would mean 5 x O tiny files for
-metadata nobody writes concurrently).
+starts. It too is one shard per object, as DESIGN.md's contract says for every array, so a tool
+can treat all arrays alike (the price: 5 small files per object).
 """
 
 from __future__ import annotations
@@ -19,10 +19,14 @@ from typing import Any
 
 from zarr.codecs import BloscCodec
 
-# Measured (see tests/test_store_layout.py and the report): zstd level 3 with byte shuffle gives
-# the best size/speed trade-off on float32 poses and points among blosc's zstd/lz4 settings.
+# Measured on V=100, G=1000, N=1024 (2-core VM): one view per chunk writes an object in ~180 ms,
+# ten views per chunk in ~60 ms, the whole shard as one chunk also ~60 ms; reading one view costs
+# ~5 ms in all three (zarr's per-call overhead dominates), ~9 ms with 20+ views per chunk.
+# blosc zstd level 3 + byte shuffle stores 3.6 MB per object instead of 4.1 MB raw (poses and
+# padding compress, points and grasps hardly), for ~30 ms more per write; bitshuffle and other
+# levels are within a few percent.
 COMPRESSOR = BloscCodec(cname="zstd", clevel=3, shuffle="shuffle")
-VIEWS_PER_CHUNK = 1
+VIEWS_PER_CHUNK = 10
 LABEL_FILL = 255  # an unwritten label is not a bin
 
 OBJECT_ARRAYS = ("objects/id", "objects/category", "objects/mesh_sha256", "objects/split")
@@ -31,7 +35,7 @@ SPLITS = ("train", "test")
 
 @dataclass(frozen=True)
 class ArraySpec:
-    """One array of the store. ``shards`` is None for arrays written only at creation."""
+    """One array of the store; its shard holds one object's rows."""
 
     name: str
     shape: tuple[int, ...]
@@ -49,44 +53,72 @@ class ArraySpec:
         return slice(index, index + 1)
 
 
-def _v(n_views: int) -> int:
-    return min(VIEWS_PER_CHUNK, n_views)
+def views_per_chunk(n_views: int) -> int:
+    """Views per chunk: the largest divisor of V not above ``VIEWS_PER_CHUNK`` (a chunk must
+    tile its shard exactly)."""
+    return max(d for d in range(1, min(VIEWS_PER_CHUNK, n_views) + 1) if n_views % d == 0)
 
 
 def object_arrays(n_objects: int) -> list[ArraySpec]:
-    """``objects/*``: (O,) strings and ``objects/scale`` (O,) f8, one chunk each."""
-    c = (max(n_objects, 1),)
-    specs = [ArraySpec(n, (n_objects,), str, c, None, "", ("object",), "store") for n in OBJECT_ARRAYS]
-    specs.append(
-        ArraySpec("objects/scale", (n_objects,), "f8", c, None, 0.0, ("object",), "store")
-    )
+    """``objects/*``: (O,) strings and ``objects/scale`` (O,) f8, one shard per object."""
+    c = (1,)
+    specs = [
+        ArraySpec(n, (n_objects,), str, c, c, "", ("object",), "store") for n in OBJECT_ARRAYS
+    ]
+    specs.append(ArraySpec("objects/scale", (n_objects,), "f8", c, c, 0.0, ("object",), "store"))
     return specs
 
 
 def data_arrays(n_objects: int, n_views: int, n_grasps: int, n_points: int) -> list[ArraySpec]:
     """``grasps/*`` and ``views/*``; shards are one object's rows."""
-    O, V, G, N = n_objects, n_views, n_grasps, n_points
+    V, G, N = n_views, n_grasps, n_points
+    O = n_objects  # noqa: E741 - DESIGN.md's name
     ov = O * V
-    cv = _v(V)
+    cv = views_per_chunk(V)
     return [
         ArraySpec(
-            "grasps/pose", (O, G, 4, 4), "f4", (1, G, 4, 4), (1, G, 4, 4), 0.0,
-            ("object", "grasp", "row", "col"), "object",
+            "grasps/pose",
+            (O, G, 4, 4),
+            "f4",
+            (1, G, 4, 4),
+            (1, G, 4, 4),
+            0.0,
+            ("object", "grasp", "row", "col"),
+            "object",
         ),
-        ArraySpec("grasps/success", (O, G), "bool", (1, G), (1, G), False, ("object", "grasp"),
-                  "object"),
         ArraySpec(
-            "views/camera_pose", (ov, 4, 4), "f4", (cv, 4, 4), (V, 4, 4), 0.0,
-            ("object_view", "row", "col"), "view",
+            "grasps/success", (O, G), "bool", (1, G), (1, G), False, ("object", "grasp"), "object"
         ),
         ArraySpec(
-            "views/points", (ov, N, 3), "f4", (cv, N, 3), (V, N, 3), 0.0,
-            ("object_view", "point", "xyz"), "view",
+            "views/camera_pose",
+            (ov, 4, 4),
+            "f4",
+            (cv, 4, 4),
+            (V, 4, 4),
+            0.0,
+            ("object_view", "row", "col"),
+            "view",
+        ),
+        ArraySpec(
+            "views/points",
+            (ov, N, 3),
+            "f4",
+            (cv, N, 3),
+            (V, N, 3),
+            0.0,
+            ("object_view", "point", "xyz"),
+            "view",
         ),
         ArraySpec("views/n_points", (ov,), "i4", (V,), (V,), 0, ("object_view",), "view"),
         ArraySpec(
-            "views/grasps", (ov, G, 7), "f4", (cv, G, 7), (V, G, 7), 0.0,
-            ("object_view", "grasp", "pose7"), "view",
+            "views/grasps",
+            (ov, G, 7),
+            "f4",
+            (cv, G, 7),
+            (V, G, 7),
+            0.0,
+            ("object_view", "grasp", "pose7"),
+            "view",
         ),
     ]
 
@@ -95,8 +127,14 @@ def label_array(name: str, n_objects: int, n_views: int, n_grasps: int) -> Array
     """``labels/{name}``: (O*V, G, 2) u1 ``[c_pitch, c_yaw]``, one object's views per shard."""
     V, G = n_views, n_grasps
     return ArraySpec(
-        f"labels/{name}", (n_objects * V, G, 2), "u1", (_v(V), G, 2), (V, G, 2), LABEL_FILL,
-        ("object_view", "grasp", "pitch_yaw"), "view",
+        f"labels/{name}",
+        (n_objects * V, G, 2),
+        "u1",
+        (views_per_chunk(V), G, 2),
+        (V, G, 2),
+        LABEL_FILL,
+        ("object_view", "grasp", "pitch_yaw"),
+        "view",
     )
 
 

@@ -73,8 +73,14 @@ def get(store: Path, key: str, model: type[M]) -> M | None:
     try:
         doc = json.loads((store / key / "zarr.json").read_bytes())
         return model.model_validate(doc["attributes"])
-    except (FileNotFoundError, NotADirectoryError, json.JSONDecodeError, KeyError, TypeError,
-            ValidationError):
+    except (
+        FileNotFoundError,
+        NotADirectoryError,
+        json.JSONDecodeError,
+        KeyError,
+        TypeError,
+        ValidationError,
+    ):
         return None
 
 

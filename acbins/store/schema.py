@@ -191,7 +191,7 @@ def parse_spec_name(name: str) -> tuple[int, int]:
     """``"y8p4"`` -> ``(8, 4)`` (yaw bins, pitch bins)."""
     m = SPEC_NAME.match(name)
     if m is None:
-        raise ValueError(f"label spec name must look like y8p4 (yaw bins, pitch bins), got {name!r}")
+        raise ValueError(f"label spec name must look like y8p4 (yaw, pitch bins), got {name!r}")
     return int(m.group(1)), int(m.group(2))
 
 
@@ -215,7 +215,9 @@ def strip_unknown(model: type[BaseModel], data: Any) -> Any:
         value = data[name]
         ann = field.annotation
         candidates = [ann, *getattr(ann, "__args__", ())]
-        sub = next((a for a in candidates if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        sub = next(
+            (a for a in candidates if isinstance(a, type) and issubclass(a, BaseModel)), None
+        )
         out[name] = strip_unknown(sub, value) if sub is not None else value
     return out
 

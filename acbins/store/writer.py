@@ -1,0 +1,443 @@
+"""Writing a store: create it, write one object's whole shard of every array, record it done.
+
+All functions take the store *path* (tasks get paths, never open handles) and are safe to call
+from many processes at once for *different* objects: each object is exactly one shard of every
+per-object array (:mod:`acbins.store.layout`), and each record is its own key
+(:mod:`acbins.store.records`). Two writers of the *same* object are the caller's bug (the
+pipeline runs one task per object), as is a second run on the same store: the driver holds
+:func:`acbins.store.lock.store_lock` for that.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import socket
+import traceback as tb
+import uuid
+from collections.abc import Iterable, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import zarr
+from zarr.storage import LocalStore
+
+import acbins
+from acbins.store import layout, records
+from acbins.store.errors import StoreError, StoreMismatch
+from acbins.store.reader import Store, load_attrs
+from acbins.store.schema import (
+    Counts,
+    DoneRecord,
+    FailureRecord,
+    IntrinsicsModel,
+    LabelSpec,
+    RenderSettings,
+    RootAttrs,
+    SourceInfo,
+)
+
+
+class ObjectEntry(NamedTuple):
+    """One object of the plan, as ``create_store`` takes it."""
+
+    id: str
+    category: str
+    mesh_sha256: str
+    split: str
+    scale: float
+
+
+# Compared in this order, so the error names the setting a user changed (settings.views) rather
+# than what follows from it (counts.views). created and code_version may differ on resume.
+_COMPARED = ("format_version", "settings", "source", "conventions", "counts", "intrinsics")
+
+
+def _now() -> datetime:
+    return datetime.now(UTC)
+
+
+def _zstore(path: Path, read_only: bool = False) -> LocalStore:
+    return LocalStore(path, read_only=read_only)
+
+
+def _create(group: zarr.Group, spec: layout.ArraySpec) -> zarr.Array:
+    return group.create_array(
+        spec.name,
+        shape=spec.shape,
+        dtype=spec.dtype,
+        chunks=spec.chunks,
+        shards=spec.shards,
+        compressors=layout.COMPRESSOR,
+        fill_value=spec.fill_value,
+        dimension_names=spec.dimension_names,
+    )
+
+
+def _objects_table(path: Path, objects: Iterable[Sequence[Any]]) -> list[ObjectEntry]:
+    out = []
+    for k, o in enumerate(objects):
+        try:
+            e = ObjectEntry(*o)
+            e = ObjectEntry(
+                str(e.id), str(e.category), str(e.mesh_sha256), str(e.split), float(e.scale)
+            )
+        except (TypeError, ValueError) as err:
+            raise StoreError(
+                path,
+                f"object {k}: expected (id, category, mesh_sha256, split, "
+                f"scale), got {o!r} ({err})",
+            ) from None
+        if e.split not in layout.SPLITS:
+            raise StoreError(
+                path, f"object {k} ({e.id}): split must be one of {layout.SPLITS}, got {e.split!r}"
+            )
+        if not e.id:
+            raise StoreError(path, f"object {k}: empty id")
+        if not np.isfinite(e.scale) or e.scale <= 0:
+            raise StoreError(path, f"object {k} ({e.id}): scale must be positive, got {e.scale}")
+        out.append(e)
+    ids = [e.id for e in out]
+    if len(set(ids)) != len(ids):
+        dup = next(i for i in ids if ids.count(i) > 1)
+        raise StoreError(path, f"object id {dup!r} appears more than once")
+    return out
+
+
+def _first_difference(stored: Any, asked: Any, name: str) -> tuple[str, Any, Any] | None:
+    if isinstance(stored, dict) and isinstance(asked, dict):
+        for k in sorted(set(stored) | set(asked)):
+            d = _first_difference(stored.get(k), asked.get(k), f"{name}.{k}" if name else k)
+            if d is not None:
+                return d
+        return None
+    if isinstance(stored, list | tuple) and isinstance(asked, list | tuple):
+        if len(stored) != len(asked):
+            return name, stored, asked
+        for i, (a, b) in enumerate(zip(stored, asked, strict=True)):
+            d = _first_difference(a, b, f"{name}[{i}]")
+            if d is not None:
+                return d
+        return None
+    return None if stored == asked else (name, stored, asked)
+
+
+def _compare(path: Path, stored: RootAttrs, asked: RootAttrs, objects: list[ObjectEntry]) -> None:
+    a, b = stored.model_dump(mode="json"), asked.model_dump(mode="json")
+    for key in _COMPARED:
+        d = _first_difference(a[key], b[key], key)
+        if d is not None:
+            raise StoreMismatch(path, *d)
+    table = Store(path).objects
+    for field in ObjectEntry._fields:
+        have = table.column(field).tolist()
+        want = [getattr(e, field) for e in objects]
+        d = _first_difference(have, want, f"objects.{field}")
+        if d is not None:
+            raise StoreMismatch(path, *d)
+
+
+def create_store(
+    path: str | Path,
+    *,
+    settings: RenderSettings | dict,
+    objects: Iterable[Sequence[Any]],
+    source: SourceInfo | dict | None = None,
+    overwrite: bool = False,
+) -> Store:
+    """Create the store at ``path`` with every array at full shape, or open it for resume.
+
+    ``objects`` are ``(id, category, mesh_sha256, split, scale)`` in store order (index = row).
+    An existing store made with the same settings, source and objects is opened as is (resume);
+    one made otherwise raises :class:`StoreMismatch` naming the first differing setting, unless
+    ``overwrite``. A non-empty directory that is not a zarr store is never removed.
+    Returns the read-only :class:`Store`.
+    """
+    path = Path(path).absolute()
+    settings = RenderSettings.model_validate(settings)
+    source = None if source is None else SourceInfo.model_validate(source)
+    table = _objects_table(path, objects)
+    attrs = RootAttrs(
+        intrinsics=IntrinsicsModel.from_settings(settings),
+        settings=settings,
+        source=source,
+        code_version=acbins.__version__,
+        counts=Counts(
+            objects=len(table),
+            views=settings.views,
+            grasps=settings.grasps,
+            points=settings.points,
+        ),
+        created=_now(),
+    )
+    if path.exists():
+        is_store = (path / "zarr.json").is_file()
+        if not path.is_dir() or (not is_store and any(path.iterdir())):
+            raise StoreError(path, "exists and is not a zarr store; refusing to touch it")
+        if is_store and not overwrite:
+            _compare(path, load_attrs(path), attrs, table)
+            return Store(path)
+        shutil.rmtree(path)
+    # Built beside its final place and renamed into it, so a crash never leaves a half-made
+    # store that a later run would take for one to resume.
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.creating")
+    try:
+        _build(tmp, attrs, table)
+        os.rename(tmp, path)  # onto nothing, or an empty directory
+    except OSError as e:
+        raise StoreError(path, f"could not create the store: {e}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return Store(path)
+
+
+def _build(path: Path, attrs: RootAttrs, table: list[ObjectEntry]) -> None:
+    c = attrs.counts
+    root = zarr.create_group(_zstore(path), attributes=attrs.model_dump(mode="json"))
+    for spec in layout.object_arrays(c.objects):
+        arr = _create(root, spec)
+        if c.objects:
+            col = [getattr(e, spec.name.split("/")[1]) for e in table]
+            arr[:] = np.array(col, dtype=np.dtypes.StringDType() if spec.dtype is str else "f8")
+    for spec in layout.data_arrays(c.objects, c.views, c.grasps, c.points):
+        _create(root, spec)
+    root.create_group("labels")
+    for kind in (layout.DONE, layout.FAILURES):
+        records.ensure_group(path, f"{kind}/labels")
+
+
+def _open_array(path: Path, name: str) -> zarr.Array:
+    try:
+        return zarr.open_array(_zstore(path), path=name, mode="r+")
+    except FileNotFoundError:
+        raise StoreError(
+            path,
+            f"array {name} is missing: not an acbins store, or not created "
+            "(create_store / create_labels first)",
+        ) from None
+
+
+def _check_index(path: Path, attrs: RootAttrs, index: int) -> int:
+    if not 0 <= int(index) < attrs.counts.objects:
+        raise StoreError(path, f"object index {index} out of range [0, {attrs.counts.objects})")
+    return int(index)
+
+
+def _as(path: Path, name: str, value: Any, shape: tuple[int, ...], dtype: str) -> np.ndarray:
+    a = np.asarray(value)
+    if a.shape != shape:
+        raise StoreError(path, f"{name}: expected shape {shape}, got {a.shape}")
+    if dtype == "bool":
+        if a.dtype != np.bool_:
+            raise StoreError(path, f"{name}: expected a boolean array, got {a.dtype}")
+        return a
+    if dtype == "i4":
+        if a.dtype.kind not in "iu":
+            raise StoreError(path, f"{name}: expected integers, got {a.dtype}")
+        return a.astype(np.int32)
+    if a.dtype.kind != "f":
+        raise StoreError(path, f"{name}: expected floats, got {a.dtype}")
+    out = a.astype(np.float32)
+    if not np.isfinite(out).all():
+        raise StoreError(path, f"{name}: holds NaN or inf")
+    return out
+
+
+def _digest(arrays: Iterable[np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(str(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def _object_id(path: Path, index: int) -> str:
+    return str(zarr.open_array(_zstore(path, True), path="objects/id", mode="r")[index])
+
+
+def write_object(
+    path: str | Path,
+    index: int,
+    *,
+    pose: np.ndarray,
+    success: np.ndarray,
+    camera_pose: np.ndarray,
+    points: np.ndarray,
+    n_points: np.ndarray,
+    grasps7: np.ndarray,
+) -> DoneRecord:
+    """Write object ``index``'s whole shard of every data array, then its done-record.
+
+    ``pose`` (G,4,4) object-frame grasps, ``success`` (G,) bool, ``camera_pose`` (V,4,4) camera
+    in the object frame (OpenCV), ``points`` (V,N,3) camera-frame points padded past
+    ``n_points`` (V,), ``grasps7`` (V,G,7) camera-frame grasps (t, then quaternion wxyz). Metres.
+    Floats are stored as float32. A previous failure record of this object is removed.
+    """
+    path = Path(path).absolute()
+    attrs = load_attrs(path)
+    i = _check_index(path, attrs, index)
+    c = attrs.counts
+    shapes = layout.expected_shapes(c.views, c.grasps, c.points)
+    given = {
+        "grasps/pose": pose,
+        "grasps/success": success,
+        "views/camera_pose": camera_pose,
+        "views/points": points,
+        "views/n_points": n_points,
+        "views/grasps": grasps7,
+    }
+    specs = {s.name: s for s in layout.data_arrays(c.objects, c.views, c.grasps, c.points)}
+    data = {n: _as(path, n, v, shapes[n], specs[n].dtype) for n, v in given.items()}
+    n = data["views/n_points"]
+    if n.min(initial=0) < 0 or n.max(initial=0) > c.points:
+        raise StoreError(path, f"views/n_points: values must be in [0, {c.points}]")
+    # The record is written only after every array: resume trusts the record, nothing else.
+    for name, spec in specs.items():
+        _open_array(path, name)[spec.rows(i, c.views)] = (
+            data[name][None] if spec.per == "object" else data[name]
+        )
+    rec = DoneRecord(
+        index=i,
+        id=_object_id(path, i),
+        stage="write",
+        sha256=_digest(data.values()),
+        finished=_now(),
+        host=socket.gethostname(),
+        pid=os.getpid(),
+        code_version=acbins.__version__,
+    )
+    records.put(path, layout.record_key(layout.DONE, i), rec)
+    records.remove(path, layout.record_key(layout.FAILURES, i))
+    return rec
+
+
+def write_failure(
+    path: str | Path,
+    index: int,
+    stage: str,
+    error: BaseException | str,
+    *,
+    spec_name: str | None = None,
+) -> FailureRecord:
+    """Record that object ``index`` failed in ``stage`` (replacing an earlier failure record).
+
+    ``error`` may be the exception (its type, message and traceback are kept) or a message.
+    With ``spec_name`` it is a failure of that label spec.
+    """
+    path = Path(path).absolute()
+    attrs = load_attrs(path)
+    i = _check_index(path, attrs, index)
+    if isinstance(error, BaseException):
+        etype, msg = type(error).__name__, str(error)
+        trace = "".join(tb.format_exception(error)) if error.__traceback__ else None
+    else:
+        etype, msg, trace = "str", str(error), None
+    rec = FailureRecord(
+        index=i,
+        id=_object_id(path, i),
+        stage=stage,
+        spec=spec_name,
+        error_type=etype,
+        message=msg,
+        traceback=trace,
+        time=_now(),
+        host=socket.gethostname(),
+        pid=os.getpid(),
+        code_version=acbins.__version__,
+    )
+    if spec_name is not None:
+        _label_spec_exists(path, spec_name)
+    records.put(path, layout.record_key(layout.FAILURES, i, spec_name), rec)
+    return rec
+
+
+def _label_spec_exists(path: Path, spec_name: str) -> None:
+    if not (path / layout.record_dir(layout.DONE, spec_name) / "zarr.json").is_file():
+        raise StoreError(path, f"label spec {spec_name!r} was not created (create_labels first)")
+
+
+def create_labels(path: str | Path, spec_name: str, attrs: dict[str, Any] | None = None) -> None:
+    """Create the ``labels/{spec_name}`` array (O*V, G, 2) u1 and its record groups.
+
+    ``attrs`` (JSON-serialisable) are kept in the array's attributes with the spec
+    (:class:`LabelSpec`). If the array exists with the same spec and attrs this is a no-op
+    (resume); otherwise :class:`StoreMismatch`. Call it from one process, before the workers.
+    """
+    path = Path(path).absolute()
+    root_attrs = load_attrs(path)
+    try:
+        spec = LabelSpec.from_name(spec_name, attrs)
+    except ValueError as e:
+        raise StoreError(path, str(e)) from None
+    c = root_attrs.counts
+    aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
+    want = spec.model_dump(mode="json")
+    try:
+        existing = zarr.open_array(_zstore(path, True), path=aspec.name, mode="r")
+    except FileNotFoundError:
+        existing = None
+    if existing is not None:
+        have = dict(existing.attrs)
+        d = _first_difference(have, want, f"labels.{spec_name}")
+        if d is not None:
+            raise StoreMismatch(path, *d)
+        if existing.shape != aspec.shape:
+            raise StoreMismatch(path, f"labels.{spec_name}.shape", existing.shape, aspec.shape)
+    else:
+        arr = _create(zarr.open_group(_zstore(path), mode="r+"), aspec)
+        arr.attrs.update(want)
+    for kind in (layout.DONE, layout.FAILURES):
+        records.ensure_group(path, layout.record_dir(kind, spec_name))
+
+
+def write_labels(path: str | Path, spec_name: str, index: int, labels: np.ndarray) -> DoneRecord:
+    """Write object ``index``'s labels ``(V, G, 2)`` ``[c_pitch, c_yaw]`` (camera-frame approach
+    bins) of ``spec_name``, then its label done-record."""
+    path = Path(path).absolute()
+    attrs = load_attrs(path)
+    i = _check_index(path, attrs, index)
+    _label_spec_exists(path, spec_name)
+    spec = LabelSpec.from_name(spec_name)
+    ny, np_ = spec.n_yaw, spec.n_pitch
+    c = attrs.counts
+    a = np.asarray(labels)
+    if a.shape != (c.views, c.grasps, 2):
+        raise StoreError(
+            path, f"labels {spec_name}: expected shape {(c.views, c.grasps, 2)}, got {a.shape}"
+        )
+    if a.dtype.kind not in "iu":
+        raise StoreError(path, f"labels {spec_name}: expected integers, got {a.dtype}")
+    if a.size and (a.min() < 0 or a[..., 0].max() >= np_ or a[..., 1].max() >= ny):
+        raise StoreError(
+            path, f"labels {spec_name}: c_pitch must be in [0, {np_}), c_yaw in [0, {ny})"
+        )
+    a = a.astype(np.uint8)
+    aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
+    _open_array(path, aspec.name)[aspec.rows(i, c.views)] = a
+    rec = DoneRecord(
+        index=i,
+        id=_object_id(path, i),
+        stage="label",
+        spec=spec_name,
+        sha256=_digest([a]),
+        finished=_now(),
+        host=socket.gethostname(),
+        pid=os.getpid(),
+        code_version=acbins.__version__,
+    )
+    records.put(path, layout.record_key(layout.DONE, i, spec_name), rec)
+    records.remove(path, layout.record_key(layout.FAILURES, i, spec_name))
+    return rec
+
+
+def done_indices(path: str | Path, spec_name: str | None = None) -> list[int]:
+    """Sorted indices of the objects whose data (or ``spec_name`` labels) are done."""
+    return records.indices(Path(path).absolute(), layout.DONE, spec_name)
+
+
+def failures(path: str | Path, spec_name: str | None = None) -> dict[int, FailureRecord]:
+    """The failure records (of the data stages, or of ``spec_name``'s labels), by index."""
+    return records.all_records(Path(path).absolute(), layout.FAILURES, FailureRecord, spec_name)
