@@ -4,11 +4,15 @@ calls the library or the pipeline, and prints. Heavy imports happen inside the c
 
 from __future__ import annotations
 
+import sys
+
 import typer
 
 from acbins import __version__
 from acbins.cli.check_labels import check_labels
+from acbins.cli.console import console
 from acbins.cli.synth import synth
+from acbins.errors import AcbinsError
 
 app = typer.Typer(
     name="acbins",
@@ -39,5 +43,10 @@ app.command("check-labels")(check_labels)
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point: acbins' own errors (a bad file, a refused store) print as one
+    line naming the file and what is wrong, with exit code 2, instead of a traceback."""
+    try:
+        app()
+    except AcbinsError as err:
+        console.print(f"[red]error:[/red] {err}", highlight=False)
+        sys.exit(2)
