@@ -1,0 +1,1 @@
+"""`make bench`: measurements written to BENCHMARKS.md."""
