@@ -26,7 +26,7 @@ class Timing:
 
 
 def repeat(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> Timing:
-    """Run ``fn`` ``warmup`` times uncounted, then ``repeats`` times, timing each with perf_counter."""
+    """Run ``fn`` ``warmup`` times uncounted, then ``repeats`` times, each timed (perf_counter)."""
     for _ in range(warmup):
         fn()
     out = []
