@@ -7,6 +7,7 @@ STAMP := $(VENV)/.acbins-installed
 # torch 2.13.0 is the CPU build on this machine's disk; pinning it here keeps pip from
 # resolving a multi-GB CUDA build (pyproject only asks for a range it satisfies).
 TORCH ?= torch==2.13.0
+PYOPENGL := 3.1.7
 # Debian packages: Mesa's EGL (software rendering, no display) and OSMesa for pyrender.
 APT_PACKAGES := libegl1 libgl1 libgl1-mesa-dri libgles2 libosmesa6
 DEMO_OUT ?= demo-out
@@ -35,6 +36,10 @@ $(STAMP): pyproject.toml Makefile
 	$(PIP) install -q --upgrade pip setuptools wheel
 	$(PIP) install -q $(TORCH)
 	$(PIP) install -q -e '.[dev]'
+	@# pyrender 0.1.45 pins PyOpenGL 3.1.0, whose OSMesa binding is broken; 3.1.7 fixes it and
+	@# keeps EGL working. Asking for both in one resolve makes pip backtrack to pyrender 0.1.18,
+	@# so the upgrade is its own step (check_install then verifies both versions).
+	$(PIP) install -q 'PyOpenGL==$(PYOPENGL)' 2>&1 | grep -v "pyrender 0.1.45 requires" || true
 	$(PY) -m acbins.cli.check_install
 	@touch $(STAMP)
 

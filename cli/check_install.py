@@ -18,6 +18,7 @@ def _release(v: str) -> tuple[int, ...]:
 # distribution -> (predicate on the version string, what we expect)
 EXPECTED: dict[str, tuple] = {
     "pyrender": (lambda v: v == "0.1.45", "== 0.1.45"),
+    "PyOpenGL": (lambda v: v == "3.1.7", "== 3.1.7 (installed after pyrender; OSMesa)"),
     "zarr": (lambda v: v.startswith("3."), "3.x"),
     "torch": (lambda v: _release(v)[:2] >= (2, 4), ">= 2.4"),
     "trimesh": (lambda v: int(v.split(".")[0]) >= 4, ">= 4"),

@@ -21,13 +21,15 @@ def backproject(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     depth = np.asarray(depth)
     if depth.shape != (intrinsics.height, intrinsics.width):
         raise ValueError(
-            f"depth has shape {depth.shape}, intrinsics say "
-            f"{(intrinsics.height, intrinsics.width)}"
+            f"depth has shape {depth.shape}, intrinsics say {(intrinsics.height, intrinsics.width)}"
         )
-    valid = np.isfinite(depth) & (depth > 0)
-    v, u = np.nonzero(valid)
-    # float64 arithmetic, float32 output: the rounding happens once, at the end
-    z = depth[v, u].astype(np.float64)
+    flat = depth.reshape(-1)
+    idx = np.flatnonzero(flat > 0)  # NaN compares False; inf is dropped below
+    z = flat[idx].astype(np.float64)  # float64 arithmetic: one rounding, at the end
+    finite = np.isfinite(z)
+    if not finite.all():
+        idx, z = idx[finite], z[finite]
+    v, u = np.divmod(idx, intrinsics.width)
     out = np.empty((z.size, 3), dtype=np.float32)
     out[:, 0] = (u + (0.5 - intrinsics.cx)) * (z / intrinsics.fx)
     out[:, 1] = (v + (0.5 - intrinsics.cy)) * (z / intrinsics.fy)
