@@ -79,7 +79,7 @@ def quat_from_matrix(R: np.ndarray) -> np.ndarray:
     m01, m02, m10, m12, m20, m21 = (
         R[..., 0, 1], R[..., 0, 2], R[..., 1, 0], R[..., 1, 2], R[..., 2, 0], R[..., 2, 1]
     )
-    q = np.empty(R.shape[:-2] + (4,))
+    q = np.empty((*R.shape[:-2], 4))
     # each row: (w, x, y, z) for the case where that component is the largest
     cases = [
         (s / 4, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s),
@@ -100,7 +100,7 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
+    R = np.empty((*q.shape[:-1], 3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)
     R[..., 0, 1] = 2 * (x * y - w * z)
     R[..., 0, 2] = 2 * (x * z + w * y)
@@ -122,7 +122,7 @@ def pose_to_7(T: np.ndarray) -> np.ndarray:
 def pose_from_7(p: np.ndarray) -> np.ndarray:
     """``(..., 7)`` -> ``(..., 4, 4)``; the inverse of :func:`pose_to_7`."""
     p = np.asarray(p, dtype=np.float64)
-    T = np.zeros(p.shape[:-1] + (4, 4))
+    T = np.zeros((*p.shape[:-1], 4, 4))
     T[..., :3, :3] = matrix_from_quat(p[..., 3:7])
     T[..., :3, 3] = p[..., :3]
     T[..., 3, 3] = 1.0
@@ -174,7 +174,7 @@ def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
         n = np.linalg.norm(x, axis=-1, keepdims=True)
     x = x / n
     y = np.cross(z, x)
-    T = np.zeros(z.shape[:-1] + (4, 4))
+    T = np.zeros((*z.shape[:-1], 4, 4))
     T[..., :3, 0] = x
     T[..., :3, 1] = y
     T[..., :3, 2] = z

@@ -7,42 +7,59 @@ the fingertips ``FINGERTIP_OFFSET`` along +z. Nothing here says whether a grasp 
 labels every candidate. Every function draws from the ``numpy.random.Generator`` it is given, so
 a seeded generator gives the same candidates (embree's ray casts are deterministic).
 
-Antipodal sampling follows Acronym's description (Eppner et al., ICRA 2021): a surface point,
-a ray into the object inside a cone about the inward normal, the opposite surface where the ray
+Antipodal sampling, as Acronym (Eppner et al., ICRA 2021) names its sampler: a surface point, a
+ray into the object inside a cone about the inward normal, the opposite surface where the ray
 leaves, the closing axis along that pair, a random roll about it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
 
 from acbins.conventions import FINGERTIP_OFFSET, MAX_OPENING
+from acbins.gripper import FINGER_TIP_Z, PAD_LENGTH
 from acbins.se3 import random_rotations, rotation_about
+
+# A screen: given poses (k, 4, 4), which to keep, bool (k,). For example "the open gripper
+# does not collide with the object"; it never labels anything.
+Screen = Callable[[np.ndarray], np.ndarray]
 
 # Codes of Candidates.source
 ANTIPODAL, PERTURBED, RANDOM = 0, 1, 2
 SOURCE_NAMES = ("antipodal", "perturbed", "random")
 
-# The contact midpoint sits this far (m) behind the fingertip centre, drawn uniformly: on the
-# Panda's pads, which cover roughly the last few centimetres of each finger.
-DEFAULT_DEPTH = (0.005, 0.035)
+# The contact midpoint sits this far (m) behind the fingertip centre, drawn uniformly: anywhere
+# over the finger pads of acbins.gripper (the last PAD_LENGTH of the fingers, which end at
+# FINGER_TIP_Z), from 1 mm short of the fingertip to the pad's inner end.
+DEFAULT_DEPTH = (
+    FINGERTIP_OFFSET - FINGER_TIP_Z + 0.001,
+    FINGERTIP_OFFSET - FINGER_TIP_Z + PAD_LENGTH,
+)
 _RAY_OFFSET = 1e-5  # m: start rays just inside the surface so they do not hit their own face
 _MIN_WIDTH = 1e-3  # m: a thinner "pair" is a ray that grazed its own neighbourhood
+_MAX_BATCH = 50_000  # surface samples per round: bounds memory and the screen's batch
 
 
 @dataclass(frozen=True)
 class CandidateMix:
-    """Fractions of antipodal, perturbed and random candidates (normalised when used)."""
+    """Fractions of antipodal, perturbed and random candidates (normalised when used).
 
-    antipodal: float = 0.6
-    perturbed: float = 0.25
-    random: float = 0.15
+    The default aims at Acronym's typical 40-80% success per object (its two example files:
+    64.5% and 78.0%). Measured with acbins' oracle on the built-in objects, collision-screened
+    antipodal grasps succeed ~90-100% of the time, their perturbations ~15-65% (depending on
+    the shape) and random poses a few %; 0.45 / 0.35 / 0.20 gives ~50-70%.
+    """
+
+    antipodal: float = 0.45
+    perturbed: float = 0.35
+    random: float = 0.20
 
     def counts(self, n: int) -> tuple[int, int, int]:
-        """Integer counts summing to ``n`` (largest remainders go to the first kinds)."""
+        """Integer counts summing to ``n`` (largest-remainder rounding, ties to the first kind)."""
         w = np.array([self.antipodal, self.perturbed, self.random], dtype=np.float64)
         if (w < 0).any() or w.sum() <= 0:
             raise ValueError(f"mix fractions must be >= 0 and not all zero, got {self}")
@@ -85,45 +102,83 @@ def antipodal_grasps(
     *,
     max_width: float = MAX_OPENING,
     cone: float = 0.25,
+    exit_cone: float = 0.6,
     depth: tuple[float, float] = DEFAULT_DEPTH,
+    rolls: int = 1,
+    screen: Screen | None = None,
     max_rounds: int = 8,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Up to ``n`` antipodal grasps on ``mesh`` (object frame, m): poses ``(k, 4, 4)`` and the
-    pair widths ``(k,)``; ``k < n`` only where the mesh offers too few pairs narrower than
-    ``max_width`` (none at all for an object wider than the gripper everywhere).
+    """Up to ``n`` antipodal grasps on ``mesh`` (object frame, m): poses ``(k, 4, 4)`` and their
+    contact pairs ``(k, 2, 3)``; ``k < n`` only where the mesh offers too few pairs narrower
+    than ``max_width`` (none at all for an object wider than the gripper everywhere).
 
     Each ray starts at a surface point and goes into the object within ``cone`` radians of the
-    inward normal; where it leaves is the second contact. x runs along the pair, z is
-    perpendicular to it at a uniform random roll, and the base is placed so the pair's midpoint
-    lies ``U(depth)`` behind the fingertip centre.
+    inward normal; where it leaves is the second contact, kept if the surface there faces
+    within ``exit_cone`` radians of the ray (so a ray that cuts a corner is no pair). x runs
+    along the pair, z is perpendicular to it at a uniform random roll, and the base is placed
+    so the pair's midpoint lies ``U(depth)`` behind the fingertip centre.
+
+    With a ``screen`` (say, "the open gripper is collision-free"), each pair gets ``rolls``
+    random rolls (each with its own depth) and keeps the first one the screen passes; a pair
+    none passes is dropped. So no candidate is spent on a gripper that goes through the object;
+    the oracle still labels whatever comes out.
     """
-    poses, widths = [], []
+    if rolls < 1:
+        raise ValueError(f"rolls must be >= 1, got {rolls}")
+    poses, contacts = [], []
     found = 0
-    batch = max(64, 2 * n)
+    # pairs per surface sample and screened grasps per pair, re-estimated each round, so that
+    # objects with small graspable parts get larger batches rather than more rounds
+    pair_rate, pass_rate = 0.5, 1.0
     for _ in range(max_rounds):
         if found >= n:
             break
+        need = n - found
+        want = int(np.ceil(1.3 * need / pass_rate))  # pairs to try this round
+        batch = int(np.clip(want / pair_rate, 64, _MAX_BATCH))
         p, normal = sample_surface(mesh, batch, rng)
         d = _cone_directions(-normal, cone, rng)
-        locations, ray, _ = mesh.ray.intersects_location(
+        locations, ray, tri = mesh.ray.intersects_location(
             p + _RAY_OFFSET * d, d, multiple_hits=False
         )
         q = np.full_like(p, np.nan)
         q[ray] = locations
+        facing = np.zeros(len(p))
+        facing[ray] = np.einsum("ni,ni->n", mesh.face_normals[tri], d[ray])
         width = np.linalg.norm(q - p, axis=1)
-        keep = np.isfinite(width) & (width > _MIN_WIDTH) & (width < max_width)
-        k = int(keep.sum())
+        keep = np.flatnonzero(
+            np.isfinite(width)
+            & (width > _MIN_WIDTH)
+            & (width < max_width)
+            & (facing >= np.cos(exit_cone))
+        )
+        pair_rate = max(len(keep), 1) / batch
+        keep = keep[: need if screen is None else want]  # the screen is the costly part
+        k = len(keep)
         if k == 0:
             continue
-        roll = rng.uniform(0.0, 2 * np.pi, k)
-        behind = rng.uniform(depth[0], depth[1], k)
+        r = rolls if screen is not None else 1
+        roll = rng.uniform(0.0, 2 * np.pi, (k, r))
+        behind = rng.uniform(depth[0], depth[1], (k, r))
         mid = 0.5 * (p[keep] + q[keep])
-        poses.append(grasp_from_contacts(mid, d[keep], roll, FINGERTIP_OFFSET - behind))
-        widths.append(width[keep])
-        found += k
+        T = grasp_from_contacts(
+            np.repeat(mid, r, axis=0), np.repeat(d[keep], r, axis=0),
+            roll.ravel(), FINGERTIP_OFFSET - behind.ravel(),
+        ).reshape(k, r, 4, 4)
+        pair = np.stack([p[keep], q[keep]], axis=1)
+        if screen is None:
+            T = T[:, 0]
+        else:
+            ok = np.asarray(screen(T.reshape(-1, 4, 4)), dtype=bool).reshape(k, r)
+            has = ok.any(axis=1)
+            T, pair = T[has, np.argmax(ok, axis=1)[has]], pair[has]
+            pass_rate = max(len(T), 1) / k
+        poses.append(T[:need])
+        contacts.append(pair[:need])
+        found += len(poses[-1])
     if not poses:
-        return np.zeros((0, 4, 4)), np.zeros(0)
-    return np.concatenate(poses)[:n], np.concatenate(widths)[:n]
+        return np.zeros((0, 4, 4)), np.zeros((0, 2, 3))
+    return np.concatenate(poses), np.concatenate(contacts)
 
 
 def grasp_from_contacts(
@@ -200,17 +255,26 @@ def sample_candidates(
     n: int,
     rng: np.random.Generator,
     mix: CandidateMix | None = None,
+    *,
+    screen: Screen | None = None,
+    rolls: int = 8,
 ) -> Candidates:
-    """``n`` candidates in the proportions of ``mix``: antipodal, perturbed antipodal, random.
+    """``n`` candidates on ``mesh`` (object frame, m) in the proportions of ``mix``: antipodal
+    grasps (screened by ``screen`` over ``rolls`` rolls per pair, when given), perturbations of
+    those, and random poses near the surface.
 
-    Where the mesh gives fewer antipodal pairs than asked, the shortfall is filled with random
+    Where the mesh gives fewer antipodal grasps than asked, the shortfall is filled with random
     poses (and with random poses only where there are none to perturb).
     """
     n_anti, n_pert, n_rand = (mix or CandidateMix()).counts(n)
-    anti, _ = antipodal_grasps(mesh, n_anti, rng) if n_anti else (np.zeros((0, 4, 4)), None)
-    if len(anti) == 0 and n_pert:
+    anti = np.zeros((0, 4, 4))
+    if n_anti or n_pert:
+        # perturbations need something to perturb even when the mix asks for no antipodal grasp
+        anti, _ = antipodal_grasps(mesh, max(n_anti, 1), rng, rolls=rolls, screen=screen)
+    seeds, anti = anti, anti[:n_anti]
+    if len(seeds) == 0:
         n_rand, n_pert = n_rand + n_pert, 0
-    pert = perturb_grasps(anti, n_pert, rng) if n_pert else np.zeros((0, 4, 4))
+    pert = perturb_grasps(seeds, n_pert, rng) if n_pert else np.zeros((0, 4, 4))
     n_rand += n_anti - len(anti)
     rand = random_grasps(mesh, n_rand, rng) if n_rand else np.zeros((0, 4, 4))
     poses = np.concatenate([anti, pert, rand])

@@ -113,8 +113,10 @@ def _capsule(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict]:
 
 
 def _cone(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict]:
-    # the base may be wider than the gripper; the part near the apex is not
-    r, h = rng.uniform(0.025, 0.05), rng.uniform(0.06, 0.16)
+    # the base may be wider than the gripper; the part near the apex is not. Slender enough
+    # (r <= 0.4 h, sides within 22 degrees of the axis) that jaws across it are antipodal.
+    h = rng.uniform(0.08, 0.16)
+    r = rng.uniform(0.025, min(0.05, 0.4 * h))
     return creation.cone(radius=r, height=h, sections=_SECTIONS), {"radius": r, "height": h}
 
 
@@ -280,7 +282,9 @@ def _tube(
     ring = (np.cos(phi)[None, :, None] * normal[:, None, :]
             + squash * np.sin(phi)[None, :, None] * binormal[None, None, :])
     rings = path[:, None, :] + radii[:, None, None] * ring  # (P, S, 3)
-    tips = np.stack([path[0] - 0.6 * radii[0] * tangent[0], path[-1] + 0.6 * radii[-1] * tangent[-1]])
+    tips = np.stack(
+        [path[0] - 0.6 * radii[0] * tangent[0], path[-1] + 0.6 * radii[-1] * tangent[-1]]
+    )
     n_path = len(path)
     vertices = np.vstack([rings.reshape(-1, 3), tips])
     idx = np.arange(n_path * sections).reshape(n_path, sections)

@@ -1,0 +1,357 @@
+"""Write an Acronym-style source folder of built-in or user objects, with oracle-labelled grasps.
+
+The folder it writes is read exactly like Acronym (:mod:`acbins.sources.acronym`)::
+
+    OUT/grasps/<Category>_<hash>_<scale>.h5
+    OUT/meshes/<Category>/<hash>.obj
+
+``<hash>`` is the first 32 hex digits of the SHA-256 of the OBJ file's bytes (ShapeNetSem ids
+are 32 hex digits too), so the same mesh at two scales shares one mesh file, as in Acronym.
+``<scale>`` is ``repr(scale)``; built-in meshes are written in metres with scale 1.0; user meshes
+are written in their own units with the ``--scale`` that turns them into metres (Acronym's
+``object/scale``). The OBJ holds vertices and faces only, with a fixed header and 8 decimals, so
+the same input gives the same bytes.
+
+Grasps: ``grasps`` candidates per object (2000, like Acronym) from
+:func:`acbins.grasps.antipodal.sample_candidates`, antipodal ones screened for a collision-free
+roll, each labelled by :class:`acbins.grasps.oracle.GraspOracle` on the mesh as read back from
+the written file with its scale, i.e. exactly the mesh the pipeline will load. The order is
+shuffled so that no prefix of a file is biased toward one kind of candidate. The object's
+random generator comes from ``(seed, mesh hash)``: a file does not depend on which other
+objects were built or in which order.
+
+A failure of one object (unreadable mesh, no faces, ...) is recorded with its error and the
+others go on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from acbins.errors import SourceError
+from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
+from acbins.grasps.oracle import GraspOracle, Reason
+from acbins.sources.acronym import write_grasp_file
+from acbins.sources.folder import GRASP_DIR, MESH_DIR
+from acbins.synth.shapes import builtin_object
+
+# Acronym's object/density (kg/m^3) (REFERENCES.md, ACRONYM). object/friction is the friction
+# coefficient the oracle labelled with (Acronym stores FleX's 1.0).
+DENSITY = 150.0
+DEFAULT_GRASPS = 2000
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+OBJ_HEADER = "acbins synth"
+OBJ_DIGITS = 8
+HASH_LENGTH = 32
+
+
+@dataclass(frozen=True)
+class ObjectReport:
+    """One object written: its id (grasp file stem), category, grasp count, the oracle's
+    success fraction over all its grasps and per candidate kind, and the seconds it took."""
+
+    id: str
+    category: str
+    n_grasps: int
+    success_fraction: float
+    seconds: float
+    source: str  # "builtin:<index>" or the user mesh path
+    watertight: bool
+    by_kind: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Failure:
+    """One object that could not be written: what it was and why."""
+
+    object: str
+    error: str
+
+
+@dataclass
+class SynthReport:
+    """What :func:`synth_folder` did: the objects written and the failures, in input order."""
+
+    out: Path
+    objects: list[ObjectReport] = field(default_factory=list)
+    failures: list[Failure] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    @property
+    def success_fractions(self) -> np.ndarray:
+        return np.array([o.success_fraction for o in self.objects], dtype=np.float64)
+
+    def as_dict(self) -> dict:
+        return {
+            "out": str(self.out),
+            "objects": [asdict(o) for o in self.objects],
+            "failures": [asdict(f) for f in self.failures],
+        }
+
+
+# progress(done, total, the object's report or failure)
+Progress = Callable[[int, int, ObjectReport | Failure], None]
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One object to build: a name for messages and a loader giving (category, mesh, scale)."""
+
+    name: str
+    load: Callable[[], tuple[str, trimesh.Trimesh, float]]
+
+
+def synth_folder(
+    out: str | Path,
+    *,
+    objects: int = 20,
+    seed: int = 0,
+    meshes: str | Path | None = None,
+    scale: float = 1.0,
+    grasps: int = DEFAULT_GRASPS,
+    overwrite: bool = False,
+    mix: CandidateMix | None = None,
+    progress: Progress | None = None,
+) -> SynthReport:
+    """Write ``out/grasps/*.h5`` and ``out/meshes/<Category>/<hash>.obj`` (see the module
+    docstring) and return the report.
+
+    Without ``meshes``: ``objects`` built-in objects of ``seed`` (metres, scale 1.0). With
+    ``meshes``: every mesh file under that folder (``objects`` is ignored), in the user's units
+    times ``scale``; the category is the parent folder's name, or the file stem for files
+    directly in ``meshes``. Raises ``FileExistsError`` when ``out`` already holds ``grasps/``
+    or ``meshes/`` content and ``overwrite`` is false; with ``overwrite`` those two folders
+    (only those) are replaced. Raises :class:`SourceError` when ``meshes`` holds no mesh file.
+    """
+    out = Path(out)
+    if grasps < 1:
+        raise ValueError(f"grasps must be >= 1, got {grasps}")
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale must be a finite number > 0, got {scale}")
+    if meshes is None:
+        if objects < 1:
+            raise ValueError(f"objects must be >= 1, got {objects}")
+        jobs = [_builtin_job(i, seed) for i in range(objects)]
+    else:
+        jobs = [_mesh_job(p, Path(meshes), scale) for p in find_meshes(meshes)]
+    _prepare(out, overwrite)
+
+    report = SynthReport(out=out)
+    written: dict[str, str] = {}  # object id -> job name, to catch duplicate meshes
+    for done, job in enumerate(jobs, start=1):
+        item: ObjectReport | Failure
+        try:
+            item = _synth_object(out, job, seed=seed, grasps=grasps, mix=mix, taken=written)
+            report.objects.append(item)
+            written[item.id] = job.name
+        except Exception as exc:  # one bad object must not stop the others
+            item = Failure(object=job.name, error=_describe(exc))
+            report.failures.append(item)
+        if progress is not None:
+            progress(done, len(jobs), item)
+    return report
+
+
+def _synth_object(
+    out: Path,
+    job: _Job,
+    *,
+    seed: int,
+    grasps: int,
+    mix: CandidateMix | None = None,
+    taken: dict[str, str] | None = None,
+) -> ObjectReport:
+    """Build one object: write its mesh and its grasp file under ``out``; see the module
+    docstring."""
+    start = time.perf_counter()
+    category, mesh, scale = job.load()
+    data = obj_bytes(mesh)
+    digest = hashlib.sha256(data).hexdigest()[:HASH_LENGTH]
+    oid = f"{category}_{digest}_{scale!r}"
+    if taken and oid in taken:
+        raise ValueError(f"same mesh, category and scale as {taken[oid]} (object id {oid})")
+    mesh_file = f"{MESH_DIR}/{category}/{digest}.obj"
+    mesh_path = out / mesh_file
+    mesh_path.parent.mkdir(parents=True, exist_ok=True)
+    if not mesh_path.exists() or mesh_path.read_bytes() != data:
+        _write_atomic(mesh_path, data)
+
+    # label on the mesh the pipeline will see: the file as read back, scaled
+    obj_mesh = trimesh.load(mesh_path, force="mesh", process=True)
+    obj_mesh.apply_scale(scale)
+    oracle = GraspOracle(obj_mesh)
+    rng = np.random.default_rng([seed, int(digest, 16)])
+
+    def collision_free(poses: np.ndarray) -> np.ndarray:
+        return oracle.evaluate(poses).reason != Reason.COLLISION
+
+    cand = sample_candidates(obj_mesh, grasps, rng, mix, screen=collision_free)
+    order = rng.permutation(len(cand))
+    poses, kind = cand.poses[order], cand.source[order]
+    success = oracle.label(poses)
+
+    write_grasp_file(
+        out / GRASP_DIR / f"{oid}.h5",
+        poses,
+        success,
+        mesh_file,
+        scale,
+        object_info=object_info(obj_mesh, friction=oracle.friction),
+    )
+    by_kind = {
+        name: float(success[kind == k].mean())
+        for k, name in enumerate(SOURCE_NAMES)
+        if (kind == k).any()
+    }
+    return ObjectReport(
+        id=oid,
+        category=category,
+        n_grasps=len(poses),
+        success_fraction=float(success.mean()),
+        seconds=time.perf_counter() - start,
+        source=job.name,
+        watertight=bool(obj_mesh.is_watertight),
+        by_kind=by_kind,
+    )
+
+
+def object_info(mesh: trimesh.Trimesh, friction: float) -> dict[str, np.ndarray | float]:
+    """Acronym's ``object/`` properties of a mesh in metres: ``com`` (m), ``inertia`` (kg m^2,
+    about the centre of mass, object axes), ``mass`` (kg), ``volume`` (m^3), ``density``
+    (kg/m^3, 150 as Acronym) and ``friction`` (as given). A mesh that is not watertight has no
+    volume of its own; its convex hull stands in for it."""
+    solid = mesh if mesh.is_watertight and mesh.volume > 0 else mesh.convex_hull
+    solid = solid.copy()
+    solid.density = DENSITY
+    return {
+        "com": np.asarray(solid.center_mass, dtype=np.float64),
+        "inertia": np.asarray(solid.moment_inertia, dtype=np.float64),
+        "mass": float(solid.mass),
+        "volume": float(solid.volume),
+        "density": DENSITY,
+        "friction": float(friction),
+    }
+
+
+def obj_bytes(mesh: trimesh.Trimesh) -> bytes:
+    """The mesh as OBJ text: a fixed header, vertices with ``OBJ_DIGITS`` decimals, faces; no
+    normals, colours, materials or object names, so the same geometry always gives the same
+    bytes."""
+    # a bare copy: trimesh writes the source file's name (metadata) as an "o" line otherwise
+    bare = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    text = trimesh.exchange.obj.export_obj(
+        bare,
+        include_normals=False,
+        include_color=False,
+        include_texture=False,
+        digits=OBJ_DIGITS,
+        header=OBJ_HEADER,
+    )
+    return text.encode("utf-8")
+
+
+def find_meshes(root: str | Path) -> list[Path]:
+    """The mesh files (:data:`MESH_SUFFIXES`) under ``root``, recursively, sorted by their
+    path relative to ``root``; hidden files are skipped. Raises :class:`SourceError` when the
+    folder is missing or holds none."""
+    root = Path(root)
+    if not root.is_dir():
+        raise SourceError(root, "mesh folder does not exist or is not a folder")
+    files = sorted(
+        (
+            p
+            for p in root.rglob("*")
+            if p.is_file() and p.suffix.lower() in MESH_SUFFIXES and not p.name.startswith(".")
+        ),
+        key=lambda p: p.relative_to(root).as_posix(),
+    )
+    if not files:
+        raise SourceError(root, f"no mesh files ({', '.join(MESH_SUFFIXES)}) in the folder")
+    return files
+
+
+def category_name(text: str) -> str:
+    """A category for Acronym file names from a folder name or file stem: CamelCase letters
+    and digits only (``"coffee_mug"`` -> ``"CoffeeMug"``), ``"Object"`` when nothing is left."""
+    parts = re.split(r"[^0-9A-Za-z]+", text)
+    name = "".join(p[:1].upper() + p[1:] for p in parts if p)
+    return name or "Object"
+
+
+def mesh_category(path: Path, root: Path) -> str:
+    """The category of a user mesh: its parent folder's name, or its stem when it sits
+    directly in ``root``."""
+    return category_name(path.stem if path.parent == root else path.parent.name)
+
+
+def load_user_mesh(path: str | Path) -> trimesh.Trimesh:
+    """A user's mesh file as one triangle mesh (a scene's geometries concatenated), in its own
+    units. Raises :class:`SourceError` naming the file when it cannot be read or is empty."""
+    path = Path(path)
+    try:
+        mesh = trimesh.load(path, force="mesh", process=True)
+    except Exception as exc:  # trimesh's loaders raise anything from ValueError to ImportError
+        raise SourceError(path, f"unreadable mesh ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise SourceError(path, "not a triangle mesh with faces")
+    if not np.isfinite(mesh.vertices).all():
+        raise SourceError(path, "mesh has non-finite vertices")
+    return mesh
+
+
+# --- helpers ------------------------------------------------------------------------------------
+
+
+def _builtin_job(index: int, seed: int) -> _Job:
+    def load() -> tuple[str, trimesh.Trimesh, float]:
+        obj = builtin_object(index, seed)
+        return obj.category, obj.mesh, 1.0
+
+    return _Job(name=f"builtin:{index}", load=load)
+
+
+def _mesh_job(path: Path, root: Path, scale: float) -> _Job:
+    def load() -> tuple[str, trimesh.Trimesh, float]:
+        return mesh_category(path, root), load_user_mesh(path), float(scale)
+
+    return _Job(name=str(path), load=load)
+
+
+def _prepare(out: Path, overwrite: bool) -> None:
+    """Make ``out``; refuse (or, with ``overwrite``, clear) existing grasps/ and meshes/."""
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out}: exists and is not a folder")
+    used: Sequence[Path] = [
+        d for d in (out / GRASP_DIR, out / MESH_DIR) if d.exists() and any(d.iterdir())
+    ]
+    if used and not overwrite:
+        names = ", ".join(f"{d.name}/" for d in used)
+        raise FileExistsError(f"{out}: already holds {names}; pass overwrite to replace them")
+    for d in used:
+        shutil.rmtree(d)
+    (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
+    (out / MESH_DIR).mkdir(parents=True, exist_ok=True)
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
+def _describe(exc: BaseException) -> str:
+    return str(exc) if isinstance(exc, SourceError) else f"{type(exc).__name__}: {exc}"
