@@ -1,0 +1,1 @@
+"""Models: PointNet++, the GoNet and GraspNet CVAEs, the grasp evaluator, training."""
