@@ -1,0 +1,1 @@
+"""Pictures: one view with its grasps and bins, and the dataset plots."""
