@@ -187,10 +187,25 @@ def test_angles_and_labels_in_range(spec, a):
     assert (lab[..., 0] < spec.np).all() and (lab[..., 1] < spec.ny).all()
 
 
+def _near_edge(a, spec: BinSpec, eps: float = 1e-9) -> bool:
+    """Is ``a`` within float rounding of a bin edge? There, two correct roundings of the same
+    formula may land on either side (e.g. pitch pi/4 with 44 pitch bins: exactly edge 11)."""
+    x, y, z = (float(v) for v in a)
+    r = math.hypot(x, y, z)
+    p = spec.np * math.acos(max(-1.0, min(1.0, z / r))) / math.pi
+    q = spec.ny * (math.atan2(y + 0.0, x + 0.0) % (2 * math.pi)) / (2 * math.pi)
+    return any(0 < abs(v - round(v)) < eps * max(1.0, abs(v)) or v == round(v) for v in (p, q))
+
+
 @given(specs, vectors)
 @SETTINGS
 def test_matches_scalar_reference_hypothesis(spec, a):
-    assert tuple(spec.label(a).tolist()) == reference_label(a, spec.ny, spec.np)
+    got = tuple(spec.label(a).tolist())
+    want = reference_label(a, spec.ny, spec.np)
+    if _near_edge(a, spec):
+        assert all(abs(g - w) <= 1 for g, w in zip(got, want, strict=True)), (got, want)
+    else:
+        assert got == want
 
 
 def test_matches_scalar_reference_random():

@@ -89,6 +89,19 @@ def data_arrays(n_objects: int, n_views: int, n_grasps: int, n_points: int) -> l
         ArraySpec(
             "grasps/success", (O, G), "bool", (1, G), (1, G), False, ("object", "grasp"), "object"
         ),
+        # Row of each stored grasp in the source file's grasps/transforms (format 1.1). When a
+        # file has fewer grasps than G, rows repeat (every source grasp appears once before
+        # any appears twice). -1 (the fill): not recorded by the writer.
+        ArraySpec(
+            "grasps/source_index",
+            (O, G),
+            "i4",
+            (1, G),
+            (1, G),
+            -1,
+            ("object", "grasp"),
+            "object",
+        ),
         ArraySpec(
             "views/camera_pose",
             (ov, 4, 4),
@@ -144,6 +157,7 @@ def expected_shapes(n_views: int, n_grasps: int, n_points: int) -> dict[str, tup
     return {
         "grasps/pose": (G, 4, 4),
         "grasps/success": (G,),
+        "grasps/source_index": (G,),
         "views/camera_pose": (V, 4, 4),
         "views/points": (V, N, 3),
         "views/n_points": (V,),

@@ -29,7 +29,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from acbins import conventions
 
-FORMAT_VERSION = "1.0.0"
+# 1.1: grasps/source_index (row of each grasp in its source file).
+FORMAT_VERSION = "1.1.0"
 FORMAT_MAJOR = 1
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 _SEMVER = r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$"

@@ -268,13 +268,16 @@ def write_object(
     points: np.ndarray,
     n_points: np.ndarray,
     grasps7: np.ndarray,
+    source_index: np.ndarray | None = None,
 ) -> DoneRecord:
     """Write object ``index``'s whole shard of every data array, then its done-record.
 
     ``pose`` (G,4,4) object-frame grasps, ``success`` (G,) bool, ``camera_pose`` (V,4,4) camera
     in the object frame (OpenCV), ``points`` (V,N,3) camera-frame points padded past
     ``n_points`` (V,), ``grasps7`` (V,G,7) camera-frame grasps (t, then quaternion wxyz). Metres.
-    Floats are stored as float32. A previous failure record of this object is removed.
+    ``source_index`` (G,) ints >= 0: each grasp's row in the source file (left at the fill,
+    -1, when not given). Floats are stored as float32. A previous failure record of this
+    object is removed.
     """
     path = Path(path).absolute()
     attrs = load_attrs(path)
@@ -289,11 +292,16 @@ def write_object(
         "views/n_points": n_points,
         "views/grasps": grasps7,
     }
+    if source_index is not None:
+        given["grasps/source_index"] = source_index
     specs = {s.name: s for s in layout.data_arrays(c.objects, c.views, c.grasps, c.points)}
+    specs = {n: s for n, s in specs.items() if n in given}
     data = {n: _as(path, n, v, shapes[n], specs[n].dtype) for n, v in given.items()}
     n = data["views/n_points"]
     if n.min(initial=0) < 0 or n.max(initial=0) > c.points:
         raise StoreError(path, f"views/n_points: values must be in [0, {c.points}]")
+    if source_index is not None and data["grasps/source_index"].min(initial=0) < 0:
+        raise StoreError(path, "grasps/source_index: values must be >= 0")
     # The record is written only after every array: resume trusts the record, nothing else.
     for name, spec in specs.items():
         _open_array(path, name)[spec.rows(i, c.views)] = (

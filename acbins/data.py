@@ -1,0 +1,317 @@
+"""The training reader: a PyTorch ``Dataset`` of views and a shard-aware sampler.
+
+One item is one view of one done object, in its camera frame (OpenCV, metres), centred: the
+mean of the view's valid points is subtracted from the points and from the grasps'
+translations (6-DOF GraspNet centres its clouds this way, REFERENCES.md). Each item has fixed
+shapes, so ``torch.utils.data.default_collate`` batches it:
+
+=============== ============== =====================================================
+key             shape, dtype   meaning
+=============== ============== =====================================================
+``points``      (N, 3) f32     centred points; past ``n_points`` the valid ones repeat
+``point_mask``  (N,) bool      True for the first ``n_points`` (the stored points)
+``n_points``    () i64         valid points in the view
+``shift``       (3,) f32       the subtracted mean (camera frame); add it back to undo
+``camera_pose`` (4, 4) f32     camera pose in the object frame
+``pos_pose``    (K, 4, 4) f32  up to K successful grasps (centred); identity padding
+``pos_mask``    (K,) bool      which rows of ``pos_pose`` are grasps
+``neg_pose``    (Kn, 4, 4) f32 up to Kn failed grasps of the view (the evaluator's
+                               negatives), centred; identity padding
+``neg_mask``    (Kn,) bool
+``pos_bin``     (K, 2) i64     ``[c_pitch, c_yaw]`` of the positives (with a spec)
+``pos_flat``    (K,) i64       flat bin ``c_pitch * ny + c_yaw``; -1 on padding
+``neg_flat``    (Kn,) i64      flat bins of the negatives; -1 on padding
+``bin_counts``  (B,) i64       successful grasps of the view per flat bin (all, not
+                               only the K drawn): where a conditioning bin can be drawn
+``object``      () i64         store index of the object
+``view``        () i64         view index within the object
+=============== ============== =====================================================
+
+Which K are drawn is seeded by ``(seed, epoch, object, view)``: the same epoch gives the same
+items whatever the worker count. Labels come from ``labels/{spec}`` when the store has them
+(then only objects whose labels are done are items), else they are computed from
+``views/grasps`` with :class:`acbins.bins.BinSpec`.
+
+The dataset caches the arrays of the last few objects it read, so consecutive views of one
+object decode that object's shard once; :class:`ShardSampler` orders items so that they are
+consecutive (objects shuffled, then views within each object). The store re-opens its arrays
+in every process (DataLoader workers included), and the cache is dropped on pickling.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import OrderedDict
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import zarr
+from torch.utils.data import Dataset, Sampler
+from zarr.storage import LocalStore
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.conventions import APPROACH_AXIS
+from acbins.store.reader import Store, open_store
+
+_EYE = np.eye(4, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class _Object:
+    """One object's arrays, as the items need them."""
+
+    points: np.ndarray  # (V, N, 3) f32
+    shift: np.ndarray  # (V, 3) f32 mean of each view's valid points
+    camera_pose: np.ndarray  # (V, 4, 4) f32
+    grasps7: np.ndarray  # (V, G, 7) f32
+    pos: np.ndarray  # (S,) indices of successful grasps
+    neg: np.ndarray  # (G - S,) indices of failed grasps
+    flat: np.ndarray | None  # (V, G) i64 flat bins, or None without a spec
+
+
+def _poses(g7: np.ndarray, shift: np.ndarray, k: int, k_neg: int, n_pos: int):
+    """Poses of the positives ``g7[:n_pos]`` and negatives ``g7[n_pos:]`` (7-vectors) with
+    ``shift`` subtracted from their translations: ``(k, 4, 4)`` and ``(k_neg, 4, 4)`` f32,
+    identity-padded, with their masks. One quaternion conversion for both."""
+    T = np.empty((len(g7), 4, 4), dtype=np.float32)
+    T[:, :3, :3] = se3.matrix_from_quat(g7[:, 3:7])
+    T[:, :3, 3] = g7[:, :3] - shift
+    T[:, 3] = (0.0, 0.0, 0.0, 1.0)
+    out = []
+    for rows, size in ((T[:n_pos], k), (T[n_pos:], k_neg)):
+        pose = np.broadcast_to(_EYE, (size, 4, 4)).copy()
+        pose[: len(rows)] = rows
+        mask = np.zeros(size, dtype=bool)
+        mask[: len(rows)] = True
+        out += [pose, mask]
+    return out
+
+
+def _padded(x: np.ndarray, k: int, fill: int) -> np.ndarray:
+    out = np.full((k, *x.shape[1:]), fill, dtype=np.int64)
+    out[: len(x)] = x
+    return out
+
+
+class ViewDataset(Dataset):
+    """Views of an acbins store as training items (see the module docstring for the keys).
+
+    ``spec`` ("y8p4", a :class:`BinSpec`, or None for no bins) picks the bin resolution;
+    ``k`` / ``k_neg`` (default ``k``) cap the positives / negatives per item; ``split``
+    ("train", "test" or None for all) and ``objects`` (store indices) choose the objects; views
+    with fewer than ``min_points`` points are left out. ``cache_objects`` objects' arrays are
+    kept in memory (per process).
+    """
+
+    def __init__(
+        self,
+        store: str | Path | Store,
+        *,
+        spec: str | BinSpec | None = "y8p4",
+        k: int = 64,
+        k_neg: int | None = None,
+        split: str | None = "train",
+        objects: Sequence[int] | None = None,
+        min_points: int = 1,
+        seed: int = 0,
+        cache_objects: int = 2,
+    ) -> None:
+        self.store = store if isinstance(store, Store) else open_store(store)
+        self.spec = BinSpec.parse(spec) if isinstance(spec, str) else spec
+        if k < 1 or (k_neg is not None and k_neg < 0):
+            raise ValueError(f"k must be >= 1 and k_neg >= 0, got {k}, {k_neg}")
+        self.k, self.k_neg = int(k), int(k if k_neg is None else k_neg)
+        self.seed = int(seed)
+        self.epoch = 0
+        self.cache_objects = max(1, int(cache_objects))
+        st = self.store
+        self.stored_labels = self.spec is not None and self.spec.name in st.label_specs()
+        keep = st.done.copy()
+        if self.stored_labels:
+            keep &= st.labels_done(self.spec.name)
+        if split is not None:
+            keep &= st.objects.split == split
+        if objects is not None:
+            chosen = np.zeros_like(keep)
+            chosen[np.asarray(objects, dtype=np.int64)] = True
+            keep &= chosen
+        # Two small whole reads (4 bytes a view, 1 a grasp) instead of one per object; these
+        # stay in memory (a few MB for Acronym's 8,872 objects).
+        n_points = self._read("views/n_points").reshape(st.n_objects, st.n_views)
+        self._n_points = n_points
+        self._success = self._read("grasps/success").reshape(st.n_objects, st.n_grasps)
+        ok = keep[:, None] & (n_points >= max(int(min_points), 1))
+        obj, view = np.nonzero(ok)
+        self.items = np.stack([obj, view], axis=1).astype(np.int64)  # (M, 2), object-major
+        self._cache: OrderedDict[int, _Object] = OrderedDict()
+        self._pid = os.getpid()
+
+    def _read(self, name: str) -> np.ndarray:
+        z = zarr.open_array(LocalStore(self.store.path, read_only=True), path=name, mode="r")
+        return z[:]
+
+    # -- process safety -------------------------------------------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_cache"] = OrderedDict()  # a worker reads its own objects
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._pid = os.getpid()
+
+    def set_epoch(self, epoch: int) -> None:
+        """Draw other positives/negatives per item in each epoch (call before iterating)."""
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    @property
+    def item_objects(self) -> np.ndarray:
+        """(M,) store index of each item's object (what :class:`ShardSampler` groups by)."""
+        return self.items[:, 0]
+
+    # -- reading --------------------------------------------------------------------------------
+    def _object(self, i: int) -> _Object:
+        if self._pid != os.getpid():  # forked with a parent's cache: it is valid, but not ours
+            self._cache, self._pid = OrderedDict(), os.getpid()
+        o = self._cache.get(i)
+        if o is not None:
+            self._cache.move_to_end(i)
+            return o
+        st = self.store
+        v = st.views(i)
+        success = self._success[i]
+        flat = None
+        if self.spec is not None:
+            if self.stored_labels:
+                lab = st.labels(self.spec.name, i)
+            else:
+                R = se3.matrix_from_quat(v.grasps7[..., 3:7].astype(np.float64))
+                lab = self.spec.label(R[..., APPROACH_AXIS])
+            flat = self.spec.flat(lab)
+        n = self._n_points[i]
+        valid = np.arange(v.points.shape[1])[None, :] < n[:, None]  # (V, N)
+        sums = np.einsum("vn,vnk->vk", valid, v.points, dtype=np.float64)
+        shift = (sums / np.maximum(n, 1)[:, None]).astype(np.float32)
+        o = _Object(
+            points=v.points,
+            shift=shift,
+            camera_pose=v.camera_pose,
+            grasps7=v.grasps7,
+            pos=np.flatnonzero(success),
+            neg=np.flatnonzero(~success),
+            flat=flat,
+        )
+        self._cache[i] = o
+        while len(self._cache) > self.cache_objects:
+            self._cache.popitem(last=False)
+        return o
+
+    def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
+        i, v = (int(x) for x in self.items[item])
+        o = self._object(i)
+        n = int(self._n_points[i, v])
+        N = o.points.shape[1]
+        shift = o.shift[v]
+        valid = o.points[v, :n]
+        # the valid points repeat into the padding, so every row is a point of the cloud
+        points = (valid if n == N else np.resize(valid, (N, 3))) - shift
+        rng = np.random.default_rng((self.seed, self.epoch, i, v))
+        pos = o.pos if len(o.pos) <= self.k else rng.choice(o.pos, self.k, replace=False)
+        neg = o.neg if len(o.neg) <= self.k_neg else rng.choice(o.neg, self.k_neg, replace=False)
+        g7 = o.grasps7[v]
+        pos_pose, pos_mask, neg_pose, neg_mask = _poses(
+            g7[np.concatenate([pos, neg])], shift, self.k, self.k_neg, len(pos)
+        )
+        point_mask = np.zeros(N, dtype=bool)
+        point_mask[:n] = True
+        out = {
+            "points": torch.from_numpy(points),
+            "point_mask": torch.from_numpy(point_mask),
+            "n_points": torch.tensor(n),
+            "shift": torch.from_numpy(shift.copy()),
+            "camera_pose": torch.from_numpy(o.camera_pose[v].copy()),
+            "pos_pose": torch.from_numpy(pos_pose),
+            "pos_mask": torch.from_numpy(pos_mask),
+            "neg_pose": torch.from_numpy(neg_pose),
+            "neg_mask": torch.from_numpy(neg_mask),
+            "object": torch.tensor(i),
+            "view": torch.tensor(v),
+        }
+        if o.flat is not None:
+            flat = o.flat[v]
+            pf = flat[pos]
+            ny = self.spec.ny
+            out["pos_bin"] = torch.from_numpy(_padded(np.stack([pf // ny, pf % ny], -1), self.k, 0))
+            out["pos_flat"] = torch.from_numpy(_padded(pf, self.k, -1))
+            out["neg_flat"] = torch.from_numpy(_padded(flat[neg], self.k_neg, -1))
+            out["bin_counts"] = torch.from_numpy(
+                np.bincount(flat[o.pos], minlength=self.spec.n_bins)
+            )
+        return out
+
+
+class ShardSampler(Sampler[int]):
+    """Item order that keeps each object's views together, so a batch touches few shards.
+
+    Each epoch shuffles the objects, then the views within each object (``shuffle=False``:
+    store order). Seeded by ``(seed, epoch)`` like ``DistributedSampler``: call
+    :meth:`set_epoch` each epoch. With ``num_replicas`` > 1 each ``rank`` gets a contiguous
+    block of the order (so objects stay on one rank), all blocks the same length: padded by
+    repeating the order's start, or cut with ``drop_last``.
+    """
+
+    def __init__(
+        self,
+        dataset: ViewDataset | np.ndarray,
+        *,
+        shuffle: bool = True,
+        seed: int = 0,
+        num_replicas: int = 1,
+        rank: int = 0,
+        drop_last: bool = False,
+    ) -> None:
+        objs = dataset.item_objects if isinstance(dataset, ViewDataset) else dataset
+        self.objects = np.asarray(objs, dtype=np.int64)
+        if num_replicas < 1 or not 0 <= rank < num_replicas:
+            raise ValueError(
+                f"need num_replicas >= 1 and 0 <= rank < num_replicas, got {num_replicas}, {rank}"
+            )
+        self.shuffle, self.seed, self.epoch = bool(shuffle), int(seed), 0
+        self.num_replicas, self.rank, self.drop_last = int(num_replicas), int(rank), drop_last
+        m = len(self.objects)
+        per = m // num_replicas if drop_last else math.ceil(m / num_replicas)
+        self.per_rank = per
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def order(self) -> np.ndarray:
+        """The whole epoch's item order (all ranks), before padding."""
+        m = len(self.objects)
+        if not self.shuffle:
+            return np.arange(m)
+        rng = np.random.default_rng((self.seed, self.epoch))
+        uniq, inv = np.unique(self.objects, return_inverse=True)
+        object_rank = rng.permutation(len(uniq))[inv]
+        # lexsort: last key is primary; random ties-breakers shuffle views within an object
+        return np.lexsort((rng.random(m), object_rank))
+
+    def __iter__(self) -> Iterator[int]:
+        order = self.order()
+        total = self.per_rank * self.num_replicas
+        if total > len(order) and len(order):
+            order = np.concatenate([order, np.resize(order, total - len(order))])
+        block = order[self.rank * self.per_rank : (self.rank + 1) * self.per_rank]
+        return iter(block.tolist())
+
+    def __len__(self) -> int:
+        return self.per_rank

@@ -1,0 +1,108 @@
+"""The dataset plot of ``acbins stats --plot``: per-bin heatmap and histograms.
+
+Matplotlib's object API with the Agg canvas (no pyplot, no global backend): safe on headless
+machines and inside worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+
+def _heatmap(ax: Axes, bins: dict[str, Any]) -> None:
+    table = np.asarray(bins["successful_per_bin"], dtype=np.int64)  # (np, ny)
+    n_p, n_y = table.shape
+    # Edges in degrees, so the axes read as angles: yaw across, pitch down (0 = camera forward).
+    im = ax.imshow(
+        table,
+        cmap="viridis",
+        aspect="auto",
+        origin="upper",
+        extent=(0.0, 360.0, 180.0, 0.0),
+        interpolation="nearest",
+    )
+    ax.figure.colorbar(im, ax=ax, label="successful grasps (summed over views)")
+    ax.set_xticks(np.linspace(0, 360, n_y + 1)[:: max(1, n_y // 8)])
+    ax.set_yticks(np.linspace(0, 180, n_p + 1))
+    ax.set_xlabel("yaw bin edges (deg)")
+    ax.set_ylabel("pitch bin edges (deg)")
+    empty = len(bins["empty_bins"])
+    ax.set_title(f"{bins['spec']}: successful grasps per bin ({empty} of {n_p * n_y} empty)")
+    dy, dp = 360.0 / n_y, 180.0 / n_p
+    vmax = max(int(table.max()), 1)
+    for c_pitch, c_yaw in np.ndindex(n_p, n_y):
+        x, y = (c_yaw + 0.5) * dy, (c_pitch + 0.5) * dp
+        v = int(table[c_pitch, c_yaw])
+        if v == 0:
+            ax.text(x, y, "x", ha="center", va="center", color="red", fontsize=9)
+        elif n_p * n_y <= 64:
+            colour = "black" if v > 0.6 * vmax else "white"
+            ax.text(x, y, str(v), ha="center", va="center", color=colour, fontsize=7)
+
+
+def _bar_histogram(ax: Axes, counts: list[int], edges: list[float], **kw: Any) -> None:
+    e = np.asarray(edges, dtype=np.float64)
+    ax.bar(e[:-1], counts, width=np.diff(e), align="edge", edgecolor="black", **kw)
+
+
+def plot_stats(stats: dict[str, Any], out: str | Path, *, dpi: int = 100) -> Path:
+    """Write ``stats`` (from :func:`acbins.store.stats.compute_stats`) as a PNG at ``out``:
+    the per-bin heatmap of successful grasps (if a labelled resolution is in ``stats``), the
+    histogram of points per view and of bins with grasps per view. Returns the path."""
+    out = Path(out)
+    bins = stats.get("bins")
+    has_bins = bool(bins and bins.get("labelled"))
+    fig = Figure(figsize=(16 if has_bins else 11, 4.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3 if has_bins else 2, squeeze=True)
+    k = 0
+    if has_bins:
+        _heatmap(axes[0], bins)
+        k = 1
+
+    views = stats["views"]
+    h = views["points_histogram"]
+    ax = axes[k]
+    _bar_histogram(ax, h["counts"], h["edges"], color="tab:blue")
+    ax.set_xlabel("points in the view")
+    ax.set_ylabel("views")
+    med = views["points"]["median"]
+    ax.set_title(
+        f"points per view ({views['total']} views, {views['empty']} empty"
+        + (f", median {med:g})" if med is not None else ")")
+    )
+
+    ax = axes[k + 1]
+    if has_bins:
+        bpv = bins["bins_per_view"]
+        hist = bpv["histogram"]
+        _bar_histogram(ax, hist, list(np.arange(len(hist) + 1) - 0.5), color="tab:orange")
+        ax.set_xlabel(f"bins of {bins['spec']} with successful grasps")
+        ax.set_ylabel("views with points")
+        ax.set_title(f"bins per view (median {bpv['median']})")
+    else:
+        g = stats["grasps"]
+        frac = g["success_fraction"]
+        ax.bar(
+            ["successful", "failed"],
+            [g["successful"], g["total"] - g["successful"]],
+            color=["tab:green", "tab:red"],
+        )
+        ax.set_ylabel("grasps")
+        pct = "n/a" if frac is None or math.isnan(frac) else f"{100 * frac:.1f}%"
+        ax.set_title(f"grasps of done objects ({pct} successful)")
+    o = stats["objects"]
+    fig.suptitle(
+        f"{Path(stats['store']).name}: {o['done']} of {o['total']} objects done, "
+        f"{o['failed']} failed, {o['pending']} pending"
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    return out

@@ -1,0 +1,120 @@
+"""`acbins stats STORE [--ny 8 --np 4] [--json] [--plot FILE.png]`."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import typer
+
+
+def _fmt(x: float | int | None, digits: int = 1) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.{digits}f}" if isinstance(x, float) and not float(x).is_integer() else f"{x:g}"
+
+
+def _print(s: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    con = Console()
+    o, v, g = s["objects"], s["views"], s["grasps"]
+    c = s["counts"]
+    con.print(
+        f"[bold]{s['store']}[/bold]  format {s['format_version']}  "
+        f"{c['objects']} objects x {c['views']} views, {c['grasps']} grasps, "
+        f"{c['points']} points"
+    )
+    t = Table(title="objects", show_header=True)
+    for col in ("", "total", "done", "failed", "pending"):
+        t.add_column(col, justify="right")
+    t.add_row("all", *(str(o[k]) for k in ("total", "done", "failed", "pending")))
+    for name, sp in o["splits"].items():
+        t.add_row(name, str(sp["total"]), str(sp["done"]), "", "")
+    con.print(t)
+    for f in o["failures"]:
+        # one line each, never truncated: the id and the reason are what a user acts on
+        con.print(
+            "[red]failed[/red] "
+            + escape(f"{f['index']} {f['id']}: {f['stage']}: {f['error_type']}: {f['message']}"),
+            soft_wrap=True,
+            markup=True,
+            highlight=False,
+        )
+    p = v["points"]
+    frac = v["empty_fraction"]
+    con.print(
+        f"views (done objects): {v['total']}, with no points: {v['empty']}"
+        + (f" ({100 * frac:.1f}%)" if frac is not None else "")
+        + f"; points per view min {_fmt(p['min'])}, median {_fmt(p['median'])}, "
+        f"max {_fmt(p['max'])}"
+    )
+    sf = g["success_fraction"]
+    con.print(
+        f"grasps (done objects): {g['total']}, successful {g['successful']}"
+        + (f" ({100 * sf:.1f}%)" if sf is not None else "")
+    )
+    con.print(f"label resolutions in the store: {', '.join(s['label_specs']) or 'none'}")
+    b = s.get("bins")
+    if b is None:
+        return
+    if not b["labelled"]:
+        con.print(
+            f"[yellow]labels {b['spec']} are not in the store[/yellow] "
+            f"(run `acbins label STORE --ny {b['ny']} --np {b['np']}`)"
+        )
+        return
+    t = Table(title=f"{b['spec']}: successful grasps per bin ({b['objects']} labelled objects)")
+    t.add_column("pitch \\ yaw", justify="right")
+    for cy in range(b["ny"]):
+        t.add_column(f"{cy * 360 / b['ny']:.0f}°", justify="right")
+    for cp, row in enumerate(b["successful_per_bin"]):
+        lo, hi = cp * 180 / b["np"], (cp + 1) * 180 / b["np"]
+        t.add_row(f"{lo:.0f}-{hi:.0f}°", *(str(x) if x else "[red]0[/red]" for x in row))
+    con.print(t)
+    bpv = b["bins_per_view"]
+    con.print(
+        f"empty bins: {b['n_empty_bins']} of {b['ny'] * b['np']}; bins with successful grasps "
+        f"per view (views with points): min {_fmt(bpv['min'])}, median {_fmt(bpv['median'])}, "
+        f"mean {_fmt(bpv['mean'])}, max {_fmt(bpv['max'])}"
+    )
+
+
+def stats(
+    store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
+    ny: int = typer.Option(8, "--ny", help="Yaw bins of the resolution to summarise."),
+    np_: int = typer.Option(4, "--np", help="Pitch bins of the resolution to summarise."),
+    json_: bool = typer.Option(False, "--json", help="Print the statistics as JSON."),
+    plot: Path | None = typer.Option(
+        None, "--plot", help="Write the per-bin heatmap and histograms to this PNG."
+    ),
+) -> None:
+    """Objects, views, grasps and per-bin counts of a store: what to check before training."""
+    from acbins.bins import BinSpec
+    from acbins.errors import AcbinsError
+    from acbins.store import open_store
+    from acbins.store.stats import compute_stats
+
+    try:
+        spec = BinSpec(ny, np_)
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--ny/--np") from None
+    try:
+        s = compute_stats(open_store(store), spec)
+    except AcbinsError as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
+    if plot is not None:
+        from acbins.viz.plots import plot_stats
+
+        plot_stats(s, plot)
+    if json_:
+        typer.echo(json.dumps(s, indent=2))
+    else:
+        _print(s)
+        if plot is not None:
+            typer.echo(f"plot written to {plot}")

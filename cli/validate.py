@@ -1,0 +1,43 @@
+"""`acbins validate STORE [--sample 8] [--all-views] [--schemas DIR]`.
+
+Exit codes: 0 valid; 1 defects found, each one printed (a path that is no acbins store at all is
+one such defect); 2 the store is of a newer major format version (refused, not checked).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def validate(
+    store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
+    sample: int = typer.Option(
+        8, "--sample", min=1, help="Views per object whose grasps are checked against the poses."
+    ),
+    all_views: bool = typer.Option(False, "--all-views", help="Check every view, not a sample."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the view sample."),
+    schemas: Path | None = typer.Option(
+        None, "--schemas", help="Also check this schemas/ folder against the code's models."
+    ),
+) -> None:
+    """Check a store against its schema and against itself; name every defect."""
+    from acbins.store.errors import StoreVersionError
+    from acbins.store.validate import check_schemas
+    from acbins.store.validate import validate as run_validate
+
+    try:
+        defects = run_validate(store, sample=None if all_views else sample, seed=seed)
+    except StoreVersionError as e:
+        typer.echo(f"refused: {e}", err=True)
+        raise typer.Exit(2) from None
+    if schemas is not None:
+        defects += check_schemas(schemas)
+    if not defects:
+        typer.echo(f"{store}: valid")
+        return
+    typer.echo(f"{store}: {len(defects)} defect{'s' * (len(defects) != 1)}")
+    for d in defects:
+        typer.echo(f"  {d}")
+    raise typer.Exit(1)

@@ -1,0 +1,231 @@
+"""The training reader: item contents against the factory's inputs, sampler, workers, speed."""
+
+from __future__ import annotations
+
+import pickle
+import time
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from store_factory import labels_from_grasps7, make_store
+from torch.utils.data import DataLoader
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.data import ShardSampler, ViewDataset
+
+G = 20
+
+
+@pytest.fixture(scope="module")
+def fs(tmp_path_factory):
+    # objects 0, 1, 3 train, 2 test; object 0 view 3 has no points; object 4 pending
+    p = tmp_path_factory.mktemp("data") / "s.zarr"
+    return make_store(p, n_objects=5, pending=(4,), specs=("y8p4",))
+
+
+def grasp_index(fs, i: int, v: int, pose_cam: np.ndarray) -> np.ndarray:
+    """Which stored grasp each camera-frame pose (k, 4, 4) is."""
+    cam = se3.inverse(fs.data[i]["camera_pose"][v]) @ fs.data[i]["pose"]  # (G, 4, 4)
+    d = np.abs(pose_cam[:, None] - cam[None]).max(axis=(-1, -2))  # (k, G)
+    assert (d.min(axis=1) < 1e-5).all(), "an item's grasp is none of the stored grasps"
+    return d.argmin(axis=1)
+
+
+def test_items_are_the_views_with_points_of_done_train_objects(fs):
+    ds = ViewDataset(fs.path, spec="y8p4", split="train")
+    # objects 0 (views 0-2; view 3 is empty), 1 and 3 (4 views each); 2 is test, 4 pending
+    assert ds.items.tolist() == [[0, 0], [0, 1], [0, 2]] + [[1, v] for v in range(4)] + [
+        [3, v] for v in range(4)
+    ]
+    assert len(ViewDataset(fs.path, split="test")) == 4
+    assert len(ViewDataset(fs.path, split=None)) == 15
+    assert len(ViewDataset(fs.path, split=None, objects=[1])) == 4
+    assert len(ViewDataset(fs.path, split=None, min_points=60)) == 4  # 64 points: view 0 only
+
+
+def test_item_is_centred_and_matches_the_store(fs):
+    ds = ViewDataset(fs.path, spec="y8p4", k=8, split=None)
+    for item in (0, 5, 14):
+        x = ds[item]
+        i, v = int(x["object"]), int(x["view"])
+        d = fs.data[i]
+        n = int(d["n_points"][v])
+        assert int(x["n_points"]) == n and x["point_mask"].sum() == n
+        pts = x["points"].numpy()
+        assert pts.shape == (64, 3) and pts.dtype == np.float32
+        np.testing.assert_allclose(pts[:n].mean(axis=0), 0, atol=1e-6)
+        shift = x["shift"].numpy().astype(np.float64)
+        np.testing.assert_allclose(shift, d["points"][v, :n].mean(axis=0), atol=1e-6)
+        np.testing.assert_allclose(pts[:n] + shift, d["points"][v, :n], atol=1e-6)
+        if n < 64:  # padding repeats valid points
+            np.testing.assert_array_equal(pts[n:], pts[np.arange(n, 64) % n])
+        np.testing.assert_allclose(x["camera_pose"].numpy(), d["camera_pose"][v], atol=1e-6)
+
+        for key, want_success in (("pos", True), ("neg", False)):
+            mask = x[f"{key}_mask"].numpy()
+            poses = x[f"{key}_pose"].numpy().astype(np.float64)
+            assert mask.sum() == min(8, int((d["success"] == want_success).sum()))
+            un = poses[mask].copy()
+            un[:, :3, 3] += shift  # undo the centring: back to the camera frame
+            g = grasp_index(fs, i, v, un)
+            assert len(set(g.tolist())) == len(g)  # distinct grasps
+            assert (d["success"][g] == want_success).all()
+            np.testing.assert_array_equal(
+                poses[~mask], np.broadcast_to(np.eye(4), poses[~mask].shape)
+            )
+            flat = x[f"{key}_flat"].numpy()
+            lab = fs.labels["y8p4"][i][v][g].astype(np.int64)
+            np.testing.assert_array_equal(flat[mask], lab[:, 0] * 8 + lab[:, 1])
+            assert (flat[~mask] == -1).all()
+            if key == "pos":
+                np.testing.assert_array_equal(x["pos_bin"].numpy()[mask], lab)
+        all_lab = fs.labels["y8p4"][i][v][d["success"]].astype(np.int64)
+        want = np.bincount(all_lab[:, 0] * 8 + all_lab[:, 1], minlength=32)
+        np.testing.assert_array_equal(x["bin_counts"].numpy(), want)
+
+
+def test_all_positives_when_k_is_large(fs):
+    x = ViewDataset(fs.path, k=50, k_neg=3, split=None)[0]
+    assert x["pos_pose"].shape == (50, 4, 4) and x["neg_pose"].shape == (3, 4, 4)
+    assert int(x["pos_mask"].sum()) == 13 and int(x["neg_mask"].sum()) == 3  # (g + 0) % 3 != 0
+
+
+def test_computed_labels_for_a_resolution_not_in_the_store(fs):
+    ds = ViewDataset(fs.path, spec="y16p8", k=G, split=None)
+    assert not ds.stored_labels
+    x = ds[4]
+    i, v = int(x["object"]), int(x["view"])
+    mask = x["pos_mask"].numpy()
+    un = x["pos_pose"].numpy()[mask].astype(np.float64)
+    un[:, :3, 3] += x["shift"].numpy()
+    g = grasp_index(fs, i, v, un)
+    lab = labels_from_grasps7(fs.data[i]["grasps7"][v][g], BinSpec(16, 8)).astype(np.int64)
+    np.testing.assert_array_equal(x["pos_bin"].numpy()[mask], lab)
+    assert x["bin_counts"].shape == (128,)
+    y = ViewDataset(fs.path, spec=None, split=None)[4]
+    assert "pos_bin" not in y and "bin_counts" not in y and y["pos_pose"].shape == (64, 4, 4)
+
+
+def test_draws_are_seeded_by_epoch(fs):
+    ds = ViewDataset(fs.path, k=4, split=None)
+    a = ds[3]["pos_pose"]
+    assert torch.equal(a, ds[3]["pos_pose"])
+    assert torch.equal(a, ViewDataset(fs.path, k=4, split=None)[3]["pos_pose"])
+    ds.set_epoch(1)
+    assert not torch.equal(a, ds[3]["pos_pose"])
+
+
+def test_default_collate_batches(fs):
+    ds = ViewDataset(fs.path, k=6, split=None)
+    b = next(iter(DataLoader(ds, batch_size=5)))
+    assert b["points"].shape == (5, 64, 3) and b["pos_pose"].shape == (5, 6, 4, 4)
+    assert b["pos_bin"].shape == (5, 6, 2) and b["pos_bin"].dtype == torch.int64
+    assert b["point_mask"].dtype == torch.bool and b["object"].tolist() == [0, 0, 0, 1, 1]
+
+
+def test_consecutive_views_of_an_object_read_its_shard_once(fs, monkeypatch):
+    ds = ViewDataset(fs.path, split=None, cache_objects=1)
+    calls = []
+    real = ds.store.views
+    monkeypatch.setattr(ds.store, "views", lambda i, **kw: calls.append(i) or real(i, **kw))
+    for k in ShardSampler(ds, seed=3):
+        ds[k]
+    assert sorted(calls) == [0, 1, 2, 3]  # each object once per epoch
+
+
+def test_pickle_drops_the_cache(fs):
+    ds = ViewDataset(fs.path, split=None)
+    want = ds[2]
+    ds2 = pickle.loads(pickle.dumps(ds))
+    assert len(ds._cache) == 1 and len(ds2._cache) == 0
+    assert all(torch.equal(want[k], v) for k, v in ds2[2].items())
+
+
+def test_worker_processes_give_the_same_items(fs):
+    ds = ViewDataset(fs.path, k=5, split=None)
+    ds[0]  # the parent has opened arrays and cached an object before the workers fork
+    s = ShardSampler(ds, seed=5)
+
+    def run(workers):
+        dl = DataLoader(ds, batch_size=3, sampler=s, num_workers=workers)
+        return [b for b in dl]
+
+    serial, parallel = run(0), run(2)
+    assert len(serial) == len(parallel) == 5
+    for a, b in zip(serial, parallel, strict=True):
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_sampler_keeps_objects_together(fs):
+    ds = ViewDataset(fs.path, split=None)
+    s = ShardSampler(ds, seed=0)
+    order = list(s)
+    assert sorted(order) == list(range(len(ds)))
+    objs = ds.item_objects[order]
+    assert (np.diff(objs) != 0).sum() == 3  # 4 objects, each one run
+    s.set_epoch(1)
+    assert list(s) != order and sorted(s) == sorted(order)
+    s.set_epoch(0)
+    assert list(s) == order
+    assert list(ShardSampler(ds, shuffle=False)) == list(range(len(ds)))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    counts=st.lists(st.integers(1, 12), min_size=1, max_size=8),
+    replicas=st.integers(1, 4),
+    drop_last=st.booleans(),
+    seed=st.integers(0, 1000),
+)
+def test_sampler_ranks(counts, replicas, drop_last, seed):
+    objs = np.repeat(np.arange(len(counts)), counts)
+    m = len(objs)
+    blocks = [
+        list(ShardSampler(objs, seed=seed, num_replicas=replicas, rank=r, drop_last=drop_last))
+        for r in range(replicas)
+    ]
+    per = m // replicas if drop_last else -(-m // replicas)
+    assert all(len(b) == per for b in blocks)
+    seen = [i for b in blocks for i in b]
+    if drop_last:
+        assert len(set(seen)) == len(seen)
+    else:
+        assert set(seen) == set(range(m))
+    # within each rank, an object's items form runs: at most one run per object plus a wrap
+    for b in blocks:
+        runs = 1 + int((np.diff(objs[b]) != 0).sum()) if b else 0
+        assert runs <= len(set(objs[b].tolist())) + 1
+
+
+def test_bad_arguments(fs):
+    with pytest.raises(ValueError, match="k must be"):
+        ViewDataset(fs.path, k=0)
+    with pytest.raises(ValueError, match="rank"):
+        ShardSampler(np.zeros(3), num_replicas=2, rank=2)
+
+
+@pytest.mark.slow
+def test_throughput(tmp_path):
+    """Items per second from one process on a Acronym-sized object (V 100, G 1000, N 1024)."""
+    fs = make_store(
+        tmp_path / "big.zarr",
+        n_objects=4,
+        n_views=100,
+        n_grasps=1000,
+        n_points=1024,
+        empty_views={},
+    )
+    ds = ViewDataset(fs.path, k=64, split=None)
+    order = list(ShardSampler(ds, seed=0))
+    t, c = time.perf_counter(), time.process_time()
+    for k in order:
+        ds[k]
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    print(f"ViewDataset: {len(order) / wall:.0f} items/s wall, {len(order) / cpu:.0f} per CPU s")
+    # The aim is 2,000/s. CPU time (all threads of this process, zarr's decoding included) is
+    # what other processes on a shared machine do not inflate; half the aim leaves headroom.
+    assert len(order) / cpu > 1000
