@@ -11,7 +11,12 @@ import typer
 from acbins import __version__
 from acbins.cli.check_labels import check_labels
 from acbins.cli.console import console
+from acbins.cli.label import label
+from acbins.cli.render import render
+from acbins.cli.show import show
+from acbins.cli.stats import stats
 from acbins.cli.synth import synth
+from acbins.cli.validate import validate
 from acbins.errors import AcbinsError
 
 app = typer.Typer(
@@ -40,6 +45,11 @@ def _root(
 
 app.command("synth")(synth)
 app.command("check-labels")(check_labels)
+app.command("stats")(stats)
+app.command("validate")(validate)
+app.command("show")(show)
+app.command("render")(render)
+app.command("label")(label)
 
 
 def main() -> None:

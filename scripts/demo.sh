@@ -2,22 +2,45 @@
 # `make demo`: every stage that exists, end to end on built-in objects, then what it wrote.
 set -euo pipefail
 OUT=${1:-demo-out}
+OBJECTS=${DEMO_OBJECTS:-20}
 ACBINS=.venv/bin/acbins
+SAMPLE=../shared/fixtures/acronym
 rm -rf "$OUT"
 mkdir -p "$OUT"
 start=$(date +%s)
+step() { echo; echo "== $*"; }
 
-echo "== synth: 20 built-in objects with oracle-labelled grasps"
-$ACBINS synth "$OUT/source" --objects 20 --seed 0
+step "synth: $OBJECTS built-in objects, 2000 oracle-labelled grasps each"
+$ACBINS synth "$OUT/source" --objects "$OBJECTS" --seed 0
 
-echo "== check-labels: the oracle against the real Acronym mug (FleX labels)"
-if [ -d ../shared/fixtures/acronym/grasps ]; then
-  $ACBINS check-labels ../shared/fixtures/acronym --json > "$OUT/check-labels-acronym.json" || true
-  $ACBINS check-labels ../shared/fixtures/acronym
+step "check-labels: the oracle against the real Acronym mug's FleX labels"
+if [ -d "$SAMPLE/grasps" ]; then
+  $ACBINS check-labels "$SAMPLE"
 else
-  echo "(skipped: ../shared/fixtures/acronym is absent)"
+  echo "(skipped: $SAMPLE is absent)"
 fi
+
+step "render: 100 views per object, 1000 grasps, 1024 points, 400 x 400"
+$ACBINS render "$OUT/source" --out "$OUT/dataset.zarr" --seed 0
+
+step "label: pitch/yaw bins at the paper's resolutions"
+for spec in "8 4" "16 8" "4 2"; do
+  set -- $spec
+  $ACBINS label "$OUT/dataset.zarr" --ny "$1" --np "$2"
+done
+
+step "validate"
+$ACBINS validate "$OUT/dataset.zarr"
+
+step "stats (y8p4) with its plot"
+$ACBINS stats "$OUT/dataset.zarr" --ny 8 --np 4 --plot "$OUT/stats.png"
+$ACBINS stats "$OUT/dataset.zarr" --ny 8 --np 4 --json > "$OUT/stats.json"
+
+step "show: one view of the first object"
+$ACBINS show "$OUT/dataset.zarr" --object 0 --view 0 --ny 8 --np 4 --out "$OUT/view-0-0.png"
 
 echo
 echo "== demo finished in $(( $(date +%s) - start )) s; it wrote:"
-find "$OUT" -maxdepth 2 | sort | sed 's/^/  /' | head -60
+find "$OUT" -maxdepth 1 -mindepth 1 | sort | while read -r f; do
+  printf '  %-40s %s\n' "$f" "$(du -sh "$f" | cut -f1)"
+done

@@ -57,7 +57,9 @@ class RenderSettings(_Model):
         description="camera distance from the aim point, drawn uniformly from [lo, hi], m",
     )
     znear: float = Field(conventions.DEFAULT_ZNEAR, gt=0.0, description="near plane, m")
-    backend: str = Field("egl", min_length=1, description="renderer, e.g. egl, osmesa, raycast")
+    backend: str = Field(
+        "raycast", min_length=1, description="renderer: raycast, pyrender-egl or pyrender-osmesa"
+    )
     seed: int = Field(0, ge=0, description="root seed; per-object seeds derive from it and the id")
     split_test: float = Field(
         0.1, ge=0.0, le=1.0, description="fraction of objects held out as the test split"

@@ -1,0 +1,80 @@
+"""`acbins label STORE --ny 8 --np 4`: label every camera-frame grasp with its approach bin.
+
+The work is :func:`acbins.pipeline.label.run_label`'s; this parses and prints the summary."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
+
+
+def label(
+    store: Annotated[Path, typer.Argument(help="A store written by `acbins render`.")],
+    ny: Annotated[int, typer.Option("--ny", help="Yaw bins over [0, 2pi), 1-255.")] = 8,
+    np_: Annotated[int, typer.Option("--np", help="Pitch bins over [0, pi], 1-255.")] = 4,
+    overwrite: Annotated[
+        bool, typer.Option(help="Delete and redo this resolution's labels if it exists.")
+    ] = False,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Parallel workers (default: the core count); threads in this process."),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Run on an existing Dask cluster, e.g. tcp://host:8786."),
+    ] = None,
+    cluster: Annotated[
+        bool,
+        typer.Option(
+            help="Start a local Dask cluster of --workers processes instead of threads (worth "
+            "its ~4 s start only for very large stores)."
+        ),
+    ] = False,
+    json_: Annotated[
+        bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
+    ] = False,
+    no_progress: Annotated[bool, typer.Option("--no-progress", help="No progress bar.")] = False,
+) -> None:
+    """Label every camera-frame grasp of every view with its [c_pitch, c_yaw] bin into
+    labels/y{ny}p{np}. Several resolutions live side by side; re-running one that is complete
+    does nothing unless --overwrite.
+
+    Exit status 0: every rendered object is labelled. 3: some objects failed (recorded in the
+    store). 2: refused (bad bin counts, not an acbins store, objects not rendered yet, store
+    in use).
+    """
+    from acbins.cli.console import console
+    from acbins.errors import AcbinsError
+    from acbins.pipeline.label import run_label
+
+    if workers is not None and scheduler:
+        console.print("[red]error:[/red] give --workers or --scheduler, not both")
+        raise typer.Exit(EXIT_USAGE)
+    try:
+        s = run_label(
+            store, ny, np_, overwrite=overwrite, workers=workers, scheduler=scheduler,
+            engine="cluster" if cluster else "auto", progress=not (json_ or no_progress),
+        )
+    except (AcbinsError, ValueError, OSError) as exc:
+        console.print(f"[red]error:[/red] {exc}", highlight=False)
+        raise typer.Exit(EXIT_USAGE) from None
+    if json_:
+        typer.echo(json.dumps(s.as_dict(), indent=2))
+    else:
+        if s.labelled == 0 and not s.failed:
+            console.print(f"labels/{s.spec}: all {s.skipped} rendered objects already labelled")
+        else:
+            console.print(
+                f"labels/{s.spec}: {s.labelled} objects labelled ({s.labels:,} grasps, "
+                f"{s.labels_per_s / 1e6:.1f} M labels/s, {s.engine} x {s.workers or '?'}), "
+                f"{s.skipped} already done, {s.not_rendered} not rendered (failed)",
+                highlight=False,
+            )
+        for f in s.failed:
+            console.print(f"[red]failed[/red] {f.index} {f.id}: {f.error}", highlight=False)
+    raise typer.Exit(s.exit_code)

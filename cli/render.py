@@ -1,0 +1,154 @@
+"""`acbins render SOURCE --out STORE`: render views, transform grasps, shard them to Zarr.
+
+The work is :func:`acbins.pipeline.render.run_render`'s; this parses, shows progress and prints
+the summary."""
+
+from __future__ import annotations
+
+import json
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
+MAX_LISTED = 20
+
+
+class Backend(StrEnum):
+    raycast = "raycast"
+    pyrender_egl = "pyrender-egl"
+    pyrender_osmesa = "pyrender-osmesa"
+
+
+def render(
+    source: Annotated[
+        Path,
+        typer.Argument(
+            help="Acronym-style folder: grasps/*.h5 and meshes/<Category>/<hash>.obj (real "
+            "Acronym, its sample, or what `acbins synth` wrote)."
+        ),
+    ],
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="The Zarr store to write (or resume).")
+    ],
+    views: Annotated[int, typer.Option(help="Views per object.")] = 100,
+    grasps: Annotated[
+        int,
+        typer.Option(
+            help="Grasps per object: a seeded subset of the file's; an object with fewer keeps "
+            "all of them, repeated to fill (grasps/source_index records each one's row)."
+        ),
+    ] = 1000,
+    points: Annotated[
+        int, typer.Option(help="Points per view (farthest-point sampled; padded when fewer).")
+    ] = 1024,
+    width: Annotated[int, typer.Option(help="Image width, pixels.")] = 400,
+    height: Annotated[int, typer.Option(help="Image height, pixels.")] = 400,
+    yfov: Annotated[float, typer.Option(help="Vertical field of view, degrees.")] = 30.0,
+    distance: Annotated[
+        tuple[float, float],
+        typer.Option(help="Camera distance range LO HI from the object's box centre, metres."),
+    ] = (0.7, 0.9),
+    seed: Annotated[
+        int, typer.Option(help="Root seed: the same seed gives identical arrays.")
+    ] = 0,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Local worker processes (default: the core count)."),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            help="Run on an existing Dask cluster, e.g. tcp://host:8786 (its workers must see "
+            "SOURCE and STORE at the same paths). Excludes --workers."
+        ),
+    ] = None,
+    backend: Annotated[
+        Backend,
+        typer.Option(help="Depth renderer: embree ray casting (fastest on CPUs) or pyrender."),
+    ] = Backend.raycast,
+    limit: Annotated[
+        int | None,
+        typer.Option(
+            help="Compute at most K of the objects still to do in this run (the store holds "
+            "all of them); run again without it to finish."
+        ),
+    ] = None,
+    split_test: Annotated[
+        float, typer.Option(help="Fraction of objects held out as the test split.")
+    ] = 0.1,
+    overwrite: Annotated[
+        bool,
+        typer.Option(help="Replace a store made with other settings instead of refusing it."),
+    ] = False,
+    json_: Annotated[
+        bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
+    ] = False,
+    no_progress: Annotated[
+        bool, typer.Option("--no-progress", help="No progress bar.")
+    ] = False,
+) -> None:
+    """Render partial point clouds of every object, transform its grasps into every camera
+    frame, and write them to a Zarr store. Re-running the same command resumes.
+
+    Exit status 0: every object is done. 3: some objects failed (each recorded in the store
+    with its stage and error; the others are written; a re-run retries them). 2: the run was
+    refused (a store made with other settings, a store in use by another run, an unusable
+    source, bad options).
+    """
+    from acbins.cli.console import console
+    from acbins.errors import AcbinsError
+    from acbins.pipeline.render import run_render
+
+    if workers is not None and scheduler:
+        console.print("[red]error:[/red] give --workers or --scheduler, not both")
+        raise typer.Exit(EXIT_USAGE)
+    settings = dict(
+        views=views, grasps=grasps, points=points, width=width, height=height,
+        yfov_deg=yfov, distance=distance, seed=seed, backend=backend.value,
+        split_test=split_test,
+    )
+    try:
+        summary = run_render(
+            source, out, settings, workers=workers, scheduler=scheduler, limit=limit,
+            overwrite=overwrite, progress=not (json_ or no_progress),
+        )
+    except (AcbinsError, ValueError, OSError) as exc:
+        console.print(f"[red]error:[/red] {exc}", highlight=False)
+        raise typer.Exit(EXIT_USAGE) from None
+    if json_:
+        typer.echo(json.dumps(summary.as_dict(), indent=2))
+    else:
+        _print(summary)
+    raise typer.Exit(summary.exit_code)
+
+
+def _print(summary) -> None:
+    from rich.table import Table
+
+    from acbins.cli.console import console
+
+    s = summary
+    table = Table(title=f"acbins render -> {s.store}")
+    for col in ("objects", "done", "failed", "skipped", "pending", "seconds", "views/s"):
+        table.add_column(col, justify="right")
+    table.add_row(
+        str(s.objects), str(s.done), str(len(s.failed)), str(s.skipped), str(s.pending),
+        f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
+    )
+    console.print(table)
+    if s.failed:
+        failed = Table(title=f"{len(s.failed)} failed", title_style="red")
+        failed.add_column("index", justify="right")
+        failed.add_column("object", overflow="fold")
+        failed.add_column("stage")
+        failed.add_column("error", overflow="fold")
+        for f in s.failed[:MAX_LISTED]:
+            failed.add_row(str(f.index), f.id, f.stage, f.error)
+        console.print(failed)
+        if len(s.failed) > MAX_LISTED:
+            console.print(f"... and {len(s.failed) - MAX_LISTED} more (all are in the store)")
+    if s.pending:
+        console.print(f"{s.pending} objects left for a later run (--limit): run again to resume")

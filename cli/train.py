@@ -1,0 +1,83 @@
+"""`acbins train`: train GoNet, GraspNet or the evaluator from a store. The work is
+:class:`acbins.model.train.Trainer`'s; this parses, prints the defaults, shows progress."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+class Kind(StrEnum):
+    gonet = "gonet"
+    graspnet = "graspnet"
+    evaluator = "evaluator"
+
+
+def train(
+    store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to train from.")],
+    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind.gonet,
+    out: Annotated[
+        Path, typer.Option("--out", help="Run folder: metrics.jsonl, loss.png, last/best.pt.")
+    ] = Path("run"),
+    ny: Annotated[int, typer.Option("--ny", min=1, help="Yaw bins (GoNet's condition).")] = 8,
+    np_: Annotated[int, typer.Option("--np", min=1, help="Pitch bins.")] = 4,
+    epochs: Annotated[int, typer.Option("--epochs", min=1)] = 10,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="Views per step.")] = 8,
+    grasps: Annotated[
+        int, typer.Option("--grasps", min=1, help="Grasps per view (6-DOF GraspNet: 64).")
+    ] = 64,
+    lr: Annotated[float, typer.Option("--lr", help="Adam learning rate.")] = 2e-4,
+    kl_weight: Annotated[float, typer.Option("--kl-weight", help="KL weight eta.")] = 0.01,
+    width: Annotated[
+        float, typer.Option("--width", help="PointNet++ channel factor (1: 6-DOF GraspNet's).")
+    ] = 1.0,
+    device: Annotated[str, typer.Option("--device", help="auto, cpu or cuda.")] = "auto",
+    workers: Annotated[int, typer.Option("--workers", min=0, help="DataLoader workers.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
+    hard_negatives: Annotated[
+        int,
+        typer.Option(
+            "--hard-negatives", min=0,
+            help="Evaluator: perturbed successful grasps per view, labelled by the oracle on "
+            "the object's mesh (found through the store's source folder). 0: none.",
+        ),
+    ] = 32,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the run in --out exactly where it stopped.")
+    ] = False,
+) -> None:
+    """Train on the store's train split, validating on its test split after every epoch.
+
+    Ctrl-C saves last.pt at the current step; --resume continues from it.
+    """
+    import torch
+
+    from acbins.cli.console import console, progress_bar
+    from acbins.model.train import TrainConfig, Trainer, defaults_text
+
+    cfg = TrainConfig(
+        store=str(store), model=model.value, out=str(out), ny=ny, np=np_, epochs=epochs,
+        batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight, width=width,
+        device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
+    )  # fmt: skip
+    torch.manual_seed(seed)
+    trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False))
+    console.print(defaults_text(cfg), highlight=False)
+    console.print(
+        f"device {trainer.device}; {len(trainer.train_set)} train views, "
+        f"{len(trainer.val_set)} test views; "
+        f"{sum(p.numel() for p in trainer.model.parameters()):,} parameters"
+        + (f"; resumed at epoch {trainer.epoch}, step {trainer.step}" if resume else ""),
+        highlight=False,
+    )
+    try:
+        with progress_bar() as bar:
+            trainer.fit(progress=bar)
+    except KeyboardInterrupt:
+        path = trainer.save()
+        console.print(f"interrupted: saved {path}; continue with --resume", highlight=False)
+        raise typer.Exit(130) from None
+    console.print(f"done: {out / 'last.pt'}, best {out / 'best.pt'}", highlight=False)

@@ -1,0 +1,326 @@
+"""``acbins render`` end to end: plan -> render -> transform -> write, on the Dask engine.
+
+The driver (this process) holds the store's writer lock for the whole run, plans the source
+(on the workers), creates or reopens the store, and submits one task per object that has no
+done-record yet. Each task loads its object's grasp file and mesh itself, renders, transforms,
+writes its object's whole shard of every array and then the done-record; a failure inside a task
+is recorded with its stage and error, and the other objects go on. Re-running the same command
+resumes; the same seed gives identical arrays whatever the worker count, order, retries or
+resumes (every random draw comes from the object's own seed).
+
+Exit codes (:attr:`RenderSummary.exit_code`): 0 every object asked for is done, 3 some failed
+(recorded in the store; a re-run retries them). The CLI adds 2 for a refused run (a store made
+with other settings, a store in use, an unusable source).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+import uuid
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from acbins.pipeline import engine
+from acbins.pipeline.plan import plan_source
+from acbins.pipeline.stages import (
+    STAGE_PLAN,
+    STAGE_RENDER,
+    STAGE_TRANSFORM,
+    STAGE_WRITE,
+    render_object,
+    transform_grasps,
+)
+from acbins.render.backends import BACKENDS
+from acbins.sources.acronym import load_mesh, read_grasp_file
+from acbins.sources.folder import list_grasp_files
+from acbins.store import (
+    RenderSettings,
+    StoreMismatch,
+    create_store,
+    done_indices,
+    load_attrs,
+    store_lock,
+    write_failure,
+    write_object,
+)
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_FAILED = 3
+TIMED_STAGES = ("load", "render", "transform", "write")
+
+
+@dataclass(frozen=True)
+class RenderTask:
+    """What one render task receives: the store path, the object's index, id, grasp file path
+    and per-object seed, and the run's settings. No meshes, no arrays."""
+
+    store: str
+    index: int
+    id: str
+    grasp_path: str
+    seed: int
+    settings: RenderSettings
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """What a task reports back: success, or the stage and error it failed with; the seconds
+    it spent per stage; the worker (``host:pid``) and its peak memory (MiB)."""
+
+    index: int
+    id: str
+    ok: bool
+    stage: str | None = None
+    error: str | None = None
+    views: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
+    worker: str = ""
+    peak_rss_mb: float = 0.0
+
+
+@dataclass(frozen=True)
+class FailedObject:
+    index: int
+    id: str
+    stage: str
+    error: str
+
+
+@dataclass
+class RenderSummary:
+    """The outcome of one ``run_render``: counts, failures, times (seconds) and throughput.
+
+    ``done`` objects were computed in this run, ``skipped`` were done before it, ``pending``
+    were left for a later run by ``limit``. ``views_per_s`` is views written per second of the
+    compute phase (from the first task submitted to the last result: render, back-projection,
+    sampling, transform and write, all workers together); ``timings`` holds the driver's phases
+    (``cluster``, ``plan``, ``create``, ``compute``) and the workers' summed per-stage seconds
+    (``load``, ``render``, ``transform``, ``write``)."""
+
+    store: Path
+    objects: int
+    done: int = 0
+    skipped: int = 0
+    pending: int = 0
+    failed: list[FailedObject] = field(default_factory=list)
+    views: int = 0
+    seconds: float = 0.0
+    views_per_s: float = 0.0
+    workers: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+    peak_rss_mb: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_FAILED if self.failed else EXIT_OK
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["store"] = str(self.store)
+        d["exit_code"] = self.exit_code
+        return d
+
+
+def check_settings(out: Path, settings: RenderSettings) -> None:
+    """Refuse, before any cluster starts, a store at ``out`` made with other render settings
+    (:class:`StoreMismatch` naming the first one); ``create_store`` later compares the rest
+    (source, objects, conventions) once the source is planned."""
+    if not (out / "zarr.json").is_file():
+        return
+    stored = load_attrs(out).settings.model_dump(mode="json")
+    asked = settings.model_dump(mode="json")
+    for name in RenderSettings.model_fields:
+        if stored.get(name) != asked.get(name):
+            raise StoreMismatch(out, f"settings.{name}", stored.get(name), asked.get(name))
+
+
+def render_task(task: RenderTask) -> TaskResult:
+    """Render, transform and write one object (runs on a worker). Any error is recorded in the
+    store as the object's failure, with the stage it happened in, and reported back; only an
+    error while recording it escapes (the driver records it then)."""
+    s = task.settings
+    seconds: dict[str, float] = {}
+    stage = STAGE_RENDER
+    t = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal t
+        now = time.perf_counter()
+        seconds[name] = now - t
+        t = now
+
+    try:
+        gf = read_grasp_file(task.grasp_path)
+        mesh = load_mesh(gf)
+        lap("load")
+        renderer = engine.worker_renderer(s.backend, s.width, s.height)
+        views = render_object(mesh, s, task.seed, renderer)
+        lap("render")
+        stage = STAGE_TRANSFORM
+        grasps = transform_grasps(gf.transforms, gf.success, views.camera_pose, s.grasps, task.seed)
+        lap("transform")
+        stage = STAGE_WRITE
+        write_object(
+            task.store,
+            task.index,
+            pose=grasps.pose,
+            success=grasps.success,
+            camera_pose=views.camera_pose,
+            points=views.points,
+            n_points=views.n_points,
+            grasps7=grasps.grasps7,
+            source_index=grasps.source_index,
+        )
+        lap("write")
+    except Exception as exc:
+        write_failure(task.store, task.index, stage, exc)
+        return TaskResult(
+            task.index, task.id, False, stage, _describe(exc), 0, seconds,
+            engine.worker_name(), engine.peak_rss_mb(),
+        )
+    return TaskResult(
+        task.index, task.id, True, None, None, s.views, seconds,
+        engine.worker_name(), engine.peak_rss_mb(),
+    )
+
+
+def _describe(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _bar(enabled: bool, total: int):
+    """A rich progress bar (objects done, views/s, elapsed, ETA) or None."""
+    if not enabled:
+        return None, None
+    from rich.progress import TextColumn
+
+    from acbins.cli.console import progress_bar
+
+    bar = progress_bar(False, TextColumn("{task.fields[rate]}"))
+    return bar, bar.add_task("render", total=total, rate="")
+
+
+def run_render(
+    source: str | Path,
+    out: str | Path,
+    settings: RenderSettings | dict | None = None,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
+    limit: int | None = None,
+    overwrite: bool = False,
+    progress: bool = False,
+) -> RenderSummary:
+    """Render every object of the Acronym-style folder ``source`` into the store ``out``.
+
+    ``settings`` (:class:`RenderSettings` or its fields; ``backend`` one of
+    :data:`acbins.render.backends.BACKENDS`) fix the views, grasps, points, camera, seed and
+    split. The engine is ``client`` (a ``distributed.Client`` the caller owns), else the cluster
+    at ``scheduler``, else a local cluster of ``workers`` processes (default: core count).
+    ``limit`` computes at most K of the objects still to do (in store order) and leaves the rest
+    for a later run; ``overwrite`` replaces a store made with other settings (without it such a
+    store raises :class:`acbins.store.StoreMismatch`, naming the setting). A second run on a
+    store in use raises :class:`acbins.store.StoreLocked`; an unusable source folder
+    :class:`acbins.errors.SourceError`. Per-object failures do not raise: they are in the
+    summary and the store.
+    """
+    settings = RenderSettings.model_validate(settings or {})
+    if settings.backend not in BACKENDS:
+        raise ValueError(
+            f"unknown render backend {settings.backend!r}; choose one of {', '.join(BACKENDS)}"
+        )
+    if limit is not None and limit < 0:
+        raise ValueError(f"limit must be >= 0, got {limit}")
+    t_start = time.perf_counter()
+    out = Path(out).absolute()
+    list_grasp_files(source)  # an unusable source is refused before any cluster starts
+    if not overwrite:
+        check_settings(out, settings)
+    summary = RenderSummary(store=out, objects=0)
+    timings = summary.timings
+    token = uuid.uuid4().hex[:8]
+    with store_lock(out):
+        t = time.perf_counter()
+        with engine.dask_client(workers, scheduler, backend=settings.backend, client=client) as c:
+            timings["cluster"] = time.perf_counter() - t
+            summary.workers = len(c.nthreads())
+
+            t = time.perf_counter()
+            plan = plan_source(
+                source, settings.seed, settings.split_test,
+                mapper=engine.client_mapper(c, f"acbins-plan-{token}"),
+            )
+            timings["plan"] = time.perf_counter() - t
+
+            t = time.perf_counter()
+            create_store(
+                out, settings=settings, objects=plan.entries(), source=plan.source_info(),
+                overwrite=overwrite,
+            )
+            timings["create"] = time.perf_counter() - t
+            summary.objects = len(plan)
+
+            done = set(done_indices(out))
+            summary.skipped = len(done)
+            for o in plan.failed:
+                write_failure(out, o.index, STAGE_PLAN, o.error or "unreadable")
+                summary.failed.append(FailedObject(o.index, o.id, STAGE_PLAN, o.error or ""))
+            todo = [o for o in plan.objects if o.ok and o.index not in done]
+            if limit is not None:
+                summary.pending = max(len(todo) - limit, 0)
+                todo = todo[:limit]
+            tasks = [
+                RenderTask(str(out), o.index, o.id, o.grasp_path, o.seed, settings) for o in todo
+            ]
+            keys = [f"acbins-render-{token}-{tk.index:06d}" for tk in tasks]
+            _compute(c, tasks, keys, summary, progress)
+    summary.seconds = time.perf_counter() - t_start
+    return summary
+
+
+def _compute(
+    client: Any, tasks: list[RenderTask], keys: list[str], summary: RenderSummary, progress: bool
+) -> None:
+    timings = summary.timings
+    for name in TIMED_STAGES:
+        timings[name] = 0.0
+    bar, bar_task = _bar(progress, len(tasks))
+    t0 = time.perf_counter()
+    with bar if bar is not None else contextlib.nullcontext():
+        for task, res, exc in engine.run_tasks(client, render_task, tasks, keys):
+            if res is None:
+                res = _lost(task, exc)
+            if res.ok:
+                summary.done += 1
+                summary.views += res.views
+            else:
+                summary.failed.append(
+                    FailedObject(res.index, res.id, res.stage or "", res.error or "")
+                )
+            for name, sec in res.seconds.items():
+                timings[name] = timings.get(name, 0.0) + sec
+            if res.worker:
+                summary.peak_rss_mb[res.worker] = max(
+                    summary.peak_rss_mb.get(res.worker, 0.0), res.peak_rss_mb
+                )
+            if bar is not None:
+                elapsed = max(time.perf_counter() - t0, 1e-9)
+                bar.update(bar_task, advance=1, rate=f"{summary.views / elapsed:.0f} views/s")
+    timings["compute"] = time.perf_counter() - t0
+    if summary.views:
+        summary.views_per_s = summary.views / max(timings["compute"], 1e-9)
+
+
+def _lost(task: RenderTask, exc: BaseException | None) -> TaskResult:
+    """A task whose error escaped it (its worker died, or recording its failure failed):
+    record the failure from the driver where the store still takes it."""
+    msg = f"task did not finish: {type(exc).__name__}: {exc}"
+    try:
+        write_failure(task.store, task.index, STAGE_RENDER, msg)
+    except Exception as err:  # the store itself is broken: the summary still says what happened
+        msg += f" (and recording it failed: {_describe(err)})"
+    return TaskResult(task.index, task.id, False, STAGE_RENDER, msg)

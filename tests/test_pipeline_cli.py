@@ -1,0 +1,94 @@
+"""`acbins render` and `acbins label` from the command line (one local cluster start here, and
+three in the slow kill-and-resume test)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zarr
+from pipeline_helpers import make_source
+from typer.testing import CliRunner
+from zarr.storage import LocalStore
+
+import acbins.store as S
+from acbins.cli.app import app
+
+SMALL = ["--views", "4", "--grasps", "20", "--points", "64", "--width", "64", "--height", "64"]
+runner = CliRunner()
+
+
+def test_render_then_label_from_the_command_line(tmp_path):
+    src = make_source(tmp_path / "src", ("Box", "Tiny", "Can"), n_grasps=25)
+    out = tmp_path / "s.zarr"
+    args = ["render", str(src), "--out", str(out), *SMALL, "--workers", "1", "--seed", "2"]
+    r = runner.invoke(app, [*args, "--json"])
+    assert r.exit_code == 3, r.output  # the Tiny object: no view sees it
+    summary = json.loads(r.stdout)
+    assert summary["done"] == 2 and summary["exit_code"] == 3
+    (failed,) = summary["failed"]
+    assert failed["stage"] == "render" and failed["id"].startswith("Tiny_")
+
+    r = runner.invoke(app, [*args[:-4], "--views", "5", "--workers", "1", "--seed", "2"])
+    assert r.exit_code == 2 and "settings.views" in r.output
+    r = runner.invoke(app, [*args, "--scheduler", "tcp://127.0.0.1:1"])
+    assert r.exit_code == 2 and "not both" in r.output
+
+    r = runner.invoke(app, ["label", str(out), "--ny", "4", "--np", "2", "--json"])
+    assert r.exit_code == 0, r.output
+    lab = json.loads(r.stdout)
+    assert (lab["labelled"], lab["not_rendered"], lab["labels"]) == (2, 1, 2 * 4 * 20)
+    r = runner.invoke(app, ["label", str(out), "--ny", "4", "--np", "2"])
+    assert r.exit_code == 0 and "already labelled" in r.output
+    r = runner.invoke(app, ["label", str(out), "--ny", "0", "--np", "2"])
+    assert r.exit_code == 2 and "yaw" in r.output
+    r = runner.invoke(app, ["label", str(src), "--ny", "4", "--np", "2"])
+    assert r.exit_code == 2 and "zarr.json" in r.output
+    st = S.open(out)
+    assert st.label_specs() == ["y4p2"] and st.labels_done("y4p2").sum() == 2
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    store = LocalStore(path, read_only=True)
+    names = ["grasps/pose", "grasps/source_index", "views/camera_pose", "views/points",
+             "views/n_points", "views/grasps"]
+    return {n: zarr.open_array(store, path=n, mode="r")[:] for n in names}
+
+
+@pytest.mark.slow
+@pytest.mark.cluster
+def test_a_killed_run_resumes_to_the_same_arrays(tmp_path):
+    src = make_source(tmp_path / "src", ("Box", "Ball", "Can") * 4, n_grasps=200)
+    args = ["--views", "40", "--grasps", "200", "--points", "256", "--workers", "1"]
+    cmd = [sys.executable, "-m", "acbins.cli", "render", str(src), *args]
+    killed = tmp_path / "killed.zarr"
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(killed), "--no-progress"], start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (killed / "zarr.json").exists() and len(S.done_indices(killed)) >= 2:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before it could be killed"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver, its nanny and worker processes
+        proc.wait(30)
+    n_done = len(S.done_indices(killed))
+    assert 2 <= n_done < 12
+    resumed = subprocess.run([*cmd, "--out", str(killed), "--json"], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads(resumed.stdout)["skipped"] >= n_done
+    whole = tmp_path / "whole.zarr"
+    done = subprocess.run([*cmd, "--out", str(whole), "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    a, b = _arrays(killed), _arrays(whole)
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
