@@ -13,9 +13,11 @@ from acbins.cli.check_labels import check_labels
 from acbins.cli.console import console
 from acbins.cli.label import label
 from acbins.cli.render import render
+from acbins.cli.sample import sample
 from acbins.cli.show import show
 from acbins.cli.stats import stats
 from acbins.cli.synth import synth
+from acbins.cli.train import train
 from acbins.cli.validate import validate
 from acbins.errors import AcbinsError
 
@@ -48,6 +50,8 @@ app.command("check-labels")(check_labels)
 app.command("stats")(stats)
 app.command("validate")(validate)
 app.command("show")(show)
+app.command("train")(train)
+app.command("sample")(sample)
 app.command("render")(render)
 app.command("label")(label)
 

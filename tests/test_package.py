@@ -47,5 +47,7 @@ def test_console_script_lists_commands():
     out = subprocess.run(
         [sys.executable, "-m", "acbins.cli", "--help"], capture_output=True, text=True, check=True
     ).stdout
-    for command in ("synth", "check-labels", "stats", "validate", "show"):
+    for command in (
+        "synth", "check-labels", "render", "label", "stats", "validate", "show", "train", "sample"
+    ):
         assert command in out

@@ -1,0 +1,465 @@
+"""Training GoNet, GraspNet and the evaluator from an acbins store (``acbins train``).
+
+Items are views (:class:`acbins.data.ViewDataset`: camera frame, centred on the view's mean,
+metres), ordered by :class:`acbins.data.ShardSampler`. Trains on the ``train`` split and
+validates on ``test`` after every epoch. Defaults follow 6-DOF GraspNet / GoNet (Adam, lr 2e-4,
+64 grasps per view, KL weight 0.01).
+
+A run folder holds ``config.json``, ``metrics.jsonl`` (one JSON object per step and per epoch),
+``loss.png`` and the checkpoints ``last.pt`` / ``best.pt`` (lowest validation loss). A
+checkpoint holds the model config, the training config, the bin spec, the store's identity, the
+weights, the optimizer, the position (epoch, batch within it) and the RNG states, so that
+``resume`` continues exactly: the same next steps as a run that never stopped (the item order
+and the grasps drawn depend only on the seed and the epoch).
+
+Evaluator negatives: the views' failed grasps from the store (the source's labels), plus
+``hard_negatives`` per view made by perturbing the object's successful grasps and labelling
+them with the oracle on its mesh (:mod:`acbins.model.negatives`; an object whose mesh is not
+reachable through the store's source folder gets none, and the epoch record counts them).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Sampler
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.data import ShardSampler, ViewDataset
+from acbins.errors import AcbinsError
+from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
+from acbins.model.losses import KL_WEIGHT, cvae_loss, evaluator_loss
+from acbins.model.negatives import HardNegatives, MeshLookup
+from acbins.model.pointnet2 import PointNet2Config
+from acbins.store.reader import Store, open_store
+
+CHECKPOINT_FORMAT = 1
+
+
+class TrainError(AcbinsError):
+    """A training run that cannot start: wrong store, labels or run folder."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of one training run (lengths in metres, as everywhere)."""
+
+    store: str
+    model: str = "gonet"  # gonet | graspnet | evaluator
+    out: str = "run"
+    ny: int = 8
+    np: int = 4
+    epochs: int = 10
+    batch_size: int = 8  # views per step
+    grasps: int = 64  # grasps per view (evaluator: positives + negatives)
+    lr: float = 2e-4
+    kl_weight: float = KL_WEIGHT
+    width: float = 1.0  # PointNet++ channel factor
+    device: str = "auto"
+    workers: int = 0
+    seed: int = 0
+    log_every: int = 1
+    hard_negatives: int = 32  # evaluator: oracle-labelled perturbed grasps per view (0: none)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @property
+    def spec(self) -> BinSpec:
+        return BinSpec(self.ny, self.np)
+
+
+def store_identity(store: Store) -> dict[str, Any]:
+    """What a checkpoint records of its store, and what resume compares."""
+    a = store.attrs
+    return {
+        "path": str(store.path),
+        "created": a.created.isoformat(),
+        "format_version": a.format_version,
+        "counts": a.counts.model_dump(),
+        "source_sha256": None if a.source is None else a.source.content_sha256,
+        "seed": a.settings.seed,
+    }
+
+
+def resolve_device(device: str) -> torch.device:
+    """``auto`` -> CUDA when available, else CPU."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise TrainError("--device cuda asked, but torch sees no CUDA device")
+    return torch.device(device)
+
+
+def poses_to_7(pose: torch.Tensor) -> torch.Tensor:
+    """``(..., 4, 4)`` poses -> ``(..., 7)`` translation + quaternion w, x, y, z (float32)."""
+    return torch.from_numpy(se3.pose_to_7(pose.numpy().astype(np.float64)).astype(np.float32))
+
+
+class _Order(Sampler[int]):
+    """One epoch of :class:`ShardSampler`'s order, starting ``skip`` items in (for resume)."""
+
+    def __init__(self, base: ShardSampler, skip: int) -> None:
+        self.items = list(base)[skip:]
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self.items)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+
+def check_store(store: Store, cfg: TrainConfig) -> None:
+    """Refuse a store that cannot train ``cfg`` (missing labels, no train split), clearly."""
+    if cfg.model == "gonet":
+        have = store.label_specs()
+        if cfg.spec.name not in have:
+            raise TrainError(
+                f"{store.path}: no labels {cfg.spec.name} (--ny {cfg.ny} --np {cfg.np}); the "
+                f"store has {', '.join(have) or 'no labels'}: label it first or pick those"
+            )
+    split = store.objects.split[store.done]
+    for name in ("train", "test"):
+        if not (split == name).any():
+            raise TrainError(f"{store.path}: no done object in the {name!r} split")
+
+
+class Trainer:
+    """One run: builds or resumes the model, trains, validates, logs and checkpoints."""
+
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        *,
+        resume: bool = False,
+        model_config: ModelConfig | None = None,
+        log: Callable[[str], None] = print,
+        mesh_lookup: MeshLookup | None = None,
+    ) -> None:
+        self.cfg, self.log = cfg, log
+        self.out = Path(cfg.out)
+        self.store = open_store(cfg.store)
+        check_store(self.store, cfg)
+        self.device = resolve_device(cfg.device)
+        spec = cfg.spec if cfg.model == "gonet" else None
+        self.model_config = model_config or ModelConfig(
+            cfg.model,
+            None if spec is None else spec.ny,
+            None if spec is None else spec.np,
+            backbone=PointNet2Config(width=cfg.width),
+        )
+        torch.manual_seed(cfg.seed)
+        self.model = build_model(self.model_config).to(self.device)
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+        self.gen = torch.Generator(device=self.device).manual_seed(cfg.seed)
+        self.epoch, self.step, self.batch_in_epoch = 0, 0, 0
+        self.best = math.inf
+        k = cfg.grasps if cfg.model != "evaluator" else max(1, cfg.grasps // 2)
+        common = {"spec": cfg.spec, "k": k, "k_neg": k, "seed": cfg.seed}
+        self.train_set = ViewDataset(self.store, split="train", **common)
+        self.val_set = ViewDataset(self.store, split="test", **common)
+        if len(self.train_set) == 0 or len(self.val_set) == 0:
+            raise TrainError(f"{self.store.path}: no usable views in the train or test split")
+        self.sampler = ShardSampler(self.train_set, seed=cfg.seed)
+        self.hard = None
+        if cfg.model == "evaluator" and cfg.hard_negatives > 0:
+            self.hard = HardNegatives(self.store, seed=cfg.seed, lookup=mesh_lookup)
+        last = self.out / "last.pt"
+        if resume:
+            if not last.is_file():
+                raise TrainError(f"{self.out}: nothing to resume (no last.pt)")
+            self._load(last)
+        elif last.is_file():
+            raise TrainError(
+                f"{self.out}: a run is already here; --resume it or pick another --out"
+            )
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "config.json").write_text(
+            json.dumps({"train": cfg.as_dict(), "model": self.model_config.as_dict()}, indent=2)
+        )
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        rng = {"torch": torch.get_rng_state(), "gen": self.gen.get_state()}
+        if self.device.type == "cuda":
+            rng["cuda"] = torch.cuda.get_rng_state(self.device)
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "model_config": self.model_config.as_dict(),
+            "train_config": self.cfg.as_dict(),
+            "bin_spec": self.cfg.spec.as_dict(),
+            "store": store_identity(self.store),
+            "model": self.model.state_dict(),
+            "optimizer": self.opt.state_dict(),
+            "epoch": self.epoch,
+            "step": self.step,
+            "batch_in_epoch": self.batch_in_epoch,
+            "best": self.best,
+            "rng": rng,
+        }
+
+    def save(self, name: str = "last.pt") -> Path:
+        path = self.out / name
+        tmp = path.with_suffix(".tmp")
+        torch.save(self.state(), tmp)
+        tmp.replace(path)  # never a half-written checkpoint
+        return path
+
+    def _load(self, path: Path) -> None:
+        ck = torch.load(path, map_location=self.device, weights_only=False)
+        ident, ours = ck["store"], store_identity(self.store)
+        for key in ("created", "counts", "source_sha256", "seed", "format_version"):
+            if ident.get(key) != ours.get(key):
+                raise TrainError(
+                    f"{path}: trained on another store ({key}: {ident.get(key)} there, "
+                    f"{ours.get(key)} in {self.store.path})"
+                )
+        if BinSpec.from_dict(ck["bin_spec"]) != self.cfg.spec:
+            raise TrainError(
+                f"{path}: trained with bins {ck['bin_spec']['name']}, asked {self.cfg.spec.name}"
+            )
+        if ck["model_config"]["kind"] != self.cfg.model:
+            raise TrainError(f"{path}: a {ck['model_config']['kind']} run, asked {self.cfg.model}")
+        self.model_config = ModelConfig.from_dict(ck["model_config"])
+        self.model = build_model(self.model_config).to(self.device)
+        self.model.load_state_dict(ck["model"])
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=self.cfg.lr)
+        self.opt.load_state_dict(ck["optimizer"])
+        self.epoch, self.step = int(ck["epoch"]), int(ck["step"])
+        self.batch_in_epoch, self.best = int(ck["batch_in_epoch"]), float(ck["best"])
+        torch.set_rng_state(ck["rng"]["torch"].cpu())
+        self.gen.set_state(ck["rng"]["gen"].cpu())
+        if "cuda" in ck["rng"] and self.device.type == "cuda":
+            torch.cuda.set_rng_state(ck["rng"]["cuda"].cpu(), self.device)
+
+    # -- steps ---------------------------------------------------------------------------------
+    def _loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        dev = self.device
+        xyz = batch["points"].to(dev)
+        if isinstance(self.model, GraspCVAE):
+            g7 = poses_to_7(batch["pos_pose"]).to(dev)
+            mask = batch["pos_mask"].to(dev)
+            labels = batch["pos_bin"].to(dev) if self.model.spec is not None else None
+            pred, mu, logvar = self.model(xyz, g7, labels, generator=self.gen)
+            loss, parts = cvae_loss(pred, g7, mu, logvar, mask, self.cfg.kl_weight)
+            return loss, {**{k: float(v) for k, v in parts.items()}, "grasps": int(mask.sum())}
+        parts = [batch["pos_pose"], batch["neg_pose"]]
+        masks = [batch["pos_mask"], batch["neg_mask"]]
+        targets = [torch.ones_like(batch["pos_mask"]), torch.zeros_like(batch["neg_mask"])]
+        if self.hard is not None:
+            hp, hl, hm = self._hard(batch)
+            parts.append(hp)
+            masks.append(hm)
+            targets.append(hl)
+        g7 = poses_to_7(torch.cat(parts, dim=1)).to(dev)
+        mask = torch.cat(masks, dim=1).to(dev)
+        target = torch.cat(targets, dim=1).to(dev)
+        logits = self.model(xyz, g7)
+        loss = evaluator_loss(logits, target, mask)
+        acc = ((logits > 0) == target.bool()).float()[mask].mean()
+        return loss, {"accuracy": float(acc), "grasps": int(mask.sum())}
+
+    def _hard(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
+        """This batch's hard negatives (centred camera frame), seeded per item and epoch."""
+        assert self.hard is not None
+        out = []
+        for b in range(len(batch["object"])):
+            i, v = int(batch["object"][b]), int(batch["view"][b])
+            rng = np.random.default_rng((self.cfg.seed, self.epoch, i, v, 1))
+            out.append(
+                self.hard.for_view(
+                    i, batch["camera_pose"][b].numpy(), batch["shift"][b].numpy(),
+                    self.cfg.hard_negatives, rng,
+                )
+            )  # fmt: skip
+        poses, labels, mask = (np.stack(x) for x in zip(*out, strict=True))
+        return (
+            torch.from_numpy(poses.astype(np.float32)),
+            torch.from_numpy(labels),
+            torch.from_numpy(mask),
+        )
+
+    def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        self.model.train()
+        loss, parts = self._loss(batch)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        self.step += 1
+        self.batch_in_epoch += 1
+        return {"loss": float(loss.detach()), **parts}
+
+    @torch.no_grad()
+    def validate(self) -> dict[str, float]:
+        """Mean validation loss (and its parts) on the test split, in eval mode, with a fixed
+        generator so that epochs compare; for the CVAEs also the fraction of prior samples
+        whose approach lies in the asked bin (``in_bin``)."""
+        self.model.eval()
+        gen_state = self.gen.get_state()
+        self.gen.manual_seed(self.cfg.seed + 1)
+        sums: dict[str, float] = {}
+        n = 0
+        hits = total = 0
+        for batch in self._loader(self.val_set, None):
+            loss, parts = self._loss(batch)
+            parts.pop("grasps")
+            for k, v in {"loss": float(loss.detach()), **parts}.items():
+                sums[k] = sums.get(k, 0.0) + v
+            n += 1
+            if isinstance(self.model, GraspCVAE):
+                h, t = self._in_bin(batch)
+                hits, total = hits + h, total + t
+        self.gen.set_state(gen_state)
+        out = {k: v / max(n, 1) for k, v in sums.items()}
+        if isinstance(self.model, GraspCVAE) and total:
+            out["in_bin"] = hits / total
+        return out
+
+    def _in_bin(self, batch: dict[str, torch.Tensor]) -> tuple[int, int]:
+        spec = self.cfg.spec
+        xyz = batch["points"].to(self.device)
+        labels = batch["pos_bin"].to(self.device)
+        mask = batch["pos_mask"].numpy()
+        model = self.model
+        assert isinstance(model, GraspCVAE)
+        pred = model.sample(
+            xyz, labels.shape[1], labels if model.spec is not None else None, generator=self.gen
+        )
+        R = se3.matrix_from_quat(pred[..., 3:].cpu().double().numpy())
+        got = spec.flat_of(R[..., 2])
+        want = batch["pos_flat"].numpy()
+        return int(((got == want) & mask).sum()), int(mask.sum())
+
+    def _loader(self, dataset: ViewDataset, sampler: Sampler[int] | None) -> DataLoader:
+        return DataLoader(
+            dataset,
+            batch_size=self.cfg.batch_size,
+            sampler=sampler,
+            shuffle=False,
+            num_workers=self.cfg.workers,
+            persistent_workers=False,
+        )
+
+    def epoch_loader(self) -> DataLoader:
+        """This epoch's training batches, from where the run stands within it."""
+        self.sampler.set_epoch(self.epoch)
+        self.train_set.set_epoch(self.epoch)
+        skip = self.batch_in_epoch * self.cfg.batch_size
+        return self._loader(self.train_set, _Order(self.sampler, skip))
+
+    # -- the loop ------------------------------------------------------------------------------
+    def fit(self, progress: Any | None = None, max_steps: int | None = None) -> dict[str, Any]:
+        """Train until ``cfg.epochs`` (or ``max_steps`` more steps); returns the last epoch's
+        metrics. ``progress``: a rich Progress (optional)."""
+        metrics = self.out / "metrics.jsonl"
+        last: dict[str, Any] = {}
+        done_steps = 0
+        with metrics.open("a") as log:
+            while self.epoch < self.cfg.epochs:
+                loader = self.epoch_loader()
+                task = None
+                if progress is not None:
+                    task = progress.add_task(
+                        f"epoch {self.epoch + 1}/{self.cfg.epochs}", total=len(loader)
+                    )
+                t0, grasps, sums, n = time.perf_counter(), 0, 0.0, 0
+                for batch in loader:
+                    m = self.train_step(batch)
+                    grasps += m.pop("grasps")
+                    sums, n = sums + m["loss"], n + 1
+                    if self.step % self.cfg.log_every == 0:
+                        rec = {"kind": "step", "epoch": self.epoch, "step": self.step, **m}
+                        log.write(json.dumps(rec) + "\n")
+                    if task is not None:
+                        progress.update(task, advance=1)
+                    done_steps += 1
+                    if max_steps is not None and done_steps >= max_steps:
+                        log.flush()
+                        self.save()
+                        return m
+                dt = time.perf_counter() - t0
+                val = self.validate()
+                self.epoch, self.batch_in_epoch = self.epoch + 1, 0
+                last = {
+                    "kind": "epoch",
+                    "epoch": self.epoch,
+                    "step": self.step,
+                    "train_loss": sums / max(n, 1),
+                    "grasps_per_s": grasps / dt if dt > 0 else None,
+                    **{f"val_{k}": v for k, v in val.items()},
+                }
+                if self.hard is not None:
+                    have, lack = self.hard.counts()
+                    last["hard_objects"], last["hard_objects_without_mesh"] = have, lack
+                log.write(json.dumps(last) + "\n")
+                log.flush()
+                if val["loss"] < self.best:
+                    self.best = val["loss"]
+                    self.save("best.pt")
+                self.save()
+                self.log(
+                    f"epoch {self.epoch}: train {last['train_loss']:.4f}, "
+                    + ", ".join(f"val {k} {v:.4f}" for k, v in val.items())
+                )
+                plot_metrics(metrics, self.out / "loss.png")
+        return last
+
+
+def read_metrics(path: str | Path) -> list[dict[str, Any]]:
+    """The records of a ``metrics.jsonl``."""
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
+def plot_metrics(metrics: str | Path, png: str | Path) -> None:
+    """Training loss per step and validation loss per epoch, against steps, to ``png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_metrics(metrics)
+    steps = [r for r in rows if r["kind"] == "step"]
+    epochs = [r for r in rows if r["kind"] == "epoch"]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([r["step"] for r in steps], [r["loss"] for r in steps], lw=0.8, label="train (step)")
+    if epochs:
+        ax.plot(
+            [r["step"] for r in epochs], [r["val_loss"] for r in epochs], "o-", label="val (epoch)"
+        )
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss")
+    ax.set_yscale("log")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+def defaults_text(cfg: TrainConfig) -> str:
+    """The settings a run starts with, one line (printed at start)."""
+    return (
+        f"{cfg.model}: Adam lr {cfg.lr:g}, {cfg.grasps} grasps/view, {cfg.batch_size} views/step, "
+        f"KL weight {cfg.kl_weight:g}, bins {cfg.spec.name}, width {cfg.width:g}, "
+        f"{cfg.epochs} epochs, seed {cfg.seed}"
+    )
+
+
+__all__ = [
+    "TrainConfig",
+    "TrainError",
+    "Trainer",
+    "check_store",
+    "defaults_text",
+    "plot_metrics",
+    "read_metrics",
+    "store_identity",
+]

@@ -1,0 +1,106 @@
+"""GoNet / GraspNet / evaluator: shapes, gradients, the symmetric loss, overfitting one view."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.gripper import control_points as np_control_points
+from acbins.gripper import symmetric_poses
+from acbins.model.cvae import GraspCVAE, ModelConfig, bin_one_hot, build_model
+from acbins.model.evaluator import GraspEvaluator
+from acbins.model.losses import control_points, cvae_loss, evaluator_loss, symmetric_l1
+from acbins.model.pointnet2 import PointNet2Config
+
+torch.set_num_threads(1)
+TINY = PointNet2Config(
+    sa1=(16, 0.05, 8, (8, 8, 16)), sa2=(8, 0.1, 8, (16, 16, 32)), global_mlp=(32, 64), fc=(64, 64)
+)
+SPEC = BinSpec(8, 4)
+
+
+def _poses(rng: np.random.Generator, n: int) -> np.ndarray:
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = se3.random_rotations(rng, n)
+    T[:, :3, 3] = rng.normal(scale=0.05, size=(n, 3))
+    return T
+
+
+def test_control_points_match_numpy_gripper():
+    T = _poses(np.random.default_rng(0), 10)
+    ours = control_points(torch.from_numpy(se3.pose_to_7(T)))
+    np.testing.assert_allclose(ours.numpy(), np_control_points(T), atol=1e-12)
+
+
+def test_symmetric_loss_is_invariant_to_the_flip():
+    rng = np.random.default_rng(1)
+    true, pred = _poses(rng, 32), _poses(rng, 32)
+    p = control_points(torch.from_numpy(se3.pose_to_7(pred)))
+    a = symmetric_l1(p, control_points(torch.from_numpy(se3.pose_to_7(true))))
+    b = symmetric_l1(p, control_points(torch.from_numpy(se3.pose_to_7(symmetric_poses(true)))))
+    torch.testing.assert_close(a, b)
+    # the flipped grasp is the same grasp: zero loss against itself, but not without the min
+    t7 = torch.from_numpy(se3.pose_to_7(true))
+    f7 = torch.from_numpy(se3.pose_to_7(symmetric_poses(true)))
+    assert symmetric_l1(control_points(f7), control_points(t7)).max() < 1e-9
+    assert (control_points(f7) - control_points(t7)).abs().sum(-1).mean(-1).min() > 0.01
+
+
+def test_bin_one_hot_is_pitch_then_yaw():
+    c = bin_one_hot(torch.tensor([[2, 5]]), SPEC)
+    assert c.shape == (1, 12)
+    assert c[0].nonzero().flatten().tolist() == [2, 4 + 5]
+
+
+def test_gonet_graspnet_evaluator_shapes_and_gradients():
+    torch.manual_seed(0)
+    xyz = torch.randn(2, 64, 3) * 0.03
+    g7 = torch.from_numpy(se3.pose_to_7(_poses(np.random.default_rng(2), 10))).float()
+    g7 = g7.reshape(2, 5, 7)
+    labels = torch.randint(0, 4, (2, 5, 2))
+    cases = ((GraspCVAE(SPEC, backbone=TINY), labels), (GraspCVAE(None, backbone=TINY), None))
+    for model, lab in cases:
+        pred, mu, logvar = model(xyz, g7, lab)
+        assert pred.shape == (2, 5, 7) and mu.shape == (2, 5, 4) == logvar.shape
+        torch.testing.assert_close(pred[..., 3:].norm(dim=-1), torch.ones(2, 5))
+        assert (pred[..., 3] >= 0).all()
+        loss, parts = cvae_loss(pred, g7, mu, logvar)
+        loss.backward()
+        assert set(parts) == {"recon", "kl"}
+        assert all(p.grad is not None for p in model.parameters())
+        asked = None if lab is None else labels[:, :1].expand(2, 7, 2)
+        assert model.sample(xyz, 7, asked).shape == (2, 7, 7)
+    ev = GraspEvaluator(TINY)
+    logits = ev(xyz, g7)
+    assert logits.shape == (2, 5)
+    evaluator_loss(logits, torch.ones(2, 5)).backward()
+    assert all(p.grad is not None for p in ev.parameters())
+
+
+def test_model_config_round_trip():
+    cfg = ModelConfig("gonet", 8, 4, backbone=TINY)
+    again = ModelConfig.from_dict(cfg.as_dict())
+    assert again == cfg
+    assert isinstance(build_model(again), GraspCVAE)
+
+
+def test_tiny_gonet_overfits_one_view():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(3)
+    xyz = torch.from_numpy(rng.normal(scale=0.03, size=(1, 128, 3))).float()
+    true = _poses(rng, 8)
+    g7 = torch.from_numpy(se3.pose_to_7(true)).float()[None]
+    labels = torch.from_numpy(SPEC.label_poses(true).astype(np.int64))[None]
+    model = GraspCVAE(SPEC, backbone=TINY)
+    opt = torch.optim.Adam(model.parameters(), 3e-3)
+    first = None
+    for _ in range(300):
+        pred, mu, logvar = model(xyz, g7, labels)
+        loss, parts = cvae_loss(pred, g7, mu, logvar)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        first = float(parts["recon"]) if first is None else first
+    assert float(parts["recon"]) < first / 5
