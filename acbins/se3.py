@@ -67,30 +67,27 @@ def is_rigid(T: np.ndarray, atol: float = 1e-4) -> np.ndarray:
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
     """Unit quaternions ``(..., 4)`` (w, x, y, z; w >= 0) of rotations ``(..., 3, 3)``.
 
-    Shepperd's method: picks the numerically largest of w, x, y, z per element.
+    Shepperd's method in matrix form: ``S = 4 q q^T`` is linear in ``R``; its row with the
+    largest diagonal entry is ``4 q_k q`` with ``q_k^2 >= 1/4``, so normalising that row gives
+    ``q`` without cancellation, also for half-turns (w = 0).
     """
     R = np.asarray(R, dtype=np.float64)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    tr = m00 + m11 + m22
-    # 4 * (w^2, x^2, y^2, z^2), one of which is at least 1
-    cands = np.stack([1 + tr, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
-    k = np.argmax(cands, axis=-1)
-    s = np.sqrt(np.maximum(np.take_along_axis(cands, k[..., None], -1)[..., 0], 1e-300)) * 2
-    m01, m02, m10, m12, m20, m21 = (
-        R[..., 0, 1], R[..., 0, 2], R[..., 1, 0], R[..., 1, 2], R[..., 2, 0], R[..., 2, 1]
+    m00, m01, m02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
+    m10, m11, m12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
+    m20, m21, m22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    a, b, c = m21 - m12, m02 - m20, m10 - m01
+    d, e, f = m01 + m10, m02 + m20, m12 + m21
+    S = np.stack(
+        [
+            np.stack([1 + m00 + m11 + m22, a, b, c], -1),
+            np.stack([a, 1 + m00 - m11 - m22, d, e], -1),
+            np.stack([b, d, 1 - m00 + m11 - m22, f], -1),
+            np.stack([c, e, f, 1 - m00 - m11 + m22], -1),
+        ],
+        -2,
     )
-    q = np.empty((*R.shape[:-2], 4))
-    # each row: (w, x, y, z) for the case where that component is the largest
-    cases = [
-        (s / 4, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s),
-        ((m21 - m12) / s, s / 4, (m01 + m10) / s, (m02 + m20) / s),
-        ((m02 - m20) / s, (m01 + m10) / s, s / 4, (m12 + m21) / s),
-        ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, s / 4),
-    ]
-    for i, case in enumerate(cases):
-        sel = k == i
-        for j in range(4):
-            q[..., j] = np.where(sel, case[j], q[..., j] if i else 0.0)
+    k = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
+    q = np.take_along_axis(S, k[..., None, None], axis=-2)[..., 0, :]
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., :1] < 0, -q, q)
 
