@@ -1,0 +1,1 @@
+"""The GoNet paper's experiments: metrics, the runner and the report (`acbins evaluate`)."""
