@@ -9,7 +9,13 @@ per-worker renderer, and the loop that runs one task per object and reports each
   ~1.5 s to close.
 * ``scheduler="tcp://host:8786"`` connects to an existing cluster (dask-jobqueue, dask-kubernetes,
   ``dask scheduler`` + ``dask worker``) and runs the same tasks unchanged; its workers must see
-  the source and store paths, and should set the thread variables above themselves.
+  the source and store paths. Their environment is not this process's to set: a worker's nanny
+  sets ``OMP/MKL/OPENBLAS_NUM_THREADS=1`` before it starts the worker (distributed's default
+  ``distributed.nanny.pre-spawn-environ``; ``dask worker --no-nanny`` does not), the worker sets
+  ``PYOPENGL_PLATFORM`` itself before it imports pyrender (:func:`acbins.render.gl.
+  import_pyrender`) and ``LP_NUM_THREADS`` before it makes its first GL context
+  (:func:`worker_renderer`), and :func:`check_workers` reports what is still wrong (the
+  pipeline warns with it). docs/cluster.md says what a user sets for GL on a cluster.
 * Tasks receive paths and ids (never meshes or arrays); each writes its own object's shard and
   records, and is idempotent, so a task lost with its worker is simply run again (``retries``).
 """
@@ -21,7 +27,9 @@ import logging
 import os
 import resource
 import socket
+import sys
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
@@ -36,6 +44,10 @@ THREAD_ENV = {
     "LP_NUM_THREADS": "1",
 }
 DEFAULT_RETRIES = 2
+# How long a run that ends early (stopped, interrupted) waits for its cancelled tasks that are
+# still running on workers: Dask cannot stop a running task, and one that ends after the
+# driver released the store's lock would write beside the next run.
+CANCEL_WAIT_S = 120.0
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -147,7 +159,37 @@ def run_tasks(
                 yield item, None, exc if exc is not None else RuntimeError(fut.status)
             fut.release()
     finally:
-        client.cancel([f for f in futures if not f.done()])
+        undone = [f for f in futures if not f.done()]
+        if undone:
+            client.cancel(undone)
+            wait_until_not_running(client, {str(f.key) for f in undone})
+
+
+def _executing_keys(dask_worker: Any) -> list[str]:
+    # a cancelled task stays in ``executing`` until its thread returns
+    return [str(ts.key) for ts in dask_worker.state.executing]
+
+
+def wait_until_not_running(client: Any, keys: set[str], timeout: float = CANCEL_WAIT_S) -> bool:
+    """Block until no worker of ``client`` still runs a task of ``keys`` (cancelled ones run to
+    their end), at most ``timeout`` seconds; True when none does. Never raises: it runs while
+    another error may be on its way out."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            running = client.run(_executing_keys, on_error="ignore")
+        except Exception:  # the cluster is going away: nothing left to wait for
+            return True
+        busy = keys.intersection(k for ks in running.values() for k in ks)
+        if not busy:
+            return True
+        if time.monotonic() > deadline:
+            logging.getLogger(__name__).warning(
+                "%d cancelled tasks still run after %.0f s: %s", len(busy), timeout,
+                ", ".join(sorted(busy)[:5]),
+            )
+            return False
+        time.sleep(0.05)
 
 
 def client_mapper(client: Any, prefix: str) -> Callable[[Callable[[str], R], list[str]], list[R]]:
@@ -181,10 +223,44 @@ def worker_renderer(backend: str, width: int, height: int) -> Renderer:
     key = (backend, int(width), int(height))
     r = cache.get(key)
     if r is None:
+        if backend.startswith("pyrender-"):
+            # llvmpipe reads LP_NUM_THREADS when its first context is made (here), not when
+            # numpy starts: so a worker that someone else started still renders on one thread.
+            os.environ.setdefault("LP_NUM_THREADS", THREAD_ENV["LP_NUM_THREADS"])
         r = make_renderer(backend, width, height)
         cache[key] = r
         _made += 1
     return r
+
+
+def worker_env_problems(backend: str | None = None) -> list[str]:
+    """What in this (worker) process's environment works against a run with ``backend``: a
+    BLAS/OpenMP thread variable other than 1 (they only take effect when set before numpy
+    starts, so the process that starts the worker must set them), and OpenGL already imported
+    for another platform than a ``pyrender-<platform>`` backend needs (such a worker cannot make
+    that renderer: every object it renders fails)."""
+    out = [
+        f"{name}={os.environ.get(name)!r} (want {want!r}: set it where the worker is started)"
+        for name, want in THREAD_ENV.items()
+        if name != "LP_NUM_THREADS" and os.environ.get(name) != want
+    ]
+    if backend and backend.startswith("pyrender-"):
+        platform = backend.removeprefix("pyrender-")
+        current = os.environ.get("PYOPENGL_PLATFORM")
+        if "OpenGL" in sys.modules and current != platform:
+            out.append(
+                f"OpenGL is already imported with PYOPENGL_PLATFORM={current!r}, so this worker "
+                f"cannot render with {backend!r} (restart it, or give it "
+                f"PYOPENGL_PLATFORM={platform})"
+            )
+    return out
+
+
+def check_workers(client: Any, backend: str | None = None) -> dict[str, list[str]]:
+    """:func:`worker_env_problems` of every worker of ``client``'s cluster, for the workers
+    that have any (address -> problems); empty when all are set up for ``backend``."""
+    found = client.run(worker_env_problems, backend)
+    return {w: p for w, p in sorted(found.items()) if p}
 
 
 def renderers_made() -> int:

@@ -148,6 +148,11 @@ def inspect_object(grasp_path: str | Path) -> ObjectInputs:
         )
         if gf.n_grasps == 0:
             raise SourceError(path, "grasp file holds no grasps")
+        if not gf.mesh_path.is_file():  # say so, rather than "cannot read file to hash it"
+            what = "is not a file" if gf.mesh_path.exists() else "does not exist"
+            raise SourceError(
+                gf.mesh_path, f"mesh file {what} (mesh {gf.mesh_file!r} named by {path})"
+            )
         return replace(inputs, mesh_sha256=sha256_file(gf.mesh_path))
     except Exception as exc:  # one bad file must not stop the plan of the others
         msg = str(exc) if isinstance(exc, SourceError) else f"{type(exc).__name__}: {exc}"
@@ -203,6 +208,8 @@ def plan_source(
     :func:`inspect_object` over the paths (default: the builtin ``map``, in this process; the
     engine passes one that runs on the Dask workers). Raises :class:`SourceError` when the
     folder itself is unusable (missing, no ``grasps/``, no grasp files)."""
-    paths = [str(p) for p in list_grasp_files(source)]
+    # absolute here, on the driver: a worker elsewhere would resolve a relative path against
+    # its own working directory
+    paths = [os.path.abspath(p) for p in list_grasp_files(source)]
     run = mapper or (lambda fn, xs: map(fn, xs))
     return make_plan(source, run(inspect_object, paths), root_seed, split_test)

@@ -10,12 +10,20 @@ resumes (every random draw comes from the object's own seed).
 
 Exit codes (:attr:`RenderSummary.exit_code`): 0 every object asked for is done, 3 some failed
 (recorded in the store; a re-run retries them). The CLI adds 2 for a refused run (a store made
-with other settings, a store in use, an unusable source).
+with other settings, a store in use, an unusable source) and for one stopped because the store
+cannot be written (:class:`StoreWriteError`: a full or read-only disk).
+
+A full or read-only disk is the store's failure, not the objects': the first task that cannot
+write (``ENOSPC``, ``EROFS``, ``EACCES``, ...) stops the run, the objects not started are not
+attempted (rendering them would be lost work), and what was done stays done (its done-records
+were written), so the same command resumes once there is room.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import logging
 import time
 import uuid
 from dataclasses import asdict, dataclass, field
@@ -37,6 +45,7 @@ from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files
 from acbins.store import (
     RenderSettings,
+    StoreError,
     StoreMismatch,
     create_store,
     done_indices,
@@ -50,6 +59,17 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_FAILED = 3
 TIMED_STAGES = ("load", "render", "transform", "write")
+# OSError numbers that mean "the store's file system refuses writes", whichever object it is.
+STORE_WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES, errno.EPERM}
+)
+
+log = logging.getLogger(__name__)
+
+
+class StoreWriteError(StoreError):
+    """The store cannot be written (full or read-only disk, no permission): the run stopped;
+    what was done before it is kept and a re-run of the same command resumes."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +99,7 @@ class TaskResult:
     seconds: dict[str, float] = field(default_factory=dict)
     worker: str = ""
     peak_rss_mb: float = 0.0
+    store_error: bool = False  # the store refused a write: stop the run (STORE_WRITE_ERRNOS)
 
 
 @dataclass(frozen=True)
@@ -98,7 +119,8 @@ class RenderSummary:
     compute phase (from the first task submitted to the last result: render, back-projection,
     sampling, transform and write, all workers together); ``timings`` holds the driver's phases
     (``cluster``, ``plan``, ``create``, ``compute``) and the workers' summed per-stage seconds
-    (``load``, ``render``, ``transform``, ``write``)."""
+    (``load``, ``render``, ``transform``, ``write``). ``warnings`` name workers of an existing
+    cluster whose environment works against the run (:func:`engine.check_workers`)."""
 
     store: Path
     objects: int
@@ -112,6 +134,7 @@ class RenderSummary:
     workers: int = 0
     timings: dict[str, float] = field(default_factory=dict)
     peak_rss_mb: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
@@ -137,10 +160,16 @@ def check_settings(out: Path, settings: RenderSettings) -> None:
             raise StoreMismatch(out, f"settings.{name}", stored.get(name), asked.get(name))
 
 
+def is_store_write_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is the store's file system refusing a write (full, read-only, no
+    permission), as opposed to something wrong with one object."""
+    return isinstance(exc, OSError) and exc.errno in STORE_WRITE_ERRNOS
+
+
 def render_task(task: RenderTask) -> TaskResult:
     """Render, transform and write one object (runs on a worker). Any error is recorded in the
-    store as the object's failure, with the stage it happened in, and reported back; only an
-    error while recording it escapes (the driver records it then)."""
+    store as the object's failure, with the stage it happened in, and reported back, also when
+    recording it fails (then the report says so): retrying would fail the same way."""
     s = task.settings
     seconds: dict[str, float] = {}
     stage = STAGE_RENDER
@@ -176,10 +205,16 @@ def render_task(task: RenderTask) -> TaskResult:
         )
         lap("write")
     except Exception as exc:
-        write_failure(task.store, task.index, stage, exc)
+        error = _describe(exc)
+        store_error = stage == STAGE_WRITE and is_store_write_error(exc)
+        try:
+            write_failure(task.store, task.index, stage, exc)
+        except Exception as err:  # e.g. the disk is full: the record cannot be written either
+            error += f" (and recording it failed: {_describe(err)})"
+            store_error = store_error or is_store_write_error(err)
         return TaskResult(
-            task.index, task.id, False, stage, _describe(exc), 0, seconds,
-            engine.worker_name(), engine.peak_rss_mb(),
+            task.index, task.id, False, stage, error, 0, seconds,
+            engine.worker_name(), engine.peak_rss_mb(), store_error,
         )
     return TaskResult(
         task.index, task.id, True, None, None, s.views, seconds,
@@ -225,8 +260,9 @@ def run_render(
     for a later run; ``overwrite`` replaces a store made with other settings (without it such a
     store raises :class:`acbins.store.StoreMismatch`, naming the setting). A second run on a
     store in use raises :class:`acbins.store.StoreLocked`; an unusable source folder
-    :class:`acbins.errors.SourceError`. Per-object failures do not raise: they are in the
-    summary and the store.
+    :class:`acbins.errors.SourceError`; a store that cannot be written (full or read-only
+    disk) :class:`StoreWriteError`, after stopping the run (the objects done so far stay done).
+    Per-object failures do not raise: they are in the summary and the store.
     """
     settings = RenderSettings.model_validate(settings or {})
     if settings.backend not in BACKENDS:
@@ -248,6 +284,11 @@ def run_render(
         with engine.dask_client(workers, scheduler, backend=settings.backend, client=client) as c:
             timings["cluster"] = time.perf_counter() - t
             summary.workers = len(c.nthreads())
+            if client is not None or scheduler:  # workers this run did not start
+                for worker, problems in engine.check_workers(c, settings.backend).items():
+                    for problem in problems:
+                        summary.warnings.append(f"worker {worker}: {problem}")
+                        log.warning("acbins render: worker %s: %s", worker, problem)
 
             t = time.perf_counter()
             plan = plan_source(
@@ -267,7 +308,13 @@ def run_render(
             done = set(done_indices(out))
             summary.skipped = len(done)
             for o in plan.failed:
-                write_failure(out, o.index, STAGE_PLAN, o.error or "unreadable")
+                try:
+                    write_failure(out, o.index, STAGE_PLAN, o.error or "unreadable")
+                except OSError as exc:
+                    if is_store_write_error(exc):
+                        what = f"recording object {o.index} ({o.id}): {_describe(exc)}"
+                        raise _stopped(out, what, 0) from exc
+                    raise
                 summary.failed.append(FailedObject(o.index, o.id, STAGE_PLAN, o.error or ""))
             todo = [o for o in plan.objects if o.ok and o.index not in done]
             if limit is not None:
@@ -290,10 +337,16 @@ def _compute(
         timings[name] = 0.0
     bar, bar_task = _bar(progress, len(tasks))
     t0 = time.perf_counter()
-    with bar if bar is not None else contextlib.nullcontext():
-        for task, res, exc in engine.run_tasks(client, render_task, tasks, keys):
+    stopped: TaskResult | None = None
+    results = engine.run_tasks(client, render_task, tasks, keys)
+    # closing: on a stop the tasks not finished are cancelled now, not when garbage collected
+    with bar if bar is not None else contextlib.nullcontext(), contextlib.closing(results):
+        for task, res, exc in results:
             if res is None:
                 res = _lost(task, exc)
+            if res.store_error:
+                stopped = res
+                break
             if res.ok:
                 summary.done += 1
                 summary.views += res.views
@@ -313,14 +366,28 @@ def _compute(
     timings["compute"] = time.perf_counter() - t0
     if summary.views:
         summary.views_per_s = summary.views / max(timings["compute"], 1e-9)
+    if stopped is not None:
+        what = f"writing object {stopped.index} ({stopped.id}): {stopped.error}"
+        raise _stopped(summary.store, what, summary.done)
+
+
+def _stopped(store: Path, what: str, n_done: int) -> StoreWriteError:
+    return StoreWriteError(
+        store,
+        f"the store cannot be written, so the run stopped ({what}). Objects done before it "
+        f"stay done ({n_done} in this run) and the store is left valid: free space or make it "
+        "writable, then run the same command again to resume",
+    )
 
 
 def _lost(task: RenderTask, exc: BaseException | None) -> TaskResult:
     """A task whose error escaped it (its worker died, or recording its failure failed):
     record the failure from the driver where the store still takes it."""
     msg = f"task did not finish: {type(exc).__name__}: {exc}"
+    store_error = False
     try:
         write_failure(task.store, task.index, STAGE_RENDER, msg)
     except Exception as err:  # the store itself is broken: the summary still says what happened
         msg += f" (and recording it failed: {_describe(err)})"
-    return TaskResult(task.index, task.id, False, STAGE_RENDER, msg)
+        store_error = is_store_write_error(err)
+    return TaskResult(task.index, task.id, False, STAGE_RENDER, msg, store_error=store_error)

@@ -98,9 +98,20 @@ def render_object(
     the hit pixels (pixel centres) and farthest-point-sample ``settings.points`` of each.
 
     Raises :class:`NothingVisibleError` when no view sees the mesh (a view that misses while
-    others hit is fine: it is stored with ``n_points`` 0).
+    others hit is fine: it is stored with ``n_points`` 0), or when every camera is inside the
+    mesh's bounding box (a mesh far larger than the camera distance, typically one whose
+    ``object/scale`` was not applied: its "views" would be of its inside).
     """
     poses = camera_poses(mesh, settings, object_seed)
+    lo, hi = mesh.bounds
+    eyes = poses[:, :3, 3]
+    if len(eyes) and ((eyes > lo) & (eyes < hi)).all():
+        raise NothingVisibleError(
+            f"no camera sees the mesh from outside: all {settings.views} cameras are inside its "
+            f"bounding box (mesh extent {np.round(hi - lo, 6).tolist()} m, cameras "
+            f"{settings.distance[0]}-{settings.distance[1]} m from its centre); is its "
+            "object/scale right?"
+        )
     points, n_points = render_views(
         renderer,
         mesh,

@@ -7,17 +7,16 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
+from datetime import UTC, datetime
 
-import numpy as np
 import pytest
-import zarr
 from pipeline_helpers import make_source
+from reliability_helpers import assert_same_store, cli_env, done_records, group_alive
 from typer.testing import CliRunner
-from zarr.storage import LocalStore
 
 import acbins.store as S
 from acbins.cli.app import app
+from acbins.store.validate import validate
 
 SMALL = ["--views", "4", "--grasps", "20", "--points", "64", "--width", "64", "--height", "64"]
 runner = CliRunner()
@@ -53,23 +52,19 @@ def test_render_then_label_from_the_command_line(tmp_path):
     assert st.label_specs() == ["y4p2"] and st.labels_done("y4p2").sum() == 2
 
 
-def _arrays(path: Path) -> dict[str, np.ndarray]:
-    store = LocalStore(path, read_only=True)
-    names = ["grasps/pose", "grasps/source_index", "views/camera_pose", "views/points",
-             "views/n_points", "views/grasps"]
-    return {n: zarr.open_array(store, path=n, mode="r")[:] for n in names}
-
-
 @pytest.mark.slow
 @pytest.mark.cluster
 def test_a_killed_run_resumes_to_the_same_arrays(tmp_path):
+    """SIGKILL of the whole run (driver, nannies, workers: its process group) mid-run; the same
+    command again recomputes exactly the objects without a done-record, and the store equals an
+    undisturbed run's in every array, bit for bit."""
     src = make_source(tmp_path / "src", ("Box", "Ball", "Can") * 4, n_grasps=200)
     args = ["--views", "40", "--grasps", "200", "--points", "256", "--workers", "1"]
     cmd = [sys.executable, "-m", "acbins.cli", "render", str(src), *args]
     killed = tmp_path / "killed.zarr"
     proc = subprocess.Popen(
         [*cmd, "--out", str(killed), "--no-progress"], start_new_session=True,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=cli_env(),
     )
     try:
         deadline = time.monotonic() + 120
@@ -78,17 +73,36 @@ def test_a_killed_run_resumes_to_the_same_arrays(tmp_path):
                 break
             time.sleep(0.05)
         assert proc.poll() is None, "the run ended before it could be killed"
+        group = group_alive(proc.pid)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the driver, its nanny and worker processes
         proc.wait(30)
-    n_done = len(S.done_indices(killed))
-    assert 2 <= n_done < 12
-    resumed = subprocess.run([*cmd, "--out", str(killed), "--json"], capture_output=True, text=True)
+    assert len(group) >= 3  # the driver, a nanny and its worker were all in the group
+    deadline = time.monotonic() + 30
+    while group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert group_alive(proc.pid) == []
+    before = done_records(killed)
+    assert 2 <= len(before) < 12
+    t_resume = datetime.now(UTC)
+    resumed = subprocess.run(
+        [*cmd, "--out", str(killed), "--json"], capture_output=True, text=True, env=cli_env()
+    )
     assert resumed.returncode == 0, resumed.stderr
-    assert json.loads(resumed.stdout)["skipped"] >= n_done
+    s = json.loads(resumed.stdout)
+    assert (s["skipped"], s["done"], s["failed"]) == (len(before), 12 - len(before), [])
+    after = done_records(killed)
+    assert sorted(after) == list(range(12))
+    # what had a done-record was left alone; everything else was computed by the second run
+    assert {i: after[i] for i in before} == before
+    again = {i: r for i, r in after.items() if i not in before}
+    assert all(r.finished > t_resume for r in again.values())
+    assert not {r.pid for r in again.values()} & {r.pid for r in before.values()}
+    assert validate(killed) == []
     whole = tmp_path / "whole.zarr"
-    done = subprocess.run([*cmd, "--out", str(whole), "--json"], capture_output=True, text=True)
+    done = subprocess.run(
+        [*cmd, "--out", str(whole), "--json"], capture_output=True, text=True, env=cli_env()
+    )
     assert done.returncode == 0, done.stderr
-    a, b = _arrays(killed), _arrays(whole)
-    for name in a:
-        assert np.array_equal(a[name], b[name]), name
+    names = assert_same_store(killed, whole)
+    assert {"objects/id", "grasps/success", "views/points", "views/grasps"} <= set(names)

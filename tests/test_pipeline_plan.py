@@ -95,7 +95,8 @@ def test_missing_mesh_is_a_plan_failure(source):
     mesh.unlink()
     plan = plan_source(source)
     assert len(plan.failed) >= 1
-    assert all("cannot read file to hash it" in o.error for o in plan.failed)
+    assert all("mesh file does not exist" in o.error and o.grasp_path in o.error
+               for o in plan.failed)
 
 
 def test_unusable_source_raises(tmp_path):
