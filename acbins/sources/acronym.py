@@ -14,7 +14,6 @@ and the problem.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 from collections.abc import Callable
@@ -345,28 +344,10 @@ def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
     )
 
 
-# Text mesh formats trimesh decodes itself: it tries UTF-8, then needs the optional
-# charset_normalizer, which is not a dependency here.
-_TEXT_MESH_SUFFIXES = (".obj", ".off")
-
-
 def _load_trimesh(mesh_path: Path) -> Any:
     """``trimesh.load`` as one mesh, never re-centred (``process=True`` only merges duplicate
-    vertices). A text mesh that is not UTF-8 (e.g. a Latin-1 comment in an OBJ) is read as
-    Latin-1, where trimesh would otherwise fail importing charset_normalizer."""
-    try:
-        return trimesh.load(mesh_path, force="mesh", process=True)
-    except ModuleNotFoundError:
-        if mesh_path.suffix.lower() not in _TEXT_MESH_SUFFIXES:
-            raise
-    text = mesh_path.read_bytes().decode("latin-1")  # every byte is a character: never fails
-    return trimesh.load(
-        io.BytesIO(text.encode("utf-8")),
-        file_type=mesh_path.suffix.lower()[1:],
-        resolver=trimesh.resolvers.FilePathResolver(mesh_path),  # finds the .mtl beside it
-        force="mesh",
-        process=True,
-    )
+    vertices). Text meshes of any encoding decode through charset-normalizer (a dependency)."""
+    return trimesh.load(mesh_path, force="mesh", process=True)
 
 
 def load_mesh(grasp_file: GraspFile | str | Path) -> trimesh.Trimesh:
