@@ -40,7 +40,11 @@ def _print(s: dict[str, Any]) -> None:
         # one line each, never truncated: the id and the reason are what a user acts on
         con.print(
             "[red]failed[/red] "
-            + escape(f"{f['index']} {f['id']}: {f['stage']}: {f['error_type']}: {f['message']}"),
+            + escape(
+                f"{f['index']} {f['id']}: {f['stage']}: "
+                + (f"{f['error_type']}: " if f["error_type"] else "")
+                + f["message"]
+            ),
             soft_wrap=True,
             markup=True,
             highlight=False,

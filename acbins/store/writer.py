@@ -71,7 +71,7 @@ def _create(group: zarr.Group, spec: layout.ArraySpec) -> zarr.Array:
         dtype=spec.dtype,
         chunks=spec.chunks,
         shards=spec.shards,
-        compressors=layout.COMPRESSOR,
+        compressors=spec.compressor,
         fill_value=spec.fill_value,
         dimension_names=spec.dimension_names,
     )
@@ -209,9 +209,9 @@ def _build(path: Path, attrs: RootAttrs, table: list[ObjectEntry]) -> None:
         records.ensure_group(path, f"{kind}/labels")
 
 
-def _open_array(path: Path, name: str) -> zarr.Array:
+def _open_array(path: Path, name: str, config: dict[str, Any] | None = None) -> zarr.Array:
     try:
-        return zarr.open_array(_zstore(path), path=name, mode="r+")
+        return zarr.open_array(_zstore(path), path=name, mode="r+", config=config)
     except FileNotFoundError:
         raise StoreError(
             path,
@@ -342,7 +342,7 @@ def write_failure(
         etype, msg = type(error).__name__, str(error)
         trace = "".join(tb.format_exception(error)) if error.__traceback__ else None
     else:
-        etype, msg, trace = "str", str(error), None
+        etype, msg, trace = "", str(error), None  # a message: no exception type to record
     rec = FailureRecord(
         index=i,
         id=_object_id(path, i),
@@ -401,44 +401,75 @@ def create_labels(path: str | Path, spec_name: str, attrs: dict[str, Any] | None
         records.ensure_group(path, layout.record_dir(kind, spec_name))
 
 
+class LabelWriter:
+    """Writes whole objects' labels of one spec: the store's attributes, the label array and the
+    object ids are read once, not per object (they cost more than the labels themselves).
+
+    ``ids``: ``objects/id`` in store order, if the caller has them (else each object's id is
+    read when its record is written). One writer may be shared by threads: each call writes
+    its own object's shard and record.
+    """
+
+    def __init__(
+        self, path: str | Path, spec_name: str, *, ids: Sequence[str] | None = None
+    ) -> None:
+        self.path = Path(path).absolute()
+        self.attrs = load_attrs(self.path)
+        _label_spec_exists(self.path, spec_name)
+        self.spec_name = spec_name
+        spec = LabelSpec.from_name(spec_name)
+        self.n_yaw, self.n_pitch = spec.n_yaw, spec.n_pitch
+        c = self.attrs.counts
+        self.aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
+        # write_empty_chunks: skip zarr's scan of every shard for "all fill" (labels never are;
+        # ~0.4 ms an object)
+        self.array = _open_array(self.path, self.aspec.name, {"write_empty_chunks": True})
+        self.ids = None if ids is None else [str(x) for x in ids]
+
+    def write(self, index: int, labels: np.ndarray) -> DoneRecord:
+        """Write object ``index``'s labels ``(V, G, 2)`` ``[c_pitch, c_yaw]`` (camera-frame
+        approach bins), then its label done-record (removing a failure record)."""
+        path, c, name = self.path, self.attrs.counts, self.spec_name
+        i = _check_index(path, self.attrs, index)
+        a = np.asarray(labels)
+        if a.shape != (c.views, c.grasps, 2):
+            raise StoreError(
+                path, f"labels {name}: expected shape {(c.views, c.grasps, 2)}, got {a.shape}"
+            )
+        if a.dtype.kind not in "iu":
+            raise StoreError(path, f"labels {name}: expected integers, got {a.dtype}")
+        ny, np_ = self.n_yaw, self.n_pitch
+        if a.size and (
+            (a.dtype.kind == "i" and a.min() < 0)
+            or a[..., 0].max() >= np_
+            or a[..., 1].max() >= ny
+        ):
+            raise StoreError(
+                path, f"labels {name}: c_pitch must be in [0, {np_}), c_yaw in [0, {ny})"
+            )
+        a = np.ascontiguousarray(a, dtype=np.uint8)
+        self.array[self.aspec.rows(i, c.views)] = a
+        rec = DoneRecord(
+            index=i,
+            id=_object_id(path, i) if self.ids is None else self.ids[i],
+            stage="label",
+            spec=name,
+            sha256=_digest([a]),
+            finished=_now(),
+            host=socket.gethostname(),
+            pid=os.getpid(),
+            code_version=acbins.__version__,
+        )
+        records.put(path, layout.record_key(layout.DONE, i, name), rec)
+        records.remove(path, layout.record_key(layout.FAILURES, i, name))
+        return rec
+
+
 def write_labels(path: str | Path, spec_name: str, index: int, labels: np.ndarray) -> DoneRecord:
     """Write object ``index``'s labels ``(V, G, 2)`` ``[c_pitch, c_yaw]`` (camera-frame approach
-    bins) of ``spec_name``, then its label done-record."""
-    path = Path(path).absolute()
-    attrs = load_attrs(path)
-    i = _check_index(path, attrs, index)
-    _label_spec_exists(path, spec_name)
-    spec = LabelSpec.from_name(spec_name)
-    ny, np_ = spec.n_yaw, spec.n_pitch
-    c = attrs.counts
-    a = np.asarray(labels)
-    if a.shape != (c.views, c.grasps, 2):
-        raise StoreError(
-            path, f"labels {spec_name}: expected shape {(c.views, c.grasps, 2)}, got {a.shape}"
-        )
-    if a.dtype.kind not in "iu":
-        raise StoreError(path, f"labels {spec_name}: expected integers, got {a.dtype}")
-    if a.size and (a.min() < 0 or a[..., 0].max() >= np_ or a[..., 1].max() >= ny):
-        raise StoreError(
-            path, f"labels {spec_name}: c_pitch must be in [0, {np_}), c_yaw in [0, {ny})"
-        )
-    a = a.astype(np.uint8)
-    aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
-    _open_array(path, aspec.name)[aspec.rows(i, c.views)] = a
-    rec = DoneRecord(
-        index=i,
-        id=_object_id(path, i),
-        stage="label",
-        spec=spec_name,
-        sha256=_digest([a]),
-        finished=_now(),
-        host=socket.gethostname(),
-        pid=os.getpid(),
-        code_version=acbins.__version__,
-    )
-    records.put(path, layout.record_key(layout.DONE, i, spec_name), rec)
-    records.remove(path, layout.record_key(layout.FAILURES, i, spec_name))
-    return rec
+    bins) of ``spec_name``, then its label done-record. For many objects, one
+    :class:`LabelWriter` is cheaper."""
+    return LabelWriter(path, spec_name).write(index, labels)
 
 
 def done_indices(path: str | Path, spec_name: str | None = None) -> list[int]:
