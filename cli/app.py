@@ -11,6 +11,7 @@ import typer
 from acbins import __version__
 from acbins.cli.check_labels import check_labels
 from acbins.cli.console import console
+from acbins.cli.evaluate import evaluate
 from acbins.cli.label import label
 from acbins.cli.render import render
 from acbins.cli.sample import sample
@@ -52,6 +53,7 @@ app.command("validate")(validate)
 app.command("show")(show)
 app.command("train")(train)
 app.command("sample")(sample)
+app.command("evaluate")(evaluate)
 app.command("render")(render)
 app.command("label")(label)
 

@@ -48,6 +48,7 @@ def test_console_script_lists_commands():
         [sys.executable, "-m", "acbins.cli", "--help"], capture_output=True, text=True, check=True
     ).stdout
     for command in (
-        "synth", "check-labels", "render", "label", "stats", "validate", "show", "train", "sample"
+        "synth", "check-labels", "render", "label", "stats", "validate", "show", "train", "sample",
+        "evaluate",
     ):
         assert command in out

@@ -1,0 +1,276 @@
+"""Writing an evaluation's report: ``report.md``, ``report.json`` and the PNGs.
+
+``report.md`` holds the summary table (every method, every metric, averaged per object then
+over objects), the GoNet paper's numbers beside ours where the paper has them (each labelled
+with its source: most are from its *real-robot* experiments, so they are context, not targets),
+the paper's simulation findings against ours, the per-object table and the settings. Every
+report says that success is decided by acbins' oracle. PNGs: ``success_coverage.png``
+(averaged success-over-coverage curves per method), ``ratio_kept.png`` and
+``bin_success.png`` (success rate per 16 x 8 ground-truth bin of the kept samples, camera
+frame: rows pitch, columns yaw).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acbins.bins import GROUND_TRUTH
+from acbins.evaluate.run import STRATEGIES, EvalResult
+
+ORACLE_NOTE = (
+    "Success is decided by the acbins grasp oracle (acbins.grasps.oracle.GraspOracle: "
+    "collision, contact and friction-cone checks of the Panda gripper on the object's full "
+    "mesh, in the object frame), the same oracle that labelled the built-in data; not by a "
+    "physics simulation or a robot."
+)
+PAPER = "GoNet paper"
+PAPER_CITATION = (
+    "Weng, Lu, Lundell, Kragic: GoNet: An Approach-Constrained Generative Grasp Sampling "
+    "Network (arXiv 2303.07972); numbers as collected in REFERENCES.md"
+)
+# The paper's numbers (REFERENCES.md): real-world table picking unless said otherwise.
+PAPER_NUMBERS = {
+    "ratio_kept": {"gonet": (0.998, f"{PAPER}, real world"),
+                   "graspnet_filtered": (0.086, f"{PAPER}, real world")},
+    "success": {"gonet": (0.84, f"{PAPER}, real-world table picking"),
+                "graspnet": (0.58, f"{PAPER}, real-world table picking")},
+}  # fmt: skip
+PAPER_FINDINGS = (
+    ("success: GoNet PCA bins minus GoNet random bin", "pca", "random", 0.07,
+     f"{PAPER}, simulation (~7 points)"),
+    ("success: GoNet PCA bins minus GraspNet", "pca", "graspnet", 0.08,
+     f"{PAPER}, simulation (~8 points)"),
+)  # fmt: skip
+COLUMNS = (
+    ("ratio_kept", "ratio kept"),
+    ("success", "success"),
+    ("coverage", "coverage (2 cm, 10 deg)"),
+    ("coverage_translation", "coverage (2 cm only)"),
+    ("auc", "success-coverage AUC"),
+    ("auc_translation", "AUC (2 cm only)"),
+    ("topk_success", "top-k success"),
+    ("failed_trial", "failed trials"),
+)
+
+
+def _family(method: str) -> str:
+    if method.startswith("gonet"):
+        return "gonet"
+    return "graspnet" if method == "graspnet" else "graspnet_filtered"
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{100 * x:.1f}%"
+
+
+def _num(x: float | None) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.3f}"
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` with NaN / inf as None and numpy scalars / arrays as Python values (strict JSON)."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return jsonable(x.item())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _paper_cell(method: str) -> str:
+    """The paper's numbers for this method, with their source; the paper's GoNet (and its
+    filtered GraspNet) used PCA bin selection, so only the ``/pca`` rows get them."""
+    fam = _family(method)
+    if fam != "graspnet" and not method.endswith("/pca"):
+        return ""
+    bits = []
+    for key, label in (("ratio_kept", "kept"), ("success", "success")):
+        hit = PAPER_NUMBERS[key].get(fam)
+        if hit:
+            bits.append(f"{label} {_pct(hit[0])} ({hit[1]})")
+    return "; ".join(bits)
+
+
+def markdown(result: EvalResult) -> str:
+    """The report's markdown text."""
+    cfg = result.config
+    s = result.summary
+    lines = [
+        "# acbins evaluate: approach-constrained grasp sampling on held-out objects",
+        "",
+        f"**{ORACLE_NOTE}**",
+        "",
+        f"Store `{cfg['store']}`, objects `{cfg['objects']}` ({len(result.objects)} evaluated"
+        f", {len(result.skipped)} skipped), up to {cfg['views']} views each, {cfg['samples']} "
+        f"samples per method and view, top-k: best {cfg['topk']} of {cfg['topk_samples']}, "
+        f"seed {cfg['seed']}. Coverage: a target is covered by a kept sample within "
+        f"{100 * cfg['max_distance']:g} cm and {cfg['max_angle_deg']:g} degrees of approach "
+        "(GoNet); the 2 cm only columns are 6-DOF GraspNet's translation-only variant. Metrics "
+        "are averaged over each object's views, then over objects.",
+        "",
+        "## Summary",
+        "",
+        "| method | " + " | ".join(c[1] for c in COLUMNS) + " | trials | paper (source) |",
+        "|---" * (len(COLUMNS) + 3) + "|",
+    ]
+    for m in result.methods:
+        row = s.get(m, {})
+        cells = [_num(row.get(k)) if k.startswith("auc") else _pct(row.get(k)) for k, _ in COLUMNS]
+        lines.append(
+            f"| {m} | " + " | ".join(cells) + f" | {row.get('trials', 0)} | {_paper_cell(m)} |"
+        )
+    lines += [
+        "",
+        "`gonet[R]/S`: GoNet run R (its bin resolution) with bin selection S (pca: +v2 and -v2; "
+        "random: one random bin; topdown: gravity's bin; topdown+pca: both). `graspnet`: "
+        "unconstrained (every sample kept, every successful ground-truth grasp a target). "
+        "`graspnet[R]/S`: GraspNet's samples filtered to the bins GoNet R was asked with S. "
+        "A trial that keeps no sample is a failed trial (success 0).",
+        "",
+        f"Paper numbers: {PAPER_CITATION}. Its success and kept numbers come from real-robot "
+        "experiments (success by a real grasp, not our oracle): context, not a like-for-like "
+        "comparison.",
+        "",
+        "## The paper's simulation findings, and ours",
+        "",
+        "| comparison | ours | paper (source) |",
+        "|---|---|---|",
+    ]
+    labels = list(result.runs["gonet"])
+    for text, a, b, paper, src in PAPER_FINDINGS:
+        for lab in labels:
+            mine = s.get(f"gonet[{lab}]/{a}", {}).get("success", math.nan)
+            other = s.get("graspnet" if b == "graspnet" else f"gonet[{lab}]/{b}", {})
+            d = mine - other.get("success", math.nan)
+            ours = "-" if not math.isfinite(d) else f"{100 * d:+.1f} points"
+            lines.append(f"| {text} ({lab}) | {ours} | {100 * paper:+.0f} points ({src}) |")
+    lines += ["", "## Per object (success of kept samples / ratio kept)", ""]
+    objs = sorted({o for m in result.per_object.values() for o in m})
+    if objs:
+        lines.append("| method | " + " | ".join(f"`{o}`" for o in objs) + " |")
+        lines.append("|---" * (len(objs) + 1) + "|")
+        for m in result.methods:
+            po = result.per_object.get(m, {})
+            cells = [
+                f"{_pct(po[o]['success'])} / {_pct(po[o]['ratio_kept'])}" if o in po else "-"
+                for o in objs
+            ]
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    if result.skipped:
+        lines += ["", "## Skipped objects", ""]
+        lines += [f"- `{o}`: {why}" for o, why in result.skipped.items()]
+    lines += [
+        "",
+        "## Runs",
+        "",
+        *(f"- GoNet {lab}: `{p}`" for lab, p in result.runs["gonet"].items()),
+        f"- GraspNet: `{result.runs['graspnet']}`",
+        f"- evaluator: `{result.runs['evaluator']}`",
+        "",
+        "Plots: `success_coverage.png`, `ratio_kept.png`, `bin_success.png`. "
+        "All numbers, per trial too, are in `report.json`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _plots(result: EvalResult, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = list(result.runs["gonet"])
+    paths = []
+
+    # success over coverage: one panel per GoNet run, with GraspNet beside it
+    fig, axes = plt.subplots(1, len(labels), figsize=(5.5 * len(labels), 4.5), squeeze=False)
+    for ax, lab in zip(axes[0], labels, strict=True):
+        for k, strat in enumerate(STRATEGIES):
+            for fam, style in (("gonet", "-"), ("graspnet", "--")):
+                c = result.curves.get(f"{fam}[{lab}]/{strat}")
+                if c:
+                    # markers: a curve that never leaves one point still shows
+                    ax.plot(_arr(c["coverage"]), _arr(c["precision"]), style, marker=".",
+                            ms=3, color=f"C{k}", label=f"{fam}[{lab}]/{strat}")  # fmt: skip
+        c = result.curves.get("graspnet")
+        if c:
+            ax.plot(_arr(c["coverage"]), _arr(c["precision"]), ":", color="k", label="graspnet")
+        ax.set_xlabel("coverage (2 cm, 10 deg)")
+        ax.set_ylabel("success rate (oracle)")
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_title(f"success over coverage, GoNet {lab}")
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    paths.append(out / "success_coverage.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    # ratio kept per method
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(result.methods)), 4.5))
+    vals = [result.summary.get(m, {}).get("ratio_kept", math.nan) for m in result.methods]
+    colours = [f"C{0 if _family(m) == 'gonet' else 1}" for m in result.methods]
+    ax.bar(range(len(vals)), np.nan_to_num(np.asarray(vals, dtype=float)), color=colours)
+    ax.set_xticks(range(len(vals)), result.methods, rotation=70, ha="right", fontsize=7)
+    ax.set_ylabel("ratio of samples in the asked bin(s)")
+    ax.set_ylim(0, 1)
+    fig.tight_layout()
+    paths.append(out / "ratio_kept.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    # success per ground-truth bin: GraspNet, then each GoNet run over all its strategies
+    groups = [("graspnet", ["graspnet"])] + [
+        (f"gonet[{lab}] (all strategies)", [f"gonet[{lab}]/{s}" for s in STRATEGIES])
+        for lab in labels
+    ]
+    fig, axes = plt.subplots(1, len(groups), figsize=(4.5 * len(groups), 3.2), squeeze=False)
+    for ax, (title, members) in zip(axes[0], groups, strict=True):
+        n = sum(np.asarray(result.bins[m]["samples"]) for m in members if m in result.bins)
+        k = sum(np.asarray(result.bins[m]["successes"]) for m in members if m in result.bins)
+        n = np.asarray(n, dtype=float).reshape(GROUND_TRUTH.np, GROUND_TRUTH.ny)
+        k = np.asarray(k, dtype=float).reshape(GROUND_TRUTH.np, GROUND_TRUTH.ny)
+        rate = np.divide(k, n, out=np.full_like(n, np.nan), where=n > 0)
+        im = ax.imshow(rate, vmin=0, vmax=1, cmap="viridis", aspect="auto", origin="upper")
+        ax.set_xlabel("yaw bin (16)")
+        ax.set_ylabel("pitch bin (8)")
+        ax.set_title(title, fontsize=9)
+        fig.colorbar(im, ax=ax, label="success rate")
+    fig.tight_layout()
+    paths.append(out / "bin_success.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths
+
+
+def _arr(x: list[float | None]) -> np.ndarray:
+    return np.asarray([np.nan if v is None else v for v in x], dtype=float)
+
+
+def write_report(result: EvalResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``report.md``, ``report.json`` and the PNGs into ``out_dir`` (created); returns
+    their paths by name."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"note": ORACLE_NOTE, "paper": {"numbers": PAPER_NUMBERS, "source": PAPER_CITATION},
+           **result.as_dict()}  # fmt: skip
+    paths = {"json": out / "report.json", "md": out / "report.md"}
+    paths["json"].write_text(json.dumps(jsonable(doc), indent=1, allow_nan=False))
+    paths["md"].write_text(markdown(result))
+    for p in _plots(result, out):
+        paths[p.stem] = p
+    return paths
+
+
+__all__ = ["ORACLE_NOTE", "PAPER_NUMBERS", "jsonable", "markdown", "write_report"]

@@ -1,0 +1,500 @@
+"""The GoNet paper's simulation experiment on held-out objects (``acbins evaluate``).
+
+For every chosen object (default: the ``test`` split, held out by object) and ``views`` of its
+views, each method draws ``samples`` grasps for the view's partial cloud, in the view's camera
+frame (OpenCV, metres). The evaluator run scores every sample. The **oracle**
+(:class:`acbins.grasps.oracle.GraspOracle`, on the object's full mesh, in the object frame:
+camera-frame samples are mapped back with ``camera_pose @ G_cam``) decides each sample's
+success, the same oracle that labels the built-in data.
+
+Methods, for every GoNet run (label: its bin resolution, e.g. ``y8p4``):
+
+* ``gonet[R]/pca``: half the samples in the bin of +v2, half in that of -v2 (the observed
+  cloud's second principal axis, :meth:`acbins.bins.BinSpec.pca_bins`);
+* ``gonet[R]/random``: one bin drawn uniformly per view;
+* ``gonet[R]/topdown``: the bin of gravity in the camera frame. Built-in and Acronym objects
+  stand on their +z, so gravity is ``(0, 0, -1)`` in the object frame and
+  ``R_c^T (0, 0, -1)`` in the camera frame (``R_c`` the rotation of ``camera_pose``);
+* ``gonet[R]/topdown+pca``: a third of the samples in the top-down bin, the rest split over
+  the two PCA bins (our reading of "top-down and PCA bins": the union of both selections);
+* ``graspnet[R]/S``: the unconstrained GraspNet's samples filtered to the bins GoNet ``R`` was
+  asked with strategy ``S`` (the same bins, the same view);
+* ``graspnet``: GraspNet unconstrained: every sample kept, every successful ground-truth grasp
+  of the view a coverage target.
+
+A GoNet sample is kept when it lands in the bin asked of it; a filtered GraspNet sample when it
+lands in any bin GoNet was asked. Coverage targets are the view's successful ground-truth
+grasps (the store's, in the camera frame) in the 16 x 8 ground-truth bins that overlap an asked
+bin (:func:`acbins.evaluate.metrics.coverage_targets`). Top-k success uses a seeded subset of
+``topk_samples`` of the samples (i.i.d. draws, so a subset is a smaller draw), then the ``topk``
+best-scored kept ones.
+
+Metrics are computed per trial (object, view, method), averaged over an object's views, then
+over objects (coverage over the trials that have targets). Everything is seeded by
+``(seed, object, view, method)``: the numbers do not depend on the order of the objects.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+import trimesh
+
+from acbins import se3
+from acbins.bins import GROUND_TRUTH, BinSpec
+from acbins.evaluate import metrics as M
+from acbins.grasps.oracle import GraspOracle
+from acbins.model.cvae import GraspCVAE
+from acbins.model.evaluator import GraspEvaluator
+from acbins.model.negatives import find_mesh
+from acbins.sample import LoadedRun, choose_bins, load_run, resample, sample_grasps
+from acbins.store.reader import Store, open_store
+
+STRATEGIES = ("pca", "random", "topdown", "topdown+pca")
+OBJECT_GRAVITY = np.array([0.0, 0.0, -1.0])  # objects stand on their +z (Acronym, built-in)
+MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
+THRESHOLDS = np.linspace(0.0, 1.0, 51)  # score grid of the averaged success-coverage curves
+SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
+
+MeshLookup = Callable[[int], trimesh.Trimesh | None]
+Progress = Callable[[int, int, str], None]
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Settings of one evaluation (lengths in metres, angles in degrees)."""
+
+    store: str
+    gonet: tuple[str, ...]
+    graspnet: str
+    evaluator: str
+    objects: str = "test"  # a split name, "all", or comma-separated object ids / indices
+    views: int = 10
+    samples: int = 1000
+    topk_samples: int = M.TOP_K_SAMPLES
+    topk: int = M.TOP_K
+    seed: int = 0
+    device: str = "cpu"
+    max_distance: float = M.MAX_DISTANCE
+    max_angle_deg: float = M.MAX_ANGLE_DEG
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["gonet"] = list(self.gonet)
+        return d
+
+
+@dataclass
+class EvalResult:
+    """What :func:`run_evaluation` measured: per-trial rows, per-method summaries (averaged
+    per object, then over objects), averaged success-coverage curves on :data:`THRESHOLDS`,
+    per-bin counts on the 16 x 8 ground-truth bins, and the objects left out with why."""
+
+    config: dict[str, Any]
+    runs: dict[str, Any]
+    methods: list[str]
+    trials: list[dict[str, Any]] = field(default_factory=list)
+    summary: dict[str, dict[str, float]] = field(default_factory=dict)
+    per_object: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    curves: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+    bins: dict[str, dict[str, list[list[int]]]] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+    objects: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+# --- small pure helpers ---------------------------------------------------------------------
+def gravity_in_camera(camera_pose: np.ndarray, gravity: np.ndarray = OBJECT_GRAVITY) -> np.ndarray:
+    """Unit gravity ``(3,)`` in the camera frame of ``camera_pose`` (camera in the object frame,
+    OpenCV): ``R_c^T g_obj``, a direction, so the translation plays no part."""
+    g = np.asarray(camera_pose, dtype=np.float64)[:3, :3].T @ np.asarray(gravity, float)
+    return g / np.linalg.norm(g)
+
+
+def derive_seed(*parts: int) -> int:
+    """A 32-bit seed from integers (root seed, object, view, method): order-independent runs."""
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
+
+
+def method_bins(
+    spec: BinSpec,
+    points: np.ndarray,
+    strategy: str,
+    n: int,
+    gravity: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Flat bins ``(n,)`` of ``spec`` asked of ``n`` samples under ``strategy`` (one of
+    :data:`STRATEGIES`) for the camera-frame cloud ``points`` and gravity (camera frame)."""
+    if strategy == "topdown+pca":
+        k = n // 3
+        top = choose_bins(spec, points, "topdown", k, gravity)
+        return np.concatenate([top, choose_bins(spec, points, "pca", n - k)])
+    return choose_bins(spec, points, strategy, n, gravity, rng)
+
+
+def select_objects(store: Store, which: str) -> list[int]:
+    """Done objects to evaluate: a split name (``test``, ``train``), ``all``, or a comma list of
+    object ids or indices."""
+    done = store.done
+    table = store.objects
+    if which == "all":
+        return [int(i) for i in np.flatnonzero(done)]
+    if "," in which or which.isdigit() or which in set(table.id.tolist()):
+        out = []
+        for part in (p.strip() for p in which.split(",") if p.strip()):
+            i = int(part) if part.isdigit() else table.index(part)
+            if not done[i]:
+                raise ValueError(f"object {part} is not done in {store.path}")
+            out.append(i)
+        return out
+    sel = np.flatnonzero(done & (table.split == which))
+    if len(sel) == 0:
+        raise ValueError(f"{store.path}: no done object in the {which!r} split")
+    return [int(i) for i in sel]
+
+
+def select_views(n_points: np.ndarray, views: int, seed: int, index: int) -> np.ndarray:
+    """Up to ``views`` view indices (sorted) among those with at least :data:`MIN_POINTS`
+    points, drawn with the seed of ``(seed, index)``."""
+    ok = np.flatnonzero(np.asarray(n_points) >= MIN_POINTS)
+    if len(ok) <= views:
+        return ok
+    rng = np.random.default_rng(derive_seed(seed, index, 1))
+    return np.sort(rng.choice(ok, views, replace=False))
+
+
+@torch.no_grad()
+def score_grasps(
+    evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0
+) -> np.ndarray:
+    """Evaluator success probabilities ``(M,)`` of camera-frame grasps ``poses (M, 4, 4)`` for
+    the camera-frame cloud ``points (N, 3)``; the cloud is resampled and centred as in training,
+    the grasps shifted alike, and scored in chunks of :data:`SCORE_CHUNK` (memory)."""
+    model = evaluator.model
+    if not isinstance(model, GraspEvaluator):
+        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
+    rng = np.random.default_rng(seed)
+    cloud = resample(np.asarray(points, dtype=np.float64), evaluator.n_points, rng)
+    shift = cloud.mean(axis=0)
+    device = next(model.parameters()).device
+    xyz = torch.from_numpy((cloud - shift).astype(np.float32))[None].to(device)
+    g7 = se3.pose_to_7(np.asarray(poses, dtype=np.float64))
+    g7[:, :3] -= shift
+    g7t = torch.from_numpy(g7.astype(np.float32)).to(device)
+    out = np.empty(len(g7))
+    for s in range(0, len(g7), SCORE_CHUNK):
+        logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
+        out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
+    return out
+
+
+def trial_metrics(
+    targets: np.ndarray,
+    samples: np.ndarray,
+    kept: np.ndarray,
+    success: np.ndarray,
+    scores: np.ndarray,
+    topk_subset: np.ndarray,
+    topk: int = M.TOP_K,
+    max_distance: float = M.MAX_DISTANCE,
+    max_angle_deg: float = M.MAX_ANGLE_DEG,
+) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """The scalar metrics of one trial and its success-coverage curve on :data:`THRESHOLDS`.
+
+    ``targets (T, 4, 4)`` and ``samples (M, 4, 4)`` in one frame (camera); ``kept``,
+    ``success`` (oracle; only read where kept) and ``scores`` ``(M,)``; ``topk_subset``: the
+    indices of the samples that make the top-k draw."""
+    kept = np.asarray(kept, dtype=bool)
+    K = samples[kept]
+    sc, ok = scores[kept], success[kept]
+    best = M.best_cover_score(targets, K, sc, max_distance, max_angle_deg)
+    best_t = M.best_cover_score(targets, K, sc, max_distance, None)
+    curve = M.success_coverage_curve(sc, ok, best)
+    curve_t = M.success_coverage_curve(sc, ok, best_t)
+    grid = M.success_coverage_curve(sc, ok, best, THRESHOLDS)
+    sub = np.zeros(len(samples), dtype=bool)
+    sub[topk_subset] = True
+    n_t = len(targets)
+    auc, auc_t = (math.nan, math.nan)
+    if n_t:
+        # a trial that keeps nothing covers nothing: area 0, like its success
+        auc = M.curve_auc(curve["coverage"], curve["precision"]) if kept.any() else 0.0
+        auc_t = M.curve_auc(curve_t["coverage"], curve_t["precision"]) if kept.any() else 0.0
+    row = {
+        "samples": len(samples),
+        "kept": int(kept.sum()),
+        "targets": n_t,
+        "failed_trial": bool(not kept.any()),
+        "ratio_kept": M.ratio_kept(kept),
+        "success": M.success_rate(success, kept),
+        "coverage": float(np.isfinite(best).mean()) if n_t else math.nan,
+        "coverage_translation": float(np.isfinite(best_t).mean()) if n_t else math.nan,
+        "auc": auc,
+        "auc_translation": auc_t,
+        "topk_success": M.topk_success(scores, success, topk, kept & sub),
+    }
+    return row, {"precision": grid["precision"], "coverage": grid["coverage"]}
+
+
+# --- the runner -------------------------------------------------------------------------------
+def _run_labels(runs: Sequence[LoadedRun]) -> list[str]:
+    labels, seen = [], {}
+    for r in runs:
+        name = r.spec.name
+        seen[name] = seen.get(name, 0) + 1
+        labels.append(name if seen[name] == 1 else f"{name}#{seen[name]}")
+    return labels
+
+
+def method_names(labels: Sequence[str]) -> list[str]:
+    """Every method of a report, in table order."""
+    out = [f"gonet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
+    out.append("graspnet")
+    out += [f"graspnet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
+    return out
+
+
+class _Accumulator:
+    """Running sums of the curves and per-bin counts of each method."""
+
+    def __init__(self, methods: Sequence[str]) -> None:
+        k = len(THRESHOLDS)
+        self.p = {m: np.zeros(k) for m in methods}
+        self.pn = {m: np.zeros(k) for m in methods}
+        self.c = {m: np.zeros(k) for m in methods}
+        self.cn = {m: np.zeros(k) for m in methods}
+        shape = (GROUND_TRUTH.np, GROUND_TRUTH.ny)
+        self.n = {m: np.zeros(shape, dtype=np.int64) for m in methods}
+        self.s = {m: np.zeros(shape, dtype=np.int64) for m in methods}
+
+    def add(self, m: str, curve: dict[str, np.ndarray], kept_poses, kept_success) -> None:
+        for arr, sums, counts in ((curve["precision"], self.p, self.pn),
+                                  (curve["coverage"], self.c, self.cn)):  # fmt: skip
+            ok = np.isfinite(arr)
+            sums[m][ok] += arr[ok]
+            counts[m][ok] += 1
+        n, s = M.per_bin_counts(kept_poses, kept_success)
+        self.n[m] += n
+        self.s[m] += s
+
+    def curves(self) -> dict[str, dict[str, list[float]]]:
+        def mean(s, n):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                return np.where(n > 0, s / np.maximum(n, 1), np.nan).tolist()
+
+        return {
+            m: {
+                "threshold": THRESHOLDS.tolist(),
+                "precision": mean(self.p[m], self.pn[m]),
+                "coverage": mean(self.c[m], self.cn[m]),
+            }
+            for m in self.p
+        }
+
+    def bins(self) -> dict[str, dict[str, list[list[int]]]]:
+        return {m: {"samples": self.n[m].tolist(), "successes": self.s[m].tolist()} for m in self.n}
+
+
+SCALARS = ("ratio_kept", "success", "coverage", "coverage_translation", "auc",
+           "auc_translation", "topk_success", "failed_trial")  # fmt: skip
+
+
+def aggregate(
+    trials: Sequence[dict[str, Any]], methods: Sequence[str]
+) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, dict[str, float]]]]:
+    """Per method: each metric averaged over an object's views (NaN trials left out), then over
+    the objects; also the per-object means. ``failed_trial`` becomes the fraction of trials."""
+    summary: dict[str, dict[str, float]] = {}
+    per_object: dict[str, dict[str, dict[str, float]]] = {}
+    for m in methods:
+        rows = [t for t in trials if t["method"] == m]
+        objs = sorted({t["object"] for t in rows})
+        per_object[m] = {}
+        for o in objs:
+            mine = [t for t in rows if t["object"] == o]
+            per_object[m][o] = {k: _nanmean([float(t[k]) for t in mine]) for k in SCALARS}
+            per_object[m][o]["trials"] = len(mine)
+        summary[m] = {k: _nanmean([per_object[m][o][k] for o in objs]) for k in SCALARS}
+        summary[m]["trials"] = len(rows)
+        summary[m]["objects"] = len(objs)
+    return summary, per_object
+
+
+def _nanmean(x: Sequence[float]) -> float:
+    a = np.asarray(x, dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else math.nan
+
+
+def run_evaluation(
+    cfg: EvalConfig,
+    *,
+    mesh_lookup: MeshLookup | None = None,
+    progress: Progress | None = None,
+) -> EvalResult:
+    """Evaluate every method of ``cfg`` on its objects (see the module docstring).
+
+    ``mesh_lookup(index)`` gives an object's mesh in the object frame (default
+    :func:`acbins.model.negatives.find_mesh`, through the store's source folder); an object
+    without one is skipped and listed in ``skipped``. ``progress(done, total, object_id)`` is
+    called after each object."""
+    if not cfg.gonet:
+        raise ValueError("evaluate needs at least one --gonet run")
+    store = open_store(cfg.store)
+    lookup = mesh_lookup or (lambda i: find_mesh(store, i))
+    gonets = [load_run(p, cfg.device) for p in cfg.gonet]
+    for r in gonets:
+        if not (isinstance(r.model, GraspCVAE) and r.model.spec is not None):
+            raise ValueError(f"{r.checkpoint} is not a GoNet run")
+    graspnet = load_run(cfg.graspnet, cfg.device)
+    if not (isinstance(graspnet.model, GraspCVAE) and graspnet.model.spec is None):
+        raise ValueError(f"{graspnet.checkpoint} is not a GraspNet (unconstrained) run")
+    evaluator = load_run(cfg.evaluator, cfg.device)
+    if not isinstance(evaluator.model, GraspEvaluator):
+        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
+    labels = _run_labels(gonets)
+    methods = method_names(labels)
+    result = EvalResult(
+        config=cfg.as_dict(),
+        runs={
+            "gonet": {lab: str(r.checkpoint) for lab, r in zip(labels, gonets, strict=True)},
+            "graspnet": str(graspnet.checkpoint),
+            "evaluator": str(evaluator.checkpoint),
+        },
+        methods=methods,
+    )
+    acc = _Accumulator(methods)
+    ctx = _Context(cfg, gonets, labels, graspnet, evaluator, result, acc)
+    indices = select_objects(store, cfg.objects)
+    for done, i in enumerate(indices, 1):
+        oid = str(store.objects.id[i])
+        mesh = lookup(i)
+        if mesh is None:
+            result.skipped[oid] = "mesh not reachable through the store's source folder"
+        else:
+            _evaluate_object(ctx, store, i, oid, mesh)
+        if progress is not None:
+            progress(done, len(indices), oid)
+    result.summary, result.per_object = aggregate(result.trials, methods)
+    result.curves, result.bins = acc.curves(), acc.bins()
+    return result
+
+
+@dataclass
+class _Context:
+    """What every view of one evaluation needs."""
+
+    cfg: EvalConfig
+    gonets: Sequence[LoadedRun]
+    labels: Sequence[str]
+    graspnet: LoadedRun
+    evaluator: LoadedRun
+    result: EvalResult
+    acc: _Accumulator
+
+
+def _evaluate_object(ctx: _Context, store: Store, i: int, oid: str, mesh: trimesh.Trimesh) -> None:
+    cfg = ctx.cfg
+    views = store.views(i)
+    chosen = select_views(views.n_points, cfg.views, cfg.seed, i)
+    if len(chosen) == 0:
+        ctx.result.skipped[oid] = f"no view with at least {MIN_POINTS} points"
+        return
+    oracle = GraspOracle(mesh)
+    ok_grasps = np.asarray(store.grasps(i).success, dtype=bool)
+    ctx.result.objects.append(oid)
+    for v in chosen.tolist():
+        cam = np.asarray(views.camera_pose[v], dtype=np.float64)
+        points = np.asarray(views.points[v][: int(views.n_points[v])], dtype=np.float64)
+        gt = se3.pose_from_7(np.asarray(views.grasps7[v], dtype=np.float64))[ok_grasps]
+        _evaluate_view(ctx, oracle, i, oid, v, cam, points, gt)
+
+
+def _evaluate_view(
+    ctx: _Context,
+    oracle: GraspOracle,
+    i: int,
+    oid: str,
+    v: int,
+    cam: np.ndarray,
+    points: np.ndarray,
+    gt: np.ndarray,
+) -> None:
+    """Every method on one view: ``cam`` its camera pose, ``points`` its cloud and ``gt`` its
+    successful ground-truth grasps (camera frame)."""
+    cfg = ctx.cfg
+    n = cfg.samples
+    gravity = gravity_in_camera(cam)
+    sub = np.random.default_rng(derive_seed(cfg.seed, i, v, 2)).choice(
+        n, min(n, cfg.topk_samples), replace=False
+    )
+
+    def record(method: str, samples, kept, success, scores, targets, asked) -> None:
+        row, curve = trial_metrics(
+            targets, samples, kept, success, scores, sub, cfg.topk,
+            cfg.max_distance, cfg.max_angle_deg,
+        )  # fmt: skip
+        row.update(method=method, object=oid, index=i, view=v, asked=asked)
+        ctx.result.trials.append(row)
+        ctx.acc.add(method, curve, samples[kept], success[kept])
+
+    def verdicts(poses_cam: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        # the oracle works in the object frame: G_obj = camera_pose @ G_cam
+        out = np.zeros(len(poses_cam), dtype=bool)
+        if mask.any():
+            out[mask] = oracle.label(cam @ poses_cam[mask])
+        return out
+
+    # GraspNet once per view, reused by every filtered variant
+    gseed = derive_seed(cfg.seed, i, v, 3)
+    g = sample_grasps(ctx.graspnet, points, np.zeros(n, dtype=np.int64), seed=gseed)
+    g_scores = score_grasps(ctx.evaluator, points, g["poses"], gseed)
+    g_success = verdicts(g["poses"], np.ones(n, dtype=bool))
+    record("graspnet", g["poses"], np.ones(n, dtype=bool), g_success, g_scores, gt, [])
+
+    for k, (run, lab) in enumerate(zip(ctx.gonets, ctx.labels, strict=True)):
+        spec = run.spec
+        g_flat = spec.flat(spec.label_poses(g["poses"]))
+        for s_i, strategy in enumerate(STRATEGIES):
+            seed = derive_seed(cfg.seed, i, v, 10 + k, s_i)
+            asked = method_bins(spec, points, strategy, n, gravity, np.random.default_rng(seed))
+            res = sample_grasps(run, points, asked, seed=seed)
+            kept = res["in_bin"]
+            # only kept samples enter the curve and top-k: score those alone
+            scores = np.full(n, np.nan)
+            scores[kept] = score_grasps(ctx.evaluator, points, res["poses"][kept], seed)
+            success = verdicts(res["poses"], kept)
+            uniq = np.unique(asked)
+            targets = gt[M.coverage_targets(gt, uniq, spec)]
+            record(f"gonet[{lab}]/{strategy}", res["poses"], kept, success, scores, targets,
+                   uniq.tolist())  # fmt: skip
+            g_kept = M.in_asked_bins(g_flat, uniq)
+            record(f"graspnet[{lab}]/{strategy}", g["poses"], g_kept, g_success, g_scores,
+                   targets, uniq.tolist())  # fmt: skip
+
+
+__all__ = [
+    "OBJECT_GRAVITY",
+    "STRATEGIES",
+    "THRESHOLDS",
+    "EvalConfig",
+    "EvalResult",
+    "aggregate",
+    "derive_seed",
+    "gravity_in_camera",
+    "method_bins",
+    "method_names",
+    "run_evaluation",
+    "score_grasps",
+    "select_objects",
+    "select_views",
+    "trial_metrics",
+]

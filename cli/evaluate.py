@@ -1,0 +1,79 @@
+"""`acbins evaluate`: the GoNet paper's experiments on held-out objects. The work is
+:mod:`acbins.evaluate.run`'s and :mod:`acbins.evaluate.report`'s; this parses, shows progress
+and prints the summary."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def evaluate(
+    store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to evaluate on.")],
+    gonet: Annotated[
+        list[Path],
+        typer.Option("--gonet", help="A GoNet run folder; repeat for a resolution ablation."),
+    ],
+    graspnet: Annotated[Path, typer.Option("--graspnet", help="The GraspNet (baseline) run.")],
+    evaluator: Annotated[
+        Path, typer.Option("--evaluator", help="The evaluator run that scores every sample.")
+    ],
+    out: Annotated[
+        Path, typer.Option("--out", help="Report folder: report.md, report.json, PNGs.")
+    ],
+    objects: Annotated[
+        str,
+        typer.Option(
+            "--objects", help="A split (test, train), all, or comma-separated object ids."
+        ),
+    ] = "test",
+    views: Annotated[int, typer.Option("--views", min=1, help="Views per object.")] = 10,
+    samples: Annotated[
+        int, typer.Option("--samples", min=1, help="Samples per method and view.")
+    ] = 1000,
+    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
+    device: Annotated[str, typer.Option("--device", help="cpu or cuda.")] = "cpu",
+) -> None:
+    """Compare GoNet (PCA, random, top-down, top-down + PCA bins) with GraspNet (unconstrained
+    and filtered to GoNet's bins): ratio kept, coverage, success, success-over-coverage AUC and
+    top-k success, per object and view, success decided by the acbins oracle."""
+    from acbins.cli.console import console, fmt_rate, progress_bar
+    from acbins.evaluate.report import ORACLE_NOTE, write_report
+    from acbins.evaluate.run import EvalConfig, run_evaluation
+
+    cfg = EvalConfig(
+        store=str(store),
+        gonet=tuple(str(p) for p in gonet),
+        graspnet=str(graspnet),
+        evaluator=str(evaluator),
+        objects=objects,
+        views=views,
+        samples=samples,
+        seed=seed,
+        device=device,
+    )
+    with progress_bar() as bar:
+        task = bar.add_task("objects", total=None)
+
+        def tick(done: int, total: int, oid: str) -> None:
+            bar.update(task, completed=done, total=total, description=f"objects ({oid})")
+
+        try:
+            result = run_evaluation(cfg, progress=tick)
+        except ValueError as exc:
+            console.print(f"[red]error:[/red] {exc}", highlight=False)
+            raise typer.Exit(2) from None
+    paths = write_report(result, out)
+    for m in result.methods:
+        s = result.summary.get(m, {})
+        console.print(
+            f"{m:28s} kept {fmt_rate(s.get('ratio_kept'))}, success {fmt_rate(s.get('success'))}"
+            f", coverage {fmt_rate(s.get('coverage'))}",
+            highlight=False,
+        )
+    if result.skipped:
+        console.print(f"[yellow]{len(result.skipped)} object(s) skipped[/yellow] (see report.md)")
+    console.print(ORACLE_NOTE, highlight=False)
+    console.print(f"report: {paths['md']}", highlight=False)
