@@ -54,12 +54,37 @@ import zarr
 from torch.utils.data import Dataset, Sampler
 from zarr.storage import LocalStore
 
-from acbins import se3
 from acbins.bins import BinSpec
-from acbins.conventions import APPROACH_AXIS
 from acbins.store.reader import Store, open_store
 
 _EYE = np.eye(4, dtype=np.float32)
+
+
+def _quadratic_form() -> np.ndarray:
+    """``(16, 9)``: ``R = (q q^T).ravel() @ Q / |q|^2`` is the rotation of quaternion ``q``
+    (w, x, y, z; any length): the entries of :func:`acbins.se3.matrix_from_quat` written as
+    quadratic forms, so one matrix product converts many quaternions (per item this was half
+    the time of ``matrix_from_quat``'s dozen small numpy calls)."""
+    Q = np.zeros((4, 4, 3, 3))
+    w, x, y, z = range(4)
+    terms = {
+        (0, 0): [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)],
+        (0, 1): [(2, x, y), (-2, w, z)],
+        (0, 2): [(2, x, z), (2, w, y)],
+        (1, 0): [(2, x, y), (2, w, z)],
+        (1, 1): [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)],
+        (1, 2): [(2, y, z), (-2, w, x)],
+        (2, 0): [(2, x, z), (-2, w, y)],
+        (2, 1): [(2, y, z), (2, w, x)],
+        (2, 2): [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)],
+    }
+    for (i, j), ts in terms.items():
+        for c, a, b in ts:
+            Q[a, b, i, j] += c
+    return Q.reshape(16, 9)
+
+
+_QUAD = _quadratic_form()
 
 
 @dataclass(frozen=True)
@@ -75,22 +100,49 @@ class _Object:
     flat: np.ndarray | None  # (V, G) i64 flat bins, or None without a spec
 
 
-def _poses(g7: np.ndarray, shift: np.ndarray, k: int, k_neg: int, n_pos: int):
+def _rotations(q: np.ndarray) -> np.ndarray:
+    """Rotations ``(n, 3, 3)`` float64 of quaternions ``(n, 4)`` (w, x, y, z), normalised."""
+    q = q.astype(np.float64)
+    outer = (q[:, :, None] * q[:, None, :]).reshape(-1, 16)
+    R = outer @ _QUAD
+    R /= (q * q).sum(axis=1, keepdims=True)
+    return R.reshape(-1, 3, 3)
+
+
+def _poses(
+    g7: np.ndarray, shift: np.ndarray, n_pos: int, eye_pos: np.ndarray, eye_neg: np.ndarray
+) -> list[np.ndarray]:
     """Poses of the positives ``g7[:n_pos]`` and negatives ``g7[n_pos:]`` (7-vectors) with
     ``shift`` subtracted from their translations: ``(k, 4, 4)`` and ``(k_neg, 4, 4)`` f32,
-    identity-padded, with their masks. One quaternion conversion for both."""
+    identity-padded (``eye_pos`` / ``eye_neg`` are the all-identity templates), with their
+    masks. One quaternion conversion for both."""
     T = np.empty((len(g7), 4, 4), dtype=np.float32)
-    T[:, :3, :3] = se3.matrix_from_quat(g7[:, 3:7])
+    T[:, :3, :3] = _rotations(g7[:, 3:7])
     T[:, :3, 3] = g7[:, :3] - shift
     T[:, 3] = (0.0, 0.0, 0.0, 1.0)
     out = []
-    for rows, size in ((T[:n_pos], k), (T[n_pos:], k_neg)):
-        pose = np.broadcast_to(_EYE, (size, 4, 4)).copy()
+    for rows, eye in ((T[:n_pos], eye_pos), (T[n_pos:], eye_neg)):
+        pose = eye.copy()
         pose[: len(rows)] = rows
-        mask = np.zeros(size, dtype=bool)
+        mask = np.zeros(len(eye), dtype=bool)
         mask[: len(rows)] = True
         out += [pose, mask]
     return out
+
+
+def _flat(spec: BinSpec, labels: np.ndarray) -> np.ndarray:
+    """:meth:`BinSpec.flat` of uint8 labels ``(..., 2)``, checked with two reductions rather
+    than BinSpec's general ones (a quarter of the time on an object's 100k labels)."""
+    c_pitch, c_yaw = labels[..., 0], labels[..., 1]
+    if labels.dtype != np.uint8 or (c_pitch.max(initial=0) >= spec.np) or (
+        c_yaw.max(initial=0) >= spec.ny
+    ):
+        return spec.flat(labels)  # the general path: converts, or says what is wrong
+    return c_pitch.astype(np.int64) * spec.ny + c_yaw
+
+
+def _scalar(x: int) -> torch.Tensor:
+    return torch.from_numpy(np.array(x, dtype=np.int64))  # ~3x cheaper than torch.tensor(x)
 
 
 def _padded(x: np.ndarray, k: int, fill: int) -> np.ndarray:
@@ -151,6 +203,8 @@ class ViewDataset(Dataset):
         self.items = np.stack([obj, view], axis=1).astype(np.int64)  # (M, 2), object-major
         self._cache: OrderedDict[int, _Object] = OrderedDict()
         self._pid = os.getpid()
+        self._eye_pos = np.tile(_EYE, (self.k, 1, 1))
+        self._eye_neg = np.tile(_EYE, (self.k_neg, 1, 1))
 
     def _read(self, name: str) -> np.ndarray:
         z = zarr.open_array(LocalStore(self.store.path, read_only=True), path=name, mode="r")
@@ -194,12 +248,16 @@ class ViewDataset(Dataset):
             if self.stored_labels:
                 lab = st.labels(self.spec.name, i)
             else:
-                R = se3.matrix_from_quat(v.grasps7[..., 3:7].astype(np.float64))
-                lab = self.spec.label(R[..., APPROACH_AXIS])
-            flat = self.spec.flat(lab)
+                # BinSpec.label_poses, exactly, ~10x faster (imported here: the pipeline is
+                # not needed when the store has the labels)
+                from acbins.pipeline.label import compute_labels
+
+                lab = compute_labels(v.grasps7, self.spec)
+            flat = _flat(self.spec, lab)
         n = self._n_points[i]
-        valid = np.arange(v.points.shape[1])[None, :] < n[:, None]  # (V, N)
-        sums = np.einsum("vn,vnk->vk", valid, v.points, dtype=np.float64)
+        valid = (np.arange(v.points.shape[1])[None, :] < n[:, None]).astype(np.float64)
+        # (V, 1, N) @ (V, N, 3): the valid points' sums in one batched product (5x einsum)
+        sums = np.matmul(valid[:, None, :], v.points.astype(np.float64))[:, 0]
         shift = (sums / np.maximum(n, 1)[:, None]).astype(np.float32)
         o = _Object(
             points=v.points,
@@ -223,28 +281,28 @@ class ViewDataset(Dataset):
         shift = o.shift[v]
         valid = o.points[v, :n]
         # the valid points repeat into the padding, so every row is a point of the cloud
-        points = (valid if n == N else np.resize(valid, (N, 3))) - shift
+        points = (valid if n == N else valid[np.arange(N) % n]) - shift
         rng = np.random.default_rng((self.seed, self.epoch, i, v))
         pos = o.pos if len(o.pos) <= self.k else rng.choice(o.pos, self.k, replace=False)
         neg = o.neg if len(o.neg) <= self.k_neg else rng.choice(o.neg, self.k_neg, replace=False)
         g7 = o.grasps7[v]
         pos_pose, pos_mask, neg_pose, neg_mask = _poses(
-            g7[np.concatenate([pos, neg])], shift, self.k, self.k_neg, len(pos)
+            g7[np.concatenate([pos, neg])], shift, len(pos), self._eye_pos, self._eye_neg
         )
         point_mask = np.zeros(N, dtype=bool)
         point_mask[:n] = True
         out = {
             "points": torch.from_numpy(points),
             "point_mask": torch.from_numpy(point_mask),
-            "n_points": torch.tensor(n),
+            "n_points": _scalar(n),
             "shift": torch.from_numpy(shift.copy()),
             "camera_pose": torch.from_numpy(o.camera_pose[v].copy()),
             "pos_pose": torch.from_numpy(pos_pose),
             "pos_mask": torch.from_numpy(pos_mask),
             "neg_pose": torch.from_numpy(neg_pose),
             "neg_mask": torch.from_numpy(neg_mask),
-            "object": torch.tensor(i),
-            "view": torch.tensor(v),
+            "object": _scalar(i),
+            "view": _scalar(v),
         }
         if o.flat is not None:
             flat = o.flat[v]

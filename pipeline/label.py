@@ -266,6 +266,13 @@ def _fast_block(g: np.ndarray, spec: BinSpec, out: np.ndarray, unsure: np.ndarra
     squared norm is out of float32's comfortable range (zero and non-finite ones included).
     Everywhere else the label is the float64 one: the float32 angle is within the budget of the
     float64 angle, and no edge lies within the budget."""
+    # |q|^2 out of float32's range over/underflows (and casts NaN); those rows are unsure and
+    # relabelled in float64, which warns, or raises, for what is really wrong
+    with np.errstate(all="ignore"):
+        _fast_block_body(g, spec, out, unsure)
+
+
+def _fast_block_body(g: np.ndarray, spec: BinSpec, out: np.ndarray, unsure: np.ndarray) -> None:
     n = len(g)
     w, x, y, z, ax, ay, t = (r[:n] for r in _scratch.rows32[:7])
     m = _scratch.masks[0, :n]
@@ -501,9 +508,15 @@ def run_label(
     Raises :class:`LabelError` for a bad spec (0 bins, more than 255 on an axis) or when
     objects are still missing (neither done nor failed: finish ``acbins render`` first),
     :class:`acbins.store.StoreError` for a path that is not an acbins store,
-    :class:`acbins.store.StoreLocked` while another run writes it. ``workers`` threads
-    (default: core count) label in this process unless ``scheduler``/``client`` is given or
-    ``engine="cluster"``. Objects that failed to render are skipped (``not_rendered``).
+    :class:`acbins.store.StoreLocked` while another run writes it. Objects that failed to
+    render are skipped (``not_rendered``).
+
+    ``engine``: ``"threads"`` labels in this process with ``workers`` threads (default: the
+    cores; 1 is ``"serial"``); ``"processes"`` in ``workers`` spawned processes (default: the
+    cores); ``"cluster"`` on a local Dask cluster of ``workers`` processes, as does any
+    ``scheduler`` or ``client``; ``"auto"`` (default) uses processes from
+    ``PROCESS_MIN_OBJECTS`` objects to label on a machine with more than one core (or
+    ``workers`` > 1), else ``workers`` threads (default one).
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
@@ -541,9 +554,8 @@ def run_label(
             procs = engine == "processes" or (
                 engine == "auto" and n > 1 and len(tasks) >= PROCESS_MIN_OBJECTS
             )
-            if not procs and workers is None:
+            if engine == "auto" and not procs and workers is None:
                 n = 1  # threads add no throughput (module docstring): no idle pool
-
             ids = load_ids(path) if tasks else []
             if procs:
                 runner = _process_results(tasks, n, ids)

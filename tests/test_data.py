@@ -229,3 +229,20 @@ def test_throughput(tmp_path):
     # The aim is 2,000/s. CPU time (all threads of this process, zarr's decoding included) is
     # what other processes on a shared machine do not inflate; half the aim leaves headroom.
     assert len(order) / cpu > 1000
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_fast_rotations_and_flat_bins_equal_the_library(seed):
+    from acbins.data import _flat, _rotations
+
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(50, 4)) * rng.uniform(0.1, 10, (50, 1))
+    np.testing.assert_allclose(_rotations(q), se3.matrix_from_quat(q), atol=1e-12)
+    spec = BinSpec(int(rng.integers(1, 17)), int(rng.integers(1, 9)))
+    lab = np.stack([rng.integers(0, spec.np, 30), rng.integers(0, spec.ny, 30)], -1)
+    lab = lab.astype(np.uint8)
+    assert np.array_equal(_flat(spec, lab), spec.flat(lab))
+    lab[3] = 255  # an unwritten label
+    with pytest.raises(ValueError, match="out of range"):
+        _flat(spec, lab)

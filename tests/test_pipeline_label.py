@@ -157,3 +157,139 @@ def test_a_store_in_use_is_refused(tmp_path):
     fs = make_store(tmp_path / "s.zarr", n_objects=1, specs=())
     with store_lock(fs.path), pytest.raises(StoreLocked):
         run_label(fs.path, 8, 4)
+
+
+# --- the float32 path and its float64 fallback ------------------------------------------------
+
+
+def _near_edges(spec: BinSpec, n: int, rng: np.random.Generator) -> np.ndarray:
+    """float32 poses (n, 7) whose approaches lie on or within 1e-9..1e-3 rad of bin edges
+    (poles and the seam included), quaternions of random sign and length."""
+    jitter = 10.0 ** rng.uniform(-9, -3, (2, n)) * rng.normal(size=(2, n))
+    P = np.clip(rng.integers(0, spec.np + 1, n) * math.pi / spec.np + jitter[0], 0, math.pi)
+    Y = rng.integers(0, spec.ny + 1, n) * 2 * math.pi / spec.ny + jitter[1]
+    a = np.stack([np.sin(P) * np.cos(Y), np.sin(P) * np.sin(Y), np.cos(P)], -1)
+    g7 = grasps7_of_approaches(a).astype(np.float64)
+    g7[:, 3:] *= rng.choice([-1.0, 1.0], (n, 1)) * rng.uniform(0.3, 3.0, (n, 1))
+    return g7.astype(np.float32)
+
+
+@settings(max_examples=25, deadline=None)
+@given(SPECS, st.integers(0, 2**32 - 1))
+def test_float32_labels_are_trusted_only_where_float64_agrees(spec, seed):
+    from acbins.pipeline.label import _fast_block, compute_labels_exact
+
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(2000, 4)) * 10.0 ** rng.uniform(-3, 3, (2000, 1))
+    g7 = np.concatenate([np.concatenate([np.zeros((2000, 3)), q], 1).astype(np.float32),
+                         _near_edges(spec, 2000, rng)])
+    fast = np.empty((len(g7), 2), np.uint8)
+    unsure = np.empty(len(g7), bool)
+    _fast_block(g7, spec, fast, unsure)
+    exact = compute_labels_exact(g7, spec)
+    wrong = (fast != exact).any(axis=1)
+    assert not (wrong & ~unsure).any(), "a float32 label was trusted but is wrong"
+    assert unsure[:2000].mean() < 0.05  # random approaches rarely need float64
+    assert np.array_equal(exact, reference_labels(g7, spec))
+    assert np.array_equal(compute_labels(g7, spec), exact)
+
+
+def test_extreme_quaternions_fall_back_to_float64():
+    # |q|^2 over- or underflows float32 here, float64 labels them as BinSpec does
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=(40, 4))
+    q[:10] *= 1e25
+    q[10:20] *= 1e-25
+    g7 = np.concatenate([np.zeros((40, 3)), q], 1).astype(np.float32)
+    spec = BinSpec(16, 8)
+    assert np.array_equal(compute_labels(g7, spec), reference_labels(g7, spec))
+    # float64 poses (not representable in float32) are labelled as BinSpec labels them too
+    g64 = np.concatenate([np.zeros((2000, 3)), rng.normal(size=(2000, 4))], 1)
+    g64 = np.concatenate([g64, _near_edges(spec, 2000, rng) + rng.normal(size=(2000, 7)) * 1e-9])
+    assert np.array_equal(compute_labels(g64, spec), reference_labels(g64, spec))
+    for bad in (np.nan, np.inf):
+        g = g7.copy()
+        g[7, 5] = bad
+        with pytest.raises(ValueError, match="quaternion"):
+            compute_labels(g, spec)
+
+
+def test_labels_of_more_grasps_than_a_block():
+    from acbins.pipeline.label import BLOCK
+
+    rng = np.random.default_rng(5)
+    g7 = np.concatenate([np.zeros((BLOCK + 123, 3)), rng.normal(size=(BLOCK + 123, 4))], 1)
+    g7 = g7.astype(np.float32).reshape(-1, 1, 7)
+    got = compute_labels(g7, BinSpec(8, 4))
+    assert got.shape == (BLOCK + 123, 1, 2)
+    assert np.array_equal(got, reference_labels(g7, BinSpec(8, 4)))
+
+
+# --- engines, failures, layout ----------------------------------------------------------------
+
+
+def test_process_engine_labels_what_the_threads_do(tmp_path):
+    fs = make_store(tmp_path / "s.zarr", n_objects=3, specs=())
+    s = run_label(fs.path, 8, 4, workers=2, engine="processes")
+    assert (s.engine, s.workers, s.labelled, s.exit_code) == ("processes", 2, 3, 0)
+    st = S.open(fs.path)
+    for i in range(3):
+        assert np.array_equal(st.labels("y8p4", i), stored_reference(fs.path, BinSpec(8, 4), i))
+        assert S.load_attrs(fs.path) and st.labels_done("y8p4")[i]
+
+
+def test_auto_labels_a_small_store_in_this_process_with_one_thread(tmp_path):
+    fs = make_store(tmp_path / "s.zarr", n_objects=2, specs=())
+    s = run_label(fs.path, 4, 4)
+    assert (s.engine, s.workers) == ("serial", 1)
+    with pytest.raises(ValueError, match="engine"):
+        run_label(fs.path, 4, 4, engine="gpu")
+
+
+def test_a_label_failure_is_recorded_and_the_rest_labelled(tmp_path):
+    fs = make_store(tmp_path / "s.zarr", n_objects=3, specs=())
+    arr = zarr.open_array(LocalStore(fs.path), path="views/grasps", mode="r+")
+    g = arr[4:8]
+    g[1, 2, 3:] = 0.0  # object 1: a zero quaternion
+    arr[4:8] = g
+    s = run_label(fs.path, 8, 4)
+    assert s.labelled == 2 and s.exit_code == 3
+    (f,) = s.failed
+    assert (f.index, f.id, f.stage) == (1, fs.objects[1].id, "label")
+    assert "quaternion" in f.error
+    st = S.open(fs.path)
+    assert st.labels_done("y8p4").tolist() == [True, False, True]
+    assert sorted(st.label_failures("y8p4")) == [1]
+
+
+def test_labels_are_one_lz4_chunk_per_shard(tmp_path):
+    import json
+
+    fs = make_store(tmp_path / "s.zarr", n_objects=2, specs=())
+    run_label(fs.path, 8, 4)
+    for name, shard in (("labels/y8p4", [4, 20, 2]), ("views/grasps", [4, 20, 7])):
+        meta = json.loads((fs.path / name / "zarr.json").read_text())
+        (sharding,) = meta["codecs"]
+        assert meta["chunk_grid"]["configuration"]["chunk_shape"] == shard
+        cfg = sharding["configuration"]
+        assert cfg["chunk_shape"] == shard, name  # one chunk in the shard
+        blosc = next(c for c in cfg["codecs"] if c["name"] == "blosc")["configuration"]
+        assert (blosc["cname"], blosc["shuffle"]) == ("lz4", "bitshuffle"), name
+    assert S.load_attrs(fs.path).format_version == S.FORMAT_VERSION == "1.2.0"
+
+
+def test_label_writer_writes_many_objects_with_their_ids(tmp_path):
+    from acbins.store.writer import LabelWriter
+
+    fs = make_store(tmp_path / "s.zarr", n_objects=3, specs=())
+    S.create_labels(fs.path, "y4p2")
+    w = LabelWriter(fs.path, "y4p2", ids=[o.id for o in fs.objects])
+    lab = np.zeros((4, 20, 2), np.uint8)
+    lab[..., 1] = 3
+    for i in (2, 0):
+        rec = w.write(i, lab)
+        assert (rec.index, rec.id, rec.spec, rec.stage) == (i, fs.objects[i].id, "y4p2", "label")
+    assert S.done_indices(fs.path, "y4p2") == [0, 2]
+    assert np.array_equal(S.open(fs.path).labels("y4p2", 2), lab)
+    with pytest.raises(StoreError, match="c_pitch must be in"):
+        w.write(1, lab + 4)

@@ -4,8 +4,10 @@ Every per-object array (``grasps/*``, ``views/*``, ``labels/*``) has its leading
 ``object`` (one row per object) or ``object_view`` (V rows per object), and its shard holds
 exactly one object's rows: one task writes one whole shard, never part of one (zarr 3 loses data
 when two writers update parts of the same shard; zarr-python issues 3514 and 3682). Inside a
-``views``/``labels`` shard a chunk holds up to ``VIEWS_PER_CHUNK`` views, so a data loader
-reading one view decodes a tenth of the shard, not all of it.
+``views`` shard a chunk holds up to ``VIEWS_PER_CHUNK`` views, so reading one view decodes a
+tenth of the shard, not all of it. ``views/grasps`` and ``labels`` shards are one chunk (format
+1.2): the labeller and the training reader read and write whole objects, and zarr's per-chunk
+overhead was a third of such a read.
 
 ``objects/*`` is written once, by the single process that creates the store, before any worker
 starts. It too is one shard per object, as DESIGN.md's contract says for every array, so a tool
@@ -26,6 +28,14 @@ from zarr.codecs import BloscCodec
 # padding compress, points and grasps hardly), for ~30 ms more per write; bitshuffle and other
 # levels are within a few percent.
 COMPRESSOR = BloscCodec(cname="zstd", clevel=3, shuffle="shuffle")
+# Format 1.2, measured on rendered objects (V=100, G=1000; benchmarks/bench_label.py): for
+# views/grasps (2.8 MB raw per object) lz4 + bitshuffle in one chunk per shard is smaller than
+# 1.1's zstd 3 + shuffle in 10-view chunks (2.41 vs 2.50 MB), and faster to write (the render
+# stage's write_object: ~63 vs ~80 ms an object) and to read whole (~4.4 vs ~6.3 ms), which
+# labelling and the training reader do. For the u1 labels (200 kB per object) it stores 72 kB
+# (y8p4; zstd 3: 77 kB) and encodes in 0.1 ms (zstd 3: 2 ms): bitshuffle is what lets lz4 drop
+# the unused high bits of small bin numbers.
+FAST_COMPRESSOR = BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle")
 VIEWS_PER_CHUNK = 10
 LABEL_FILL = 255  # an unwritten label is not a bin
 
@@ -45,6 +55,7 @@ class ArraySpec:
     fill_value: Any
     dimension_names: tuple[str, ...]
     per: str  # "object" (one row per object) or "view" (V rows per object), or "store"
+    compressor: Any = COMPRESSOR
 
     def rows(self, index: int, n_views: int) -> slice:
         """The leading-axis rows of object ``index``."""
@@ -123,31 +134,36 @@ def data_arrays(n_objects: int, n_views: int, n_grasps: int, n_points: int) -> l
             "view",
         ),
         ArraySpec("views/n_points", (ov,), "i4", (V,), (V,), 0, ("object_view",), "view"),
+        # one chunk per shard (format 1.2): every reader takes whole objects (labelling, the
+        # training reader, validate), and zarr's per-chunk overhead was a third of a read
         ArraySpec(
             "views/grasps",
             (ov, G, 7),
             "f4",
-            (cv, G, 7),
+            (V, G, 7),
             (V, G, 7),
             0.0,
             ("object_view", "grasp", "pose7"),
             "view",
+            FAST_COMPRESSOR,
         ),
     ]
 
 
 def label_array(name: str, n_objects: int, n_views: int, n_grasps: int) -> ArraySpec:
-    """``labels/{name}``: (O*V, G, 2) u1 ``[c_pitch, c_yaw]``, one object's views per shard."""
+    """``labels/{name}``: (O*V, G, 2) u1 ``[c_pitch, c_yaw]``, one object's views per shard,
+    one chunk per shard (one read or write per object, no per-chunk overhead; format 1.2)."""
     V, G = n_views, n_grasps
     return ArraySpec(
         f"labels/{name}",
         (n_objects * V, G, 2),
         "u1",
-        (views_per_chunk(V), G, 2),
+        (V, G, 2),
         (V, G, 2),
         LABEL_FILL,
         ("object_view", "grasp", "pitch_yaw"),
         "view",
+        FAST_COMPRESSOR,
     )
 
 

@@ -30,7 +30,9 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from acbins import conventions
 
 # 1.1: grasps/source_index (row of each grasp in its source file).
-FORMAT_VERSION = "1.1.0"
+# 1.2: views/grasps and labels/* compressed with lz4 + bitshuffle, labels/* one chunk per shard
+# (acbins.store.layout; the arrays' shapes, dtypes and meaning are unchanged).
+FORMAT_VERSION = "1.2.0"
 FORMAT_MAJOR = 1
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 _SEMVER = r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$"

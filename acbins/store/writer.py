@@ -209,9 +209,9 @@ def _build(path: Path, attrs: RootAttrs, table: list[ObjectEntry]) -> None:
         records.ensure_group(path, f"{kind}/labels")
 
 
-def _open_array(path: Path, name: str, config: dict[str, Any] | None = None) -> zarr.Array:
+def _open_array(path: Path, name: str) -> zarr.Array:
     try:
-        return zarr.open_array(_zstore(path), path=name, mode="r+", config=config)
+        return zarr.open_array(_zstore(path), path=name, mode="r+")
     except FileNotFoundError:
         raise StoreError(
             path,
@@ -421,9 +421,11 @@ class LabelWriter:
         self.n_yaw, self.n_pitch = spec.n_yaw, spec.n_pitch
         c = self.attrs.counts
         self.aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
-        # write_empty_chunks: skip zarr's scan of every shard for "all fill" (labels never are;
-        # ~0.4 ms an object)
-        self.array = _open_array(self.path, self.aspec.name, {"write_empty_chunks": True})
+        # write_empty_chunks: skip zarr's check of every shard for "all fill" (labels never are;
+        # numpy's array_equal with equal_nan costs ~0.6 ms an object)
+        self.array = _open_array(self.path, self.aspec.name).with_config(
+            {"write_empty_chunks": True}
+        )
         self.ids = None if ids is None else [str(x) for x in ids]
 
     def write(self, index: int, labels: np.ndarray) -> DoneRecord:
