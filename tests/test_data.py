@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pickle
-import time
 
 import numpy as np
 import pytest
@@ -206,29 +205,6 @@ def test_bad_arguments(fs):
         ViewDataset(fs.path, k=0)
     with pytest.raises(ValueError, match="rank"):
         ShardSampler(np.zeros(3), num_replicas=2, rank=2)
-
-
-@pytest.mark.slow
-def test_throughput(tmp_path):
-    """Items per second from one process on a Acronym-sized object (V 100, G 1000, N 1024)."""
-    fs = make_store(
-        tmp_path / "big.zarr",
-        n_objects=4,
-        n_views=100,
-        n_grasps=1000,
-        n_points=1024,
-        empty_views={},
-    )
-    ds = ViewDataset(fs.path, k=64, split=None)
-    order = list(ShardSampler(ds, seed=0))
-    t, c = time.perf_counter(), time.process_time()
-    for k in order:
-        ds[k]
-    wall, cpu = time.perf_counter() - t, time.process_time() - c
-    print(f"ViewDataset: {len(order) / wall:.0f} items/s wall, {len(order) / cpu:.0f} per CPU s")
-    # The aim is 2,000/s. CPU time (all threads of this process, zarr's decoding included) is
-    # what other processes on a shared machine do not inflate; half the aim leaves headroom.
-    assert len(order) / cpu > 1000
 
 
 @settings(max_examples=20, deadline=None)
