@@ -18,7 +18,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # `benchmarks` is not installed; run from any folder
 
-SECTIONS = ["oracle", "check_labels", "synth", "render", "pipeline"]
+SECTIONS = ["oracle", "check_labels", "synth", "render", "pipeline", "label", "reader", "train"]
+
+
+def _load() -> str:
+    """Other work on this shared machine inflates every figure: record how busy it was."""
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"- date: {dt.date.today().isoformat()}",
         f"- machine: {machine()}",
+        f"- load average at start (1, 5, 15 min): {_load()}",
         "",
     ]
     for name in wanted:
@@ -49,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         section = importlib.import_module(f"benchmarks.bench_{name}").run()
         lines += section
         print(f"bench: {name} done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    at = next(i for i, line in enumerate(lines) if line.startswith("- load average at start"))
+    lines.insert(at + 1, f"- load average at end: {_load()}")
     args.out.write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
