@@ -69,13 +69,14 @@ def run() -> list[str]:
         "back-projection, FPS, transform and the Zarr write, cluster start-up excluded); median "
         f"of {REPEATS} runs each; peak RSS is the largest of any worker over all runs.",
         "",
-        "| mesh | faces | views/s, 1 worker | views/s, 2 workers | scaling 2 vs 1 | "
-        "peak RSS per worker |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| mesh | faces | views/s, 1 worker | views/s, 2 workers | objects/s, 1 / 2 workers | "
+        "scaling 2 vs 1 | peak RSS per worker |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for name, faces, v1, v2, rss in rows:
         lines.append(
-            f"| {name} | {faces} | {v1:.0f} | {v2:.0f} | {v2 / v1 / 2:.0%} | {rss:.0f} MB |"
+            f"| {name} | {faces} | {v1:.0f} | {v2:.0f} | {v1 / 100:.2f} / {v2 / 100:.2f} | "
+            f"{v2 / v1 / 2:.0%} | {rss:.0f} MB |"
         )
     v20 = next(v2 for name, _, _, v2, _ in rows if name == "mug-20k")
     hours = ACRONYM_OBJECTS * 100 / v20 / 3600
