@@ -32,6 +32,18 @@ def progress_bar(disable: bool = False, *extra_columns) -> Progress:
     )
 
 
+def bin_spec_option(ny: int, np_: int):
+    """The ``--ny/--np`` options as a :class:`acbins.bins.BinSpec`, or typer's usage error."""
+    import typer
+
+    from acbins.bins import BinSpec
+
+    try:
+        return BinSpec(ny, np_)
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--ny/--np") from None
+
+
 def fmt_rate(x: float) -> str:
     """A fraction as a percentage with one decimal, or '-' when undefined."""
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}%"

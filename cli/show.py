@@ -19,15 +19,12 @@ def show(
     seed: int = typer.Option(0, "--seed", help="Seed of the drawn subset of grasps."),
 ) -> None:
     """Draw one view: its point cloud, its grasps coloured by bin, and the bins' sphere."""
-    from acbins.bins import BinSpec
+    from acbins.cli.console import bin_spec_option
     from acbins.errors import AcbinsError
     from acbins.store import open_store
     from acbins.viz.show import resolve_object, show_view
 
-    try:
-        spec = BinSpec(ny, np_)
-    except ValueError as e:
-        raise typer.BadParameter(str(e), param_hint="--ny/--np") from None
+    spec = bin_spec_option(ny, np_)
     try:
         st = open_store(store)
         index = resolve_object(st, object_)

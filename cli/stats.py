@@ -98,15 +98,12 @@ def stats(
     ),
 ) -> None:
     """Objects, views, grasps and per-bin counts of a store: what to check before training."""
-    from acbins.bins import BinSpec
+    from acbins.cli.console import bin_spec_option
     from acbins.errors import AcbinsError
     from acbins.store import open_store
     from acbins.store.stats import compute_stats
 
-    try:
-        spec = BinSpec(ny, np_)
-    except ValueError as e:
-        raise typer.BadParameter(str(e), param_hint="--ny/--np") from None
+    spec = bin_spec_option(ny, np_)
     try:
         s = compute_stats(open_store(store), spec)
     except AcbinsError as e:

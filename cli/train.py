@@ -10,6 +10,11 @@ from typing import Annotated
 import typer
 
 
+class Preset(StrEnum):
+    paper = "paper"
+    cpu_small = "cpu-small"
+
+
 class Kind(StrEnum):
     gonet = "gonet"
     graspnet = "graspnet"
@@ -25,15 +30,35 @@ def train(
     ny: Annotated[int, typer.Option("--ny", min=1, help="Yaw bins (GoNet's condition).")] = 8,
     np_: Annotated[int, typer.Option("--np", min=1, help="Pitch bins.")] = 4,
     epochs: Annotated[int, typer.Option("--epochs", min=1)] = 10,
-    batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="Views per step.")] = 8,
+    preset: Annotated[
+        Preset,
+        typer.Option(
+            "--preset",
+            help="Model sizes and their settings: paper (6-DOF GraspNet's sizes, lr 2e-4, 8 "
+            "views x 64 grasps) or cpu-small (learns on a CPU in minutes: smaller PointNet++, "
+            "no BatchNorm, lr 1e-3, 8 views x 16 grasps; see docs/learning.md). The options "
+            "below override it.",
+        ),
+    ] = Preset.paper,
+    batch_size: Annotated[
+        int | None, typer.Option("--batch-size", min=1, help="Views per step (paper: 8).")
+    ] = None,
     grasps: Annotated[
-        int, typer.Option("--grasps", min=1, help="Grasps per view (6-DOF GraspNet: 64).")
-    ] = 64,
-    lr: Annotated[float, typer.Option("--lr", help="Adam learning rate.")] = 2e-4,
+        int | None, typer.Option("--grasps", min=1, help="Grasps per view (paper: 64).")
+    ] = None,
+    lr: Annotated[float | None, typer.Option("--lr", help="Adam learning rate (2e-4).")] = None,
     kl_weight: Annotated[float, typer.Option("--kl-weight", help="KL weight eta.")] = 0.01,
+    kl_warmup: Annotated[
+        int,
+        typer.Option(
+            "--kl-warmup", min=0,
+            help="Steps over which eta ramps from 0 (0: constant, as in the papers).",
+        ),
+    ] = 0,
     width: Annotated[
-        float, typer.Option("--width", help="PointNet++ channel factor (1: 6-DOF GraspNet's).")
-    ] = 1.0,
+        float | None,
+        typer.Option("--width", help="PointNet++ channel factor (paper: 1, cpu-small: 0.25)."),
+    ] = None,
     device: Annotated[str, typer.Option("--device", help="auto, cpu or cuda.")] = "auto",
     workers: Annotated[int, typer.Option("--workers", min=0, help="DataLoader workers.")] = 0,
     seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
@@ -56,12 +81,13 @@ def train(
     import torch
 
     from acbins.cli.console import console, progress_bar
-    from acbins.model.train import TrainConfig, Trainer, defaults_text
+    from acbins.model.train import Trainer, defaults_text, preset_config
 
-    cfg = TrainConfig(
-        store=str(store), model=model.value, out=str(out), ny=ny, np=np_, epochs=epochs,
-        batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight, width=width,
-        device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
+    cfg = preset_config(
+        preset.value, store=str(store), model=model.value, out=str(out), ny=ny, np=np_,
+        epochs=epochs, batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight,
+        kl_warmup=kl_warmup,
+        width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
     torch.manual_seed(seed)
     trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False))
