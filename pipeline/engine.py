@@ -31,9 +31,10 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-from acbins.render.backends import Renderer, make_renderer
+if TYPE_CHECKING:  # the renderers import trimesh and embree: only workers that render need them
+    from acbins.render.backends import Renderer
 
 # Set in every worker before numpy (and Mesa) start their thread pools: one process per core is
 # the parallelism; BLAS or llvmpipe threads on top only oversubscribe the cores.
@@ -227,6 +228,8 @@ def worker_renderer(backend: str, width: int, height: int) -> Renderer:
             # llvmpipe reads LP_NUM_THREADS when its first context is made (here), not when
             # numpy starts: so a worker that someone else started still renders on one thread.
             os.environ.setdefault("LP_NUM_THREADS", THREAD_ENV["LP_NUM_THREADS"])
+        from acbins.render.backends import make_renderer
+
         r = make_renderer(backend, width, height)
         cache[key] = r
         _made += 1

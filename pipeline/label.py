@@ -25,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import math
 import multiprocessing
-import os
 import shutil
 import threading
 import time
@@ -45,6 +44,7 @@ from zarr.storage import LocalStore
 from acbins import conventions
 from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
 from acbins.errors import AcbinsError
+from acbins.pipeline.engine import default_workers
 from acbins.store import (
     create_labels,
     done_indices,
@@ -75,14 +75,6 @@ def _stage_label() -> str:
 
     return STAGE_LABEL
 
-
-def default_workers() -> int:
-    """The cores this process may run on: ``acbins.pipeline.engine.default_workers``, without
-    importing the engine (which imports the renderers)."""
-    try:
-        return max(len(os.sched_getaffinity(0)), 1)
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(os.cpu_count() or 1, 1)
 
 
 class LabelError(AcbinsError):
