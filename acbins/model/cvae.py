@@ -8,6 +8,12 @@ Grasps are 7 numbers: translation, then a unit quaternion w, x, y, z (``acbins.c
   The bin condition C enters as point-wise features: **a one-hot pitch bin (``np`` entries)
   followed by a one-hot yaw bin (``ny`` entries)**, repeated on every point. The grasp G (7
   numbers) is a point-wise feature of the encoder, the latent z of the decoder.
+* *Deviation, off by default* (``copies_head=True``, the ``cpu-small`` training preset): the
+  per-copy features (encoder: G and C; decoder: z and C; GraspNet: without C) are also
+  concatenated to the global feature before the fully connected layers, a short path from the
+  condition and the latent to the output; the point-wise input stays as in the paper. Measured
+  on this CPU, a small model without it ignores z (posterior collapse even at KL weight 0) and
+  is slow to follow C (docs/learning.md).
 * GraspNet (Mousavian et al. 2019): the same CVAE without C (``spec=None``). Its paper used
   latent 2; here the latent defaults to GoNet's 4 so that the two differ only by C.
 * The evaluator lives in :mod:`acbins.model.evaluator`; :func:`build_model` builds any of the
@@ -53,6 +59,7 @@ class ModelConfig:
     np: int | None = None
     latent: int = LATENT
     backbone: PointNet2Config = field(default_factory=PointNet2Config)
+    copies_head: bool = False  # G / z and C also enter the FC head (a deviation, see above)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -73,6 +80,7 @@ class ModelConfig:
             np=d.get("np"),
             latent=int(d.get("latent", LATENT)),
             backbone=PointNet2Config(**b),
+            copies_head=bool(d.get("copies_head", False)),
         )
 
     @property
@@ -84,7 +92,8 @@ class GraspCVAE(nn.Module):
     """GoNet (``spec`` given) or GraspNet (``spec=None``); see the module docstring.
 
     Shapes: ``xyz (B, N, 3)`` centred cloud; ``grasps7 (B, K, 7)``; ``labels (B, K, 2)``
-    ``[c_pitch, c_yaw]``; latents ``(B, K, latent)``.
+    ``[c_pitch, c_yaw]``; latents ``(B, K, latent)``. ``copies_head``: the per-copy features
+    also enter the FC heads (see the module docstring).
     """
 
     def __init__(
@@ -92,17 +101,24 @@ class GraspCVAE(nn.Module):
         spec: BinSpec | None,
         latent: int = LATENT,
         backbone: PointNet2Config | None = None,
+        copies_head: bool = False,
     ) -> None:
         super().__init__()
         self.spec = spec
         self.latent = int(latent)
         cond = 0 if spec is None else spec.np + spec.ny
         self.cond_dim = cond
+        self.copies_head = bool(copies_head)
+        enc, dec = 7 + cond, self.latent + cond
         backbone = backbone or PointNet2Config()
-        self.encoder = PointNet2(0, backbone, copy_features=7 + cond)
+        self.encoder = PointNet2(
+            0, backbone, copy_features=enc, head_features=enc if self.copies_head else 0
+        )
         self.mu = nn.Linear(self.encoder.out_dim, self.latent)
         self.logvar = nn.Linear(self.encoder.out_dim, self.latent)
-        self.decoder = PointNet2(0, backbone, copy_features=self.latent + cond)
+        self.decoder = PointNet2(
+            0, backbone, copy_features=dec, head_features=dec if self.copies_head else 0
+        )
         self.quat = nn.Linear(self.decoder.out_dim, 4)
         self.trans = nn.Linear(self.decoder.out_dim, 3)
 
@@ -118,7 +134,7 @@ class GraspCVAE(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """q(z | O, C, G): ``mu``, ``logvar`` ``(B, K, latent)``."""
         per_copy = torch.cat([grasps7, *self._condition(labels, grasps7)], dim=-1)
-        h = self.encoder(xyz, copies=per_copy)
+        h = self.encoder(xyz, copies=per_copy, head=per_copy if self.copies_head else None)
         return self.mu(h), self.logvar(h)
 
     def decode(
@@ -126,7 +142,7 @@ class GraspCVAE(nn.Module):
     ) -> torch.Tensor:
         """p(G | O, C, z): grasps ``(B, K, 7)``, translation then unit quaternion (w >= 0)."""
         per_copy = torch.cat([z, *self._condition(labels, z)], dim=-1)
-        h = self.decoder(xyz, copies=per_copy)
+        h = self.decoder(xyz, copies=per_copy, head=per_copy if self.copies_head else None)
         return torch.cat([self.trans(h), unit_quaternion(self.quat(h))], dim=-1)
 
     def forward(
@@ -164,9 +180,9 @@ def build_model(config: ModelConfig) -> nn.Module:
     if config.kind == "gonet":
         if config.spec is None:
             raise ValueError("gonet needs a bin resolution (ny, np)")
-        return GraspCVAE(config.spec, config.latent, config.backbone)
+        return GraspCVAE(config.spec, config.latent, config.backbone, config.copies_head)
     if config.kind == "graspnet":
-        return GraspCVAE(None, config.latent, config.backbone)
+        return GraspCVAE(None, config.latent, config.backbone, config.copies_head)
     if config.kind == "evaluator":
         return GraspEvaluator(config.backbone)
     raise ValueError(f"unknown model kind {config.kind!r}: gonet, graspnet or evaluator")

@@ -204,16 +204,23 @@ class PointNet2(nn.Module):
     ``forward(xyz (B, N, 3), features (B, [M,] N, C) | None, copies (B, M, Cc) | None)
     -> (B, M, out_dim)``: ``features`` vary over the points (``in_features`` = C), ``copies``
     are per-copy features repeated on every point (``copy_features`` = Cc), e.g. a CVAE's grasp,
-    latent or bin condition; both enter the first level as point-wise features.
+    latent or bin condition; both enter the first level as point-wise features. ``head (B, M,
+    Ch)`` (``head_features`` = Ch, default none) is concatenated to the global feature before
+    the fully connected layers (a shortcut for a condition, see :class:`GraspCVAE`).
     """
 
     def __init__(
-        self, in_features: int, config: PointNet2Config | None = None, copy_features: int = 0
+        self,
+        in_features: int,
+        config: PointNet2Config | None = None,
+        copy_features: int = 0,
+        head_features: int = 0,
     ) -> None:
         super().__init__()
         cfg = config or PointNet2Config()
         self.config = cfg
         self.in_features, self.copy_features = int(in_features), int(copy_features)
+        self.head_features = int(head_features)
         np1, r1, k1, m1 = cfg.sa1
         np2, r2, k2, m2 = cfg.sa2
         self.sa1 = SetAbstraction(
@@ -224,7 +231,7 @@ class PointNet2(nn.Module):
             None, None, None, self.sa2.out_features, cfg.scaled(cfg.global_mlp), cfg.norm
         )
         fc = cfg.scaled(cfg.fc)
-        self.fc = SharedMLP([self.sa3.out_features, *fc], norm=cfg.norm)
+        self.fc = SharedMLP([self.sa3.out_features + self.head_features, *fc], norm=cfg.norm)
         self.out_dim = fc[-1]
 
     def forward(
@@ -232,6 +239,7 @@ class PointNet2(nn.Module):
         xyz: torch.Tensor,
         features: torch.Tensor | None = None,
         copies: torch.Tensor | None = None,
+        head: torch.Tensor | None = None,
     ) -> torch.Tensor:
         if xyz.dim() != 3 or xyz.shape[-1] != 3:
             raise ValueError(f"xyz must be (B, N, 3), got {tuple(xyz.shape)}")
@@ -247,6 +255,8 @@ class PointNet2(nn.Module):
                     f"features must be (B, M, {xyz.shape[1]}, {self.in_features}), "
                     f"got {tuple(features.shape)}"
                 )
+        if (head is None) != (self.head_features == 0):
+            raise ValueError(f"this PointNet2 takes {self.head_features} head features")
         if copies is not None and copies.shape[-1] != self.copy_features:
             raise ValueError(
                 f"copies must be (B, M, {self.copy_features}), got {tuple(copies.shape)}"
@@ -256,4 +266,7 @@ class PointNet2(nn.Module):
         c2, f2 = self.sa2(c1, f1)
         assert c2 is not None
         _, g = self.sa3(c2, f2)  # (B, M, 1, C)
-        return self.fc(g[:, :, 0])
+        g = g[:, :, 0]
+        if head is not None:
+            g = torch.cat([g, head.to(g.dtype).expand(*g.shape[:2], -1)], dim=-1)
+        return self.fc(g)

@@ -3,7 +3,15 @@
 Items are views (:class:`acbins.data.ViewDataset`: camera frame, centred on the view's mean,
 metres), ordered by :class:`acbins.data.ShardSampler`. Trains on the ``train`` split and
 validates on ``test`` after every epoch. Defaults follow 6-DOF GraspNet / GoNet (Adam, lr 2e-4,
-64 grasps per view, KL weight 0.01).
+64 grasps per view, KL weight 0.01): the ``paper`` preset. The ``cpu-small`` preset (fewer SA
+centres and neighbours, a quarter of the channels, no BatchNorm, the per-copy features also into
+the FC heads, lr 1e-3, 16 grasps per view) is what learns on a CPU in minutes
+(docs/learning.md); options given explicitly override a preset's values.
+
+For the CVAEs each validation also records the held-out in-bin fraction and the control-point
+loss of decoding z = 0 (:mod:`acbins.model.metrics`), and a run's first record (``"kind":
+"baseline"``) holds the held-out losses of the best constant grasp and of the per-bin constant
+grasps fitted on the training split, and the chance in-bin fraction.
 
 A run folder holds ``config.json``, ``metrics.jsonl`` (one JSON object per step and per epoch),
 ``loss.png`` and the checkpoints ``last.pt`` / ``best.pt`` (lowest validation loss). A
@@ -24,7 +32,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +46,7 @@ from acbins.data import ShardSampler, ViewDataset
 from acbins.errors import AcbinsError
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.losses import KL_WEIGHT, cvae_loss, evaluator_loss
+from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.negatives import HardNegatives, MeshLookup
 from acbins.model.pointnet2 import PointNet2Config
 from acbins.store.reader import Store, open_store
@@ -63,12 +72,15 @@ class TrainConfig:
     grasps: int = 64  # grasps per view (evaluator: positives + negatives)
     lr: float = 2e-4
     kl_weight: float = KL_WEIGHT
-    width: float = 1.0  # PointNet++ channel factor
+    kl_warmup: int = 0  # steps over which the KL weight ramps from 0 to kl_weight (0: constant)
+    width: float | None = None  # PointNet++ channel factor; None: the preset's
     device: str = "auto"
     workers: int = 0
     seed: int = 0
     log_every: int = 1
     hard_negatives: int = 32  # evaluator: oracle-labelled perturbed grasps per view (0: none)
+    preset: str = "paper"  # model sizes: a key of PRESETS
+    baselines: bool = True  # CVAEs: fit and log the mean-grasp baselines at start
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -76,6 +88,52 @@ class TrainConfig:
     @property
     def spec(self) -> BinSpec:
         return BinSpec(self.ny, self.np)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named model size with the training settings it was measured with."""
+
+    backbone: PointNet2Config
+    copies_head: bool  # the per-copy features also into the FC heads (cvae.py: a deviation)
+    lr: float
+    batch_size: int
+    grasps: int
+    about: str
+
+    def model_config(self, kind: str, spec: BinSpec | None, width: float | None) -> ModelConfig:
+        bb = self.backbone if width is None else replace(self.backbone, width=float(width))
+        return ModelConfig(
+            kind, None if spec is None else spec.ny, None if spec is None else spec.np,
+            backbone=bb, copies_head=self.copies_head and kind != "evaluator",
+        )  # fmt: skip
+
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(PointNet2Config(), False, 2e-4, 8, 64, "6-DOF GraspNet's sizes"),
+    # measured on 1 CPU core (docs/learning.md): ~1,000 grasps/s, vs ~40 at paper size x 0.125
+    "cpu-small": Preset(
+        PointNet2Config(
+            sa1=(32, 0.04, 16, (64, 64, 128)), sa2=(8, 0.08, 16, (128, 128, 256)), width=0.25,
+            norm=False,
+        ),
+        True, 1e-3, 8, 16,
+        "SA 32/16 and 8/16 centres/neighbours, width 0.25, no BatchNorm, copies into the heads",
+    ),
+}  # fmt: skip
+
+
+def preset_config(preset: str = "paper", **given: Any) -> TrainConfig:
+    """A :class:`TrainConfig` with ``preset``'s lr, views per step, grasps per view and width,
+    overridden by the ``given`` settings that are not None."""
+    if preset not in PRESETS:
+        raise TrainError(f"unknown preset {preset!r}: {', '.join(PRESETS)}")
+    p = PRESETS[preset]
+    base: dict[str, Any] = {
+        "lr": p.lr, "batch_size": p.batch_size, "grasps": p.grasps, "width": p.backbone.width
+    }  # fmt: skip
+    base.update({k: v for k, v in given.items() if v is not None})
+    return TrainConfig(preset=preset, **base)
 
 
 def store_identity(store: Store) -> dict[str, Any]:
@@ -151,11 +209,10 @@ class Trainer:
         check_store(self.store, cfg)
         self.device = resolve_device(cfg.device)
         spec = cfg.spec if cfg.model == "gonet" else None
-        self.model_config = model_config or ModelConfig(
-            cfg.model,
-            None if spec is None else spec.ny,
-            None if spec is None else spec.np,
-            backbone=PointNet2Config(width=cfg.width),
+        if cfg.preset not in PRESETS:
+            raise TrainError(f"unknown preset {cfg.preset!r}: {', '.join(PRESETS)}")
+        self.model_config = model_config or PRESETS[cfg.preset].model_config(
+            cfg.model, spec, cfg.width
         )
         torch.manual_seed(cfg.seed)
         self.model = build_model(self.model_config).to(self.device)
@@ -186,6 +243,15 @@ class Trainer:
         (self.out / "config.json").write_text(
             json.dumps({"train": cfg.as_dict(), "model": self.model_config.as_dict()}, indent=2)
         )
+        if not resume and cfg.baselines and isinstance(self.model, GraspCVAE):
+            with (self.out / "metrics.jsonl").open("a") as log:
+                log.write(json.dumps({"kind": "baseline", **self.baselines()}) + "\n")
+
+    def baselines(self) -> dict[str, float]:
+        """Held-out losses (m) of the mean-grasp baselines fitted on the train split, and the
+        chance in-bin fraction (:func:`acbins.model.metrics.mean_grasp_baselines`)."""
+        train, test = collect_grasps(self.train_set), collect_grasps(self.val_set)
+        return mean_grasp_baselines(train, test, self.cfg.spec.n_bins)
 
     # -- checkpoints ---------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
@@ -250,7 +316,7 @@ class Trainer:
             mask = batch["pos_mask"].to(dev)
             labels = batch["pos_bin"].to(dev) if self.model.spec is not None else None
             pred, mu, logvar = self.model(xyz, g7, labels, generator=self.gen)
-            loss, parts = cvae_loss(pred, g7, mu, logvar, mask, self.cfg.kl_weight)
+            loss, parts = cvae_loss(pred, g7, mu, logvar, mask, self._kl_weight())
             return loss, {**{k: float(v) for k, v in parts.items()}, "grasps": int(mask.sum())}
         parts = [batch["pos_pose"], batch["neg_pose"]]
         masks = [batch["pos_mask"], batch["neg_mask"]]
@@ -267,6 +333,14 @@ class Trainer:
         loss = evaluator_loss(logits, target, mask)
         acc = ((logits > 0) == target.bool()).float()[mask].mean()
         return loss, {"accuracy": float(acc), "grasps": int(mask.sum())}
+
+    def _kl_weight(self) -> float:
+        """This step's KL weight: ramped over ``kl_warmup`` steps while training (a common
+        remedy for posterior collapse, not in the papers); the full weight in validation."""
+        w = self.cfg.kl_weight
+        if self.cfg.kl_warmup > 0 and self.model.training:
+            w *= min(1.0, self.step / self.cfg.kl_warmup)
+        return w
 
     def _hard(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
         """This batch's hard negatives (centred camera frame), seeded per item and epoch."""
@@ -308,36 +382,21 @@ class Trainer:
         self.gen.manual_seed(self.cfg.seed + 1)
         sums: dict[str, float] = {}
         n = 0
-        hits = total = 0
         for batch in self._loader(self.val_set, None):
             loss, parts = self._loss(batch)
             parts.pop("grasps")
             for k, v in {"loss": float(loss.detach()), **parts}.items():
                 sums[k] = sums.get(k, 0.0) + v
             n += 1
-            if isinstance(self.model, GraspCVAE):
-                h, t = self._in_bin(batch)
-                hits, total = hits + h, total + t
         self.gen.set_state(gen_state)
         out = {k: v / max(n, 1) for k, v in sums.items()}
-        if isinstance(self.model, GraspCVAE) and total:
-            out["in_bin"] = hits / total
+        if isinstance(self.model, GraspCVAE):
+            held = cvae_held_out(
+                self.model, self.val_set, self.cfg.spec, batch_size=self.cfg.batch_size,
+                device=self.device, seed=self.cfg.seed + 1,
+            )  # fmt: skip
+            out["in_bin"], out["prior_recon"] = held["in_bin"], held["prior_recon"]
         return out
-
-    def _in_bin(self, batch: dict[str, torch.Tensor]) -> tuple[int, int]:
-        spec = self.cfg.spec
-        xyz = batch["points"].to(self.device)
-        labels = batch["pos_bin"].to(self.device)
-        mask = batch["pos_mask"].numpy()
-        model = self.model
-        assert isinstance(model, GraspCVAE)
-        pred = model.sample(
-            xyz, labels.shape[1], labels if model.spec is not None else None, generator=self.gen
-        )
-        R = se3.matrix_from_quat(pred[..., 3:].cpu().double().numpy())
-        got = spec.flat_of(R[..., 2])
-        want = batch["pos_flat"].numpy()
-        return int(((got == want) & mask).sum()), int(mask.sum())
 
     def _loader(self, dataset: ViewDataset, sampler: Sampler[int] | None) -> DataLoader:
         return DataLoader(
@@ -420,7 +479,9 @@ def read_metrics(path: str | Path) -> list[dict[str, Any]]:
 
 
 def plot_metrics(metrics: str | Path, png: str | Path) -> None:
-    """Training loss per step and validation loss per epoch, against steps, to ``png``."""
+    """Training loss per step and validation loss per epoch against steps, with the held-out
+    mean-grasp baselines as lines; for the CVAEs a second panel with the held-out in-bin
+    fraction and its chance level. Written to ``png``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -429,16 +490,39 @@ def plot_metrics(metrics: str | Path, png: str | Path) -> None:
     rows = read_metrics(metrics)
     steps = [r for r in rows if r["kind"] == "step"]
     epochs = [r for r in rows if r["kind"] == "epoch"]
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot([r["step"] for r in steps], [r["loss"] for r in steps], lw=0.8, label="train (step)")
+    base = next((r for r in rows if r["kind"] == "baseline"), None)
+    in_bin = [r for r in epochs if "val_in_bin" in r]
+    fig, axes = plt.subplots(1, 2 if in_bin else 1, figsize=(11 if in_bin else 6, 4))
+    ax = axes[0] if in_bin else axes
+    ax.plot([r["step"] for r in steps], [r["loss"] for r in steps], lw=0.4, alpha=0.4,
+            label="train (step)")  # fmt: skip
+    w = min(50, len(steps))
+    if w > 1:  # the per-step loss is noisy: its running mean shows the trend
+        smooth = np.convolve([r["loss"] for r in steps], np.ones(w) / w, mode="valid")
+        ax.plot([r["step"] for r in steps[w - 1 :]], smooth, lw=1, label=f"train (mean of {w})")
     if epochs:
-        ax.plot(
-            [r["step"] for r in epochs], [r["val_loss"] for r in epochs], "o-", label="val (epoch)"
-        )
+        x = [r["step"] for r in epochs]
+        ax.plot(x, [r["val_loss"] for r in epochs], "o-", ms=2, label="val loss (epoch)")
+        if "val_prior_recon" in epochs[0]:
+            pr = [r["val_prior_recon"] for r in epochs]
+            ax.plot(x, pr, "s-", ms=2, label="val control-point loss, z = 0")
+    if base is not None:
+        ax.axhline(base["mean_grasp"], color="k", ls="--", lw=1, label="mean grasp (held out)")
+        ax.axhline(base["bin_mean_grasp"], color="gray", ls=":", lw=1, label="per-bin mean grasp")
     ax.set_xlabel("step")
-    ax.set_ylabel("loss")
+    ax.set_ylabel("loss (m; train/val add KL)")
     ax.set_yscale("log")
-    ax.legend()
+    ax.legend(fontsize=8)
+    if in_bin:
+        ax2 = axes[1]
+        ax2.plot([r["step"] for r in in_bin], [r["val_in_bin"] for r in in_bin], "o-", ms=2,
+                 label="in asked bin (held-out objects)")  # fmt: skip
+        if base is not None:
+            ax2.axhline(base["chance_in_bin"], color="gray", ls=":", lw=1, label="chance")
+        ax2.set_ylim(0, 1.02)
+        ax2.set_xlabel("step")
+        ax2.set_ylabel("fraction of samples")
+        ax2.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
@@ -448,18 +532,24 @@ def defaults_text(cfg: TrainConfig) -> str:
     """The settings a run starts with, one line (printed at start)."""
     return (
         f"{cfg.model}: Adam lr {cfg.lr:g}, {cfg.grasps} grasps/view, {cfg.batch_size} views/step, "
-        f"KL weight {cfg.kl_weight:g}, bins {cfg.spec.name}, width {cfg.width:g}, "
+        f"KL weight {cfg.kl_weight:g}"
+        + (f" (warm-up {cfg.kl_warmup} steps)" if cfg.kl_warmup else "")
+        + f", bins {cfg.spec.name}, preset {cfg.preset}, width "
+        f"{PRESETS[cfg.preset].backbone.width if cfg.width is None else cfg.width:g}, "
         f"{cfg.epochs} epochs, seed {cfg.seed}"
     )
 
 
 __all__ = [
+    "PRESETS",
+    "Preset",
     "TrainConfig",
     "TrainError",
     "Trainer",
     "check_store",
     "defaults_text",
     "plot_metrics",
+    "preset_config",
     "read_metrics",
     "store_identity",
 ]
