@@ -83,9 +83,9 @@ def run() -> list[str]:
     lines += [
         "",
         f"Projection to Acronym's scale ({ACRONYM_OBJECTS} objects x 100 views) at the 20k-face "
-        f"rate on 2 workers: {hours:.1f} h on this machine. Scaling efficiency on this 2-core "
-        "VM is bounded by the VM itself: two independent CPU-bound processes here run at about "
-        "1.1-1.5x one (measured while building the pipeline).",
+        f"rate on 2 workers: {hours:.1f} h on this machine. Scaling is the 2-worker rate over "
+        "twice the 1-worker rate; other work on the machine (see the load average above) "
+        "lowers it first.",
         "",
     ]
     return lines
