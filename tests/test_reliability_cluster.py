@@ -213,7 +213,10 @@ def test_a_gl_worker_renders_on_one_llvmpipe_thread_unless_told_otherwise(monkey
     import threading
 
     made = []
-    monkeypatch.setattr(engine, "make_renderer", lambda *a: made.append(a) or object())
+    import acbins.render.backends as backends
+
+    # the engine imports make_renderer from there when a worker first renders
+    monkeypatch.setattr(backends, "make_renderer", lambda *a: made.append(a) or object())
 
     def in_new_thread(backend: str) -> str | None:  # renderers are cached per thread
         seen = []
