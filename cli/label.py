@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
+from acbins.pipeline.summary import EXIT_USAGE
 
 
 def label(

@@ -12,7 +12,8 @@ from typing import Annotated
 
 import typer
 
-EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
+from acbins.pipeline.summary import EXIT_USAGE
+
 MAX_LISTED = 20
 
 

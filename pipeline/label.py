@@ -32,7 +32,7 @@ import uuid
 from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -45,6 +45,7 @@ from acbins import conventions
 from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
 from acbins.errors import AcbinsError
 from acbins.pipeline.engine import default_workers
+from acbins.pipeline.summary import RunSummary
 from acbins.store import (
     create_labels,
     done_indices,
@@ -101,7 +102,7 @@ class LabelResult:
 
 
 @dataclass
-class LabelSummary:
+class LabelSummary(RunSummary):
     """The outcome of one ``run_label``. ``labelled`` objects were labelled in this run,
     ``skipped`` had labels already, ``not_rendered`` failed to render (no data to label).
     ``labels_per_s`` counts grasp labels (V * G per object) per second of the whole run,
@@ -121,18 +122,6 @@ class LabelSummary:
     engine: str = ""
     workers: int = 0
     timings: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def exit_code(self) -> int:
-        from acbins.pipeline.render import EXIT_FAILED, EXIT_OK
-
-        return EXIT_FAILED if self.failed else EXIT_OK
-
-    def as_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["store"] = str(self.store)
-        d["exit_code"] = self.exit_code
-        return d
 
 
 # --- the arithmetic ---------------------------------------------------------------------------

@@ -26,7 +26,7 @@ import errno
 import logging
 import time
 import uuid
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,7 @@ from acbins.pipeline.stages import (
     render_object,
     transform_grasps,
 )
+from acbins.pipeline.summary import RunSummary
 from acbins.render.backends import BACKENDS
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files
@@ -55,9 +56,6 @@ from acbins.store import (
     write_object,
 )
 
-EXIT_OK = 0
-EXIT_USAGE = 2
-EXIT_FAILED = 3
 TIMED_STAGES = ("load", "render", "transform", "write")
 # OSError numbers that mean "the store's file system refuses writes", whichever object it is.
 STORE_WRITE_ERRNOS = frozenset(
@@ -111,7 +109,7 @@ class FailedObject:
 
 
 @dataclass
-class RenderSummary:
+class RenderSummary(RunSummary):
     """The outcome of one ``run_render``: counts, failures, times (seconds) and throughput.
 
     ``done`` objects were computed in this run, ``skipped`` were done before it, ``pending``
@@ -135,16 +133,6 @@ class RenderSummary:
     timings: dict[str, float] = field(default_factory=dict)
     peak_rss_mb: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
-
-    @property
-    def exit_code(self) -> int:
-        return EXIT_FAILED if self.failed else EXIT_OK
-
-    def as_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["store"] = str(self.store)
-        d["exit_code"] = self.exit_code
-        return d
 
 
 def check_settings(out: Path, settings: RenderSettings) -> None:
