@@ -55,6 +55,7 @@ from acbins.store import (
     store_lock,
     write_failure,
 )
+from acbins.store.shards import ShardFile
 from acbins.store.writer import LabelWriter
 
 if TYPE_CHECKING:
@@ -75,7 +76,6 @@ def _stage_label() -> str:
     from acbins.pipeline.stages import STAGE_LABEL
 
     return STAGE_LABEL
-
 
 
 class LabelError(AcbinsError):
@@ -384,6 +384,8 @@ class Labeller:
         c = self.writer.attrs.counts
         self.n_views = c.views
         self.shape = (c.views, c.grasps, 7)
+        # the shard file directly when its layout allows (acbins' own: 2-3x faster), else zarr
+        self.shards = ShardFile.open(store, LABEL_SOURCE)
         self.source = zarr.open_array(
             LocalStore(store, read_only=True), path=LABEL_SOURCE, mode="r"
         )
@@ -393,6 +395,8 @@ class Labeller:
         """Object ``index``'s ``views/grasps`` (V, G, 7), into this thread's buffer (valid
         until its next read)."""
         out = self._buffers.get(self.shape)
+        if self.shards is not None and self.shards.shard_shape == self.shape:
+            return self.shards.read((index, 0, 0), out=out)
         rows = slice(index * self.n_views, (index + 1) * self.n_views)
         nd = default_buffer_prototype().nd_buffer.from_numpy_array(out)
         self.source.get_basic_selection(rows, out=nd)

@@ -277,16 +277,16 @@ def test_opening_is_lazy_and_pickles_without_arrays(tmp_path):
     p = make(tmp_path)
     S.write_object(p, 0, **object_data(0))
     st = S.open(p)
-    assert st._arrays == {}, "open must not open arrays"
+    assert st._arrays == {} and st._shards == {}, "open must not open arrays"
     st.views(0)
-    assert st._arrays
+    assert st._arrays or st._shards
     st2 = pickle.loads(pickle.dumps(st))
-    assert st2._arrays == {}
+    assert st2._arrays == {} and st2._shards == {}
     assert_object(st2, 0, object_data(0))
 
 
 def _read_in_child(st: S.Store, q) -> None:  # runs in a forked child
-    q.put((st.views(0).points.sum().item(), len(st._arrays)))
+    q.put((st.views(0).points.sum().item(), len(st._arrays) + len(st._shards)))
 
 
 def test_store_reopens_arrays_after_fork(tmp_path):

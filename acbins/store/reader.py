@@ -30,6 +30,7 @@ from acbins.store.schema import (
     parse_version,
     strip_unknown,
 )
+from acbins.store.shards import ShardFile
 
 
 def load_attrs(path: str | Path) -> RootAttrs:
@@ -126,6 +127,7 @@ class Store:
         self.path = Path(path).absolute()
         self.attrs: RootAttrs = load_attrs(self.path)
         self._arrays: dict[str, zarr.Array] = {}
+        self._shards: dict[str, ShardFile | None] = {}
         self._pid = os.getpid()
         self._objects: ObjectTable | None = None
 
@@ -138,6 +140,7 @@ class Store:
         self.attrs = state["attrs"]
         self._objects = state["objects"]
         self._arrays = {}
+        self._shards = {}
         self._pid = os.getpid()
 
     def __repr__(self) -> str:
@@ -158,6 +161,22 @@ class Store:
                 raise StoreError(self.path, f"array {name} is missing") from None
             self._arrays[name] = arr
         return arr
+
+    def _object_block(self, name: str, i: int) -> np.ndarray:
+        """Object ``i``'s rows of array ``name`` (V rows for ``views/*`` and ``labels/*``, its
+        one row, without the leading axis, for ``grasps/*``): the shard file read directly
+        when its layout allows (:mod:`acbins.store.shards`; ~3x faster), else through zarr."""
+        per_view = not name.startswith("grasps/")
+        if self._pid != os.getpid():
+            self._arrays, self._shards, self._pid = {}, {}, os.getpid()
+        if name not in self._shards:
+            self._shards[name] = ShardFile.open(self.path, name)
+        sf = self._shards[name]
+        if sf is not None and sf.shard_shape[0] == (self.n_views if per_view else 1):
+            block = sf.read((i,) + (0,) * (len(sf.shape) - 1))
+            return block if per_view else block[0]
+        arr = self._array(name)
+        return arr[self._rows(i)] if per_view else arr[i]
 
     # -- sizes ---------------------------------------------------------------------------------
     @property
@@ -233,9 +252,12 @@ class Store:
     def views(self, index: int, *, require_done: bool = True) -> ViewBlock:
         """Object ``index``'s V views: camera_pose (V,4,4), points (V,N,3), n_points (V,),
         grasps7 (V,G,7)."""
-        r = self._rows(self._check(index, require_done))
+        i = self._check(index, require_done)
         return ViewBlock(
-            *(self._array(f"views/{n}")[r] for n in ("camera_pose", "points", "n_points", "grasps"))
+            *(
+                self._object_block(f"views/{n}", i)
+                for n in ("camera_pose", "points", "n_points", "grasps")
+            )
         )
 
     def view(self, index: int, view: int, *, require_done: bool = True) -> ViewBlock:
@@ -251,7 +273,9 @@ class Store:
     def grasps(self, index: int, *, require_done: bool = True) -> GraspBlock:
         """Object ``index``'s object-frame grasps: pose (G,4,4), success (G,) bool."""
         i = self._check(index, require_done)
-        return GraspBlock(self._array("grasps/pose")[i], self._array("grasps/success")[i])
+        return GraspBlock(
+            self._object_block("grasps/pose", i), self._object_block("grasps/success", i)
+        )
 
     def label_specs(self) -> list[str]:
         """Names of the label arrays (e.g. ``["y8p4", "y16p8"]``), sorted."""
@@ -273,7 +297,7 @@ class Store:
                 self.path, f"no labels {spec_name!r}; the store has {self.label_specs() or 'none'}"
             )
         i = self._check(index, require_done, spec_name)
-        return self._array(f"labels/{spec_name}")[self._rows(i)]
+        return self._object_block(f"labels/{spec_name}", i)
 
 
 def open_store(path: str | Path) -> Store:

@@ -39,6 +39,7 @@ from acbins.store.schema import (
     RootAttrs,
     SourceInfo,
 )
+from acbins.store.shards import ShardFile
 
 
 class ObjectEntry(NamedTuple):
@@ -426,6 +427,11 @@ class LabelWriter:
         self.array = _open_array(self.path, self.aspec.name).with_config(
             {"write_empty_chunks": True}
         )
+        # one object's labels are one shard: written as a file directly when the layout allows
+        # (2-3x faster than through zarr: acbins.store.shards), else through zarr
+        self.shards = ShardFile.open(self.path, self.aspec.name)
+        if self.shards is not None and self.shards.shard_shape != (c.views, c.grasps, 2):
+            self.shards = None
         self.ids = None if ids is None else [str(x) for x in ids]
 
     def write(self, index: int, labels: np.ndarray) -> DoneRecord:
@@ -442,15 +448,16 @@ class LabelWriter:
             raise StoreError(path, f"labels {name}: expected integers, got {a.dtype}")
         ny, np_ = self.n_yaw, self.n_pitch
         if a.size and (
-            (a.dtype.kind == "i" and a.min() < 0)
-            or a[..., 0].max() >= np_
-            or a[..., 1].max() >= ny
+            (a.dtype.kind == "i" and a.min() < 0) or a[..., 0].max() >= np_ or a[..., 1].max() >= ny
         ):
             raise StoreError(
                 path, f"labels {name}: c_pitch must be in [0, {np_}), c_yaw in [0, {ny})"
             )
         a = np.ascontiguousarray(a, dtype=np.uint8)
-        self.array[self.aspec.rows(i, c.views)] = a
+        if self.shards is not None:
+            self.shards.write((i, 0, 0), a)
+        else:
+            self.array[self.aspec.rows(i, c.views)] = a
         rec = DoneRecord(
             index=i,
             id=_object_id(path, i) if self.ids is None else self.ids[i],
