@@ -110,6 +110,42 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     return R
 
 
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products ``a * b`` of quaternions ``(..., 4)`` (w, x, y, z), broadcast: the
+    rotation ``matrix_from_quat(a) @ matrix_from_quat(b)``."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    aw, ax, ay, az = (a[..., i] for i in range(4))
+    bw, bx, by, bz = (b[..., i] for i in range(4))
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def relative_poses_7(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``(M, N, 7)``: ``pose_to_7(inverse(A)[:, None] @ B[None])`` for rigid ``A (M, 4, 4)`` and
+    ``B (N, 4, 4)`` (translation, then quaternion w, x, y, z with w >= 0), computed as
+    ``R_A^T (t_B - t_A)`` and ``conj(q_A) q_B``: M + N matrix-to-quaternion conversions
+    instead of M * N (~20x faster for 100 x 1000). Equal to the matrix route to float64
+    rounding for rotations that are orthonormal to float32 precision."""
+    A = np.asarray(A, dtype=np.float64)
+    B = np.asarray(B, dtype=np.float64)
+    qa = quat_from_matrix(A[:, :3, :3]) * np.array([1.0, -1.0, -1.0, -1.0])
+    qb = quat_from_matrix(B[:, :3, :3])
+    out = np.empty((len(A), len(B), 7))
+    # row vector (t_B - t_A) times R_A is R_A^T (t_B - t_A)
+    np.matmul(B[None, :, :3, 3] - A[:, None, :3, 3], A[:, :3, :3], out=out[..., :3])
+    q = quat_multiply(qa[:, None], qb[None])
+    out[..., 3:] = np.where(q[..., :1] < 0, -q, q)
+    return out
+
+
 def pose_to_7(T: np.ndarray) -> np.ndarray:
     """``(..., 4, 4)`` -> ``(..., 7)``: translation, then quaternion w, x, y, z."""
     T = np.asarray(T)

@@ -24,6 +24,7 @@ import numpy as np
 
 N_RENDERED = 20
 TILE = 5  # -> 100 objects, 10 M labels
+LINKS = 50  # -> 1000 objects, 100 M labels (hard links: no disk)
 REPEATS = 3
 
 
@@ -82,13 +83,52 @@ def copy_store(src: Path, dst: Path, reps: int, objects: int | None = None) -> l
     return secs
 
 
+def link_store(src: Path, dst: Path, reps: int) -> Path:
+    """A store of ``src``'s objects ``reps`` times, its data shards hard links to ``src``'s
+    (one file per object and array, so a copy is a link: no disk, seconds to make) and its
+    done-records copies with the new index and id. For timing labelling at Acronym-like store
+    sizes; the page cache holds the 20 source objects' files either way."""
+    import json
+
+    import acbins.store as S
+    from acbins.store import layout, records
+
+    st = S.open(src)
+    n = st.n_objects
+    t = st.objects
+    table = [
+        (f"{t.id[i]}_link{r}", t.category[i], t.mesh_sha256[i], t.split[i], float(t.scale[i]))
+        for r in range(reps)
+        for i in range(n)
+    ]
+    shutil.rmtree(dst, ignore_errors=True)
+    S.create_store(dst, settings=st.attrs.settings, objects=table)
+    names = [a.name for a in layout.data_arrays(1, 1, 1, 1)]
+    for i in range(n):
+        rec = json.loads((src / layout.record_key(layout.DONE, i) / "zarr.json").read_bytes())
+        for r in range(reps):
+            k = r * n + i
+            for name in names:
+                for f in (src / name / "c" / str(i)).rglob("*"):
+                    if f.is_file():
+                        to = dst / name / "c" / str(k) / f.relative_to(src / name / "c" / str(i))
+                        to.parent.mkdir(parents=True, exist_ok=True)
+                        os.link(f, to)
+            attrs = dict(rec["attributes"], index=k, id=table[k][0])
+            records.atomic_write(
+                dst / layout.record_key(layout.DONE, k) / "zarr.json",
+                records.group_document(attrs),
+            )
+    return dst
+
+
 def _drop_spec(path: Path, name: str) -> None:
     from acbins.pipeline.label import delete_labels
 
     delete_labels(path, name)
 
 
-def _label_runs(path: Path, engine: str, workers: int, fsync: bool = True) -> dict:
+def _label_runs(path: Path, engine: str, workers: int | None, fsync: bool = True) -> dict:
     """REPEATS runs, each labelling a resolution the store does not have yet (as a first
     `acbins label` does), then deleting it. ``fsync=False`` skips the done-records' fsync (to
     show what durability costs; the store always fsyncs them)."""
@@ -96,7 +136,7 @@ def _label_runs(path: Path, engine: str, workers: int, fsync: bool = True) -> di
 
     rates, per_obj, cpu = [], [], []
     for r in range(REPEATS):
-        ny = 9 + r + 3 * workers + (20 if engine == "processes" else 0) + (40 if not fsync else 0)
+        ny = 9 + r + 3 * (workers or 0) + 20 * (engine == "processes") + 40 * (not fsync)
         os.sync()
         real_fsync = os.fsync
         if not fsync:
@@ -249,6 +289,9 @@ def run() -> list[str]:
 
     rendered, tiled = rendered_store()
     n_obj = N_RENDERED * TILE
+    big = link_store(rendered, rendered.parent / "linked.zarr", LINKS)
+    n_big = N_RENDERED * LINKS
+    os.sync()
     results = [
         ("20 rendered objects, in this process", _label_runs(rendered, "threads", 1)),
         (f"{n_obj} objects, in this process", _label_runs(tiled, "threads", 1)),
@@ -256,6 +299,9 @@ def run() -> list[str]:
         (f"{n_obj} objects, 2 spawned processes", _label_runs(tiled, "processes", 2)),
         (f"{n_obj} objects, in this process, no fsync of the done-records",
          _label_runs(tiled, "threads", 1, fsync=False)),
+        (f"{n_big} objects (linked), in this process", _label_runs(big, "threads", 1)),
+        (f"{n_big} objects (linked), 2 spawned processes", _label_runs(big, "processes", 2)),
+        (f"{n_big} objects (linked), `acbins label` default", _label_runs(big, "auto", None)),
     ]
     lines = [
         "## Label",
@@ -265,8 +311,11 @@ def run() -> list[str]:
         "whole run (lock, records, read, compute, write, done-records), per object ms of each "
         "phase (summed over workers) and CPU ms per object of this process (the processes' "
         "own CPU is not in it). V=100 views x G=1000 grasps per object, rendered by "
-        f"`acbins render`; the 100-object store is the 20 objects {TILE} times. `auto` picks "
-        f"one thread below {PROCESS_MIN_OBJECTS} objects, processes from there.",
+        f"`acbins render`; the 100-object store is the 20 objects {TILE} times (written); the "
+        f"{n_big}-object store links the 20 objects' shard files {LINKS} times (`link_store`). "
+        f"`auto` (what `acbins label` runs) picks one thread below {PROCESS_MIN_OBJECTS} "
+        "objects, one process per core from there. Reads and writes go through "
+        "`acbins.store.shards` (the shard files directly; zarr for other layouts).",
         "",
         "| store, engine | M labels/s | spread | read | compute | write | setup + run | "
         "CPU ms/object |",

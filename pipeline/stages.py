@@ -34,7 +34,7 @@ from acbins.errors import AcbinsError
 from acbins.pipeline.seeds import rng_for
 from acbins.render.backends import Renderer, render_views
 from acbins.render.cameras import camera_poses_for_mesh
-from acbins.se3 import inverse, pose_to_7
+from acbins.se3 import relative_poses_7
 from acbins.store.schema import RenderSettings
 
 # Stage names, as failure records carry them.
@@ -148,9 +148,7 @@ def camera_frame_grasps(camera_pose: np.ndarray, pose: np.ndarray) -> np.ndarray
     """``(V, G, 7)`` float32: ``inv(camera_pose[v]) @ pose[g]`` as translation + quaternion
     (w, x, y, z; w >= 0), computed in float64 from ``camera_pose (V, 4, 4)`` and ``pose
     (G, 4, 4)``."""
-    cp = np.asarray(camera_pose, dtype=np.float64)
-    g = np.asarray(pose, dtype=np.float64)
-    return pose_to_7(inverse(cp)[:, None] @ g[None]).astype(np.float32)
+    return relative_poses_7(camera_pose, pose).astype(np.float32)
 
 
 def transform_grasps(

@@ -84,3 +84,29 @@ def test_look_at_poles_are_defined():
     eye = np.array([[0, 0, 1.0], [0, 0, -1.0]])
     T = se3.look_at(eye, np.zeros(3), np.array([0, 0, 1.0]))
     assert np.isfinite(T).all() and se3.is_rigid(T, 1e-9).all()
+
+
+def test_quat_multiply_is_matrix_product():
+    rng = np.random.default_rng(5)
+    a, b = se3.random_rotations(rng, 50), se3.random_rotations(rng, 50)
+    q = se3.quat_multiply(se3.quat_from_matrix(a), se3.quat_from_matrix(b))
+    np.testing.assert_allclose(se3.matrix_from_quat(q), a @ b, atol=1e-12)
+
+
+def test_relative_poses_7_equal_the_matrix_route():
+    rng = np.random.default_rng(6)
+    A = np.tile(np.eye(4), (20, 1, 1))
+    B = np.tile(np.eye(4), (30, 1, 1))
+    A[:, :3, :3], A[:, :3, 3] = se3.random_rotations(rng, 20), rng.normal(size=(20, 3))
+    B[:, :3, :3], B[:, :3, 3] = se3.random_rotations(rng, 30), rng.normal(size=(30, 3))
+    B[0, :3, :3] = np.diag([1.0, -1.0, -1.0])  # a half-turn (w = 0)
+    A[0] = np.eye(4)
+    got = se3.relative_poses_7(A, B)
+    want = se3.inverse(A)[:, None] @ B[None]
+    assert got.shape == (20, 30, 7)
+    assert (got[..., 3] >= 0).all()
+    np.testing.assert_allclose(se3.pose_from_7(got), want, atol=1e-12)
+    # the quaternions themselves equal the matrix route's (same sign rule) away from w = 0
+    ref = se3.pose_to_7(want)
+    away = ref[..., 3] > 1e-6
+    np.testing.assert_allclose(got[away], ref[away], atol=1e-12)
