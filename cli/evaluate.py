@@ -35,6 +35,14 @@ def evaluate(
     ] = 1000,
     seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
     device: Annotated[str, typer.Option("--device", help="cpu or cuda.")] = "cpu",
+    workers: Annotated[
+        int,
+        typer.Option(
+            "--workers",
+            min=0,
+            help="Processes over objects (0: one per core); the report is the same for any N.",
+        ),
+    ] = 1,
 ) -> None:
     """Compare GoNet (PCA, random, top-down, top-down + PCA bins) with GraspNet (unconstrained
     and filtered to GoNet's bins): ratio kept, coverage, success, success-over-coverage AUC and
@@ -53,6 +61,7 @@ def evaluate(
         samples=samples,
         seed=seed,
         device=device,
+        workers=workers,
     )
     with progress_bar() as bar:
         task = bar.add_task("objects", total=None)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -11,17 +13,19 @@ import pytest
 import torch
 import trimesh
 import typer
-from store_factory import RADIUS, make_store
+from store_factory import RADIUS, labels_from_grasps7, make_store, object_data, object_entry
 from typer.testing import CliRunner
 
+import acbins.store as S
 from acbins import se3
 from acbins.bins import BinSpec
 from acbins.cli.evaluate import evaluate
 from acbins.evaluate import run as R
-from acbins.evaluate.report import ORACLE_NOTE, write_report
+from acbins.evaluate.report import ORACLE_NOTE, PAPER_ABLATION, ablation, markdown, write_report
 from acbins.model.cvae import ModelConfig
 from acbins.model.pointnet2 import PointNet2Config
 from acbins.model.train import TrainConfig, Trainer
+from acbins.sources.acronym import write_grasp_file
 
 torch.set_num_threads(1)
 TINY = PointNet2Config(
@@ -54,9 +58,45 @@ def setup(tmp_path_factory) -> dict[str, Path]:
     return runs
 
 
+def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] = ()) -> Path:
+    """A store with the factory's objects whose meshes (:func:`sphere`) are reachable through
+    its Acronym-style source folder, as the default mesh lookup of worker processes needs;
+    objects in ``missing`` have no grasp file there (unreachable)."""
+    src, path = root / "src", root / "sourced.zarr"
+    n_views, n_grasps, n_points = 4, 30, 64
+    entries, data = [], {}
+    for i in range(n_objects):
+        d = object_data(i, n_views, n_grasps, n_points, 0, {3} if i == 0 else set())
+        mesh_file = f"meshes/Sphere/{i}.obj"
+        (src / "meshes" / "Sphere").mkdir(parents=True, exist_ok=True)
+        sphere(i).export(src / mesh_file)
+        oid, category, _, split, scale = object_entry(i)
+        if i not in missing:
+            write_grasp_file(src / "grasps" / f"{oid}.h5", d["pose"], d["success"], mesh_file, 1.0)
+        sha = hashlib.sha256((src / mesh_file).read_bytes()).hexdigest()  # find_mesh checks it
+        entries.append((oid, category, sha, split, scale))
+        data[i] = d
+    settings = {"views": n_views, "grasps": n_grasps, "points": n_points, "seed": 0}
+    source = {"path": str(src), "n_files": n_objects - len(missing), "content_sha256": "0" * 64}
+    S.create_store(path, settings=settings, objects=entries, source=source)
+    for i, d in data.items():
+        S.write_object(path, i, **d)
+    for name in ("y8p4", "y4p2"):
+        spec = BinSpec.parse(name)
+        S.create_labels(path, name, {"bins": spec.as_dict()})
+        for i, d in data.items():
+            S.write_labels(path, name, i, labels_from_grasps7(d["grasps7"], spec))
+    return path
+
+
+@pytest.fixture(scope="module")
+def sourced(tmp_path_factory) -> Path:
+    return make_sourced_store(tmp_path_factory.mktemp("src"), missing=(0,))
+
+
 def _cfg(setup, **kw) -> R.EvalConfig:
     return R.EvalConfig(
-        store=str(setup["store"]), gonet=(str(setup["g84"]), str(setup["g42"])),
+        store=str(kw.pop("store", setup["store"])), gonet=(str(setup["g84"]), str(setup["g42"])),
         graspnet=str(setup["gn"]), evaluator=str(setup["ev"]),
         views=kw.pop("views", 2), samples=kw.pop("samples", 60), **kw,
     )  # fmt: skip
@@ -70,7 +110,7 @@ def test_end_to_end_report_has_every_method_and_metric(setup, tmp_path):
     assert len(res.trials) == 2 * 2 * len(methods)  # objects x views x methods
     paths = write_report(res, tmp_path / "rep")
     for name in ("report.md", "report.json", "success_coverage.png", "ratio_kept.png",
-                 "bin_success.png"):  # fmt: skip
+                 "bin_success.png", "ablation.png"):  # fmt: skip
         assert (tmp_path / "rep" / name).stat().st_size > 0
     doc = json.loads(paths["json"].read_text())
     assert set(doc["summary"]) == set(methods)
@@ -83,6 +123,8 @@ def test_end_to_end_report_has_every_method_and_metric(setup, tmp_path):
     assert doc["note"] == ORACLE_NOTE
     md = paths["md"].read_text()
     assert ORACLE_NOTE in md and "gonet[y4p2]/topdown+pca" in md and "99.8%" in md
+    assert "## Resolution ablation" in md
+    assert [r["run"] for r in doc["ablation"]["strategies"]["pca"]] == ["y4p2", "y8p4"]
 
 
 def test_deterministic_with_the_seed_and_objects_without_mesh_are_skipped(setup):
@@ -151,3 +193,121 @@ def test_evaluate_cli(setup, tmp_path, monkeypatch):
     assert "oracle" in res.output
     doc = json.loads((out / "report.json").read_text())
     assert doc["config"]["samples"] == 20 and len(doc["objects"]) == 2
+
+
+# --- parallel over objects --------------------------------------------------------------------
+def _same(a: R.EvalResult, b: R.EvalResult) -> None:
+    for key in ("objects", "skipped", "trials", "summary", "per_object", "curves", "bins"):
+        # json: NaN == NaN, and every float compared bit for bit through repr
+        assert json.dumps(getattr(a, key)) == json.dumps(getattr(b, key)), key
+
+
+# 7-11 s on one busy core: each spawned worker imports torch and loads the runs
+@pytest.mark.slow
+def test_two_workers_give_the_one_worker_result(setup, sourced):
+    one = R.run_evaluation(_cfg(setup, store=sourced, objects="all", views=1, samples=30))
+    seen = []
+    two = R.run_evaluation(
+        _cfg(setup, store=sourced, objects="all", views=1, samples=30, workers=2),
+        progress=lambda done, total, oid: seen.append((done, total, oid)),
+    )
+    # object 0's grasp file is missing: skipped by the default lookup in both paths
+    assert list(one.skipped) == ["Mug_0000abababababababab_0.01"] and len(one.objects) == 5
+    assert len(one.trials) == 5 * len(one.methods)
+    _same(one, two)
+    assert [d for d, _, _ in seen] == [1, 2, 3, 4, 5, 6] and {t for _, t, _ in seen} == {6}
+    assert sorted(o for _, _, o in seen) == sorted([*one.objects, *one.skipped])
+    assert two.config["workers"] == 2 and one.config["workers"] == 1
+
+
+def test_a_custom_mesh_lookup_needs_one_worker(setup):
+    with pytest.raises(ValueError, match=r"mesh_lookup.*workers=1"):
+        R.run_evaluation(_cfg(setup, workers=2), mesh_lookup=sphere)
+
+
+def test_resolve_workers():
+    assert R.resolve_workers(1, 5) == 1 and R.resolve_workers(4, 2) == 2
+    assert R.resolve_workers(3, 0) == 1  # nothing to do still needs no pool
+    assert R.resolve_workers(0, 100) == min(100, len(os.sched_getaffinity(0)))
+    with pytest.raises(ValueError, match="workers"):
+        R.resolve_workers(-1, 3)
+
+
+def test_evaluate_cli_workers_and_ablation(tmp_path, monkeypatch):
+    # the real spawn path is test_two_workers_give_the_one_worker_result's; here: the option
+    # reaches the config, and the CLI writes the ablation plot of a two-run result
+    seen = []
+
+    def fake(cfg, **kw):
+        seen.append(cfg)
+        return _hand_result(["y8p4", "y4p2"])
+
+    monkeypatch.setattr(R, "run_evaluation", fake)
+    app = typer.Typer()
+    app.command("evaluate")(evaluate)
+    app.command("noop")(lambda: None)
+    out = tmp_path / "rep"
+    args = ["evaluate", "s.zarr", "--gonet", "a", "--gonet", "b", "--graspnet", "g",
+            "--evaluator", "e", "--out", str(out)]  # fmt: skip
+    res = CliRunner().invoke(app, [*args, "--workers", "0"])
+    assert res.exit_code == 0, res.output
+    assert seen[-1].workers == 0 and seen[-1].gonet == ("a", "b")
+    assert (out / "ablation.png").stat().st_size > 0
+    assert "## Resolution ablation" in (out / "report.md").read_text()
+    assert CliRunner().invoke(app, args).exit_code == 0 and seen[-1].workers == 1  # default
+    assert CliRunner().invoke(app, [*args, "--workers", "-1"]).exit_code == 2
+
+
+# --- resolution ablation ----------------------------------------------------------------------
+def _hand_result(labels: list[str]) -> R.EvalResult:
+    """An EvalResult made by hand: GoNet run ``k`` keeps ``0.9 - 0.1 k`` and succeeds at
+    ``0.5 + 0.1 k`` with PCA bins, half that with random bins."""
+    methods = R.method_names(labels)
+    summary = {m: {k: 0.25 for k in R.SCALARS} | {"trials": 4, "objects": 2} for m in methods}
+    for k, lab in enumerate(labels):
+        for strategy, f in (("pca", 1.0), ("random", 0.5)):
+            summary[f"gonet[{lab}]/{strategy}"].update(
+                ratio_kept=f * (0.9 - 0.1 * k), success=f * (0.5 + 0.1 * k), auc=0.125 * f
+            )
+    zeros = np.zeros((8, 16), dtype=int).tolist()
+    k = len(R.THRESHOLDS)
+    curve = {"threshold": R.THRESHOLDS.tolist(), "precision": [0.5] * k, "coverage": [0.25] * k}
+    cfg = dict(store="s.zarr", objects="test", views=1, samples=10, topk=1, topk_samples=10,
+               seed=0, max_distance=0.02, max_angle_deg=10.0)  # fmt: skip
+    return R.EvalResult(
+        config=cfg,
+        runs={"gonet": {lab: f"runs/{lab}" for lab in labels}, "graspnet": "gn", "evaluator": "ev"},
+        methods=methods,
+        summary=summary,
+        bins={m: {"samples": zeros, "successes": zeros} for m in methods},
+        curves={m: curve for m in methods},
+    )
+
+
+def test_ablation_section_iff_two_gonet_runs(tmp_path):
+    one = _hand_result(["y8p4"])
+    assert ablation(one) is None and "## Resolution ablation" not in markdown(one)
+    res = _hand_result(["y8p4", "y4p2", "y8p4#2"])
+    abl = ablation(res)
+    assert abl is not None and list(abl["strategies"]) == ["pca", "random"]
+    pca = abl["strategies"]["pca"]
+    # sorted by (yaw, pitch) bins; a second run of one resolution keeps its place
+    assert [(r["run"], r["bins"], r["in_paper"]) for r in pca] == [
+        ("y4p2", 8, True), ("y8p4", 32, True), ("y8p4#2", 32, True)
+    ]  # fmt: skip
+    assert pca[0]["success"] == pytest.approx(0.6) and pca[0]["ratio_kept"] == pytest.approx(0.8)
+    assert abl["strategies"]["random"][1]["success"] == pytest.approx(0.25)
+    md = markdown(res)
+    assert md.count("## Resolution ablation") == 1 and PAPER_ABLATION in md
+    assert "16/8" in md and "high pitch resolutions did worse" in md
+    section = md.split("## Resolution ablation")[1].split("\n## ")[0]
+    assert "| `y4p2` | 4 x 2 | 8 | yes | 80.0% | 60.0% | 25.0% | 0.125 | 25.0% |" in section
+    assert "| `y4p2` | 4 x 2 | 8 | yes | 40.0% | 30.0% | 25.0% | 0.062 | 25.0% |" in section
+    paths = write_report(res, tmp_path / "rep")
+    assert paths["ablation"].name == "ablation.png" and paths["ablation"].stat().st_size > 0
+    doc = json.loads(paths["json"].read_text())
+    assert doc["ablation"]["strategies"]["pca"][0]["run"] == "y4p2"
+    assert doc["ablation"]["paper"]["finding"] == PAPER_ABLATION
+    paths = write_report(one, tmp_path / "one")
+    assert "ablation" not in paths and not (tmp_path / "one" / "ablation.png").exists()
+    assert json.loads(paths["json"].read_text())["ablation"] is None

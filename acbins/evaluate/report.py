@@ -8,6 +8,11 @@ report says that success is decided by acbins' oracle. PNGs: ``success_coverage.
 (averaged success-over-coverage curves per method), ``ratio_kept.png`` and
 ``bin_success.png`` (success rate per 16 x 8 ground-truth bin of the kept samples, camera
 frame: rows pitch, columns yaw).
+
+With two or more GoNet runs, ``report.md`` also has a "Resolution ablation" section (one row
+per run, for PCA and for random bins, with the paper's finding on resolutions beside it),
+``report.json`` the same rows under ``ablation`` (null with one run) and ``ablation.png``
+(success and ratio kept per resolution).
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from acbins.bins import GROUND_TRUTH
+from acbins.bins import GROUND_TRUTH, BinSpec
 from acbins.evaluate.run import STRATEGIES, EvalResult
 
 ORACLE_NOTE = (
@@ -46,6 +51,20 @@ PAPER_FINDINGS = (
     ("success: GoNet PCA bins minus GraspNet", "pca", "graspnet", 0.08,
      f"{PAPER}, simulation (~8 points)"),
 )  # fmt: skip
+# REFERENCES.md, "GoNet (the seed)": the resolutions the paper studied and what it found.
+PAPER_RESOLUTIONS = ("y4p1", "y4p2", "y8p1", "y8p4", "y16p1", "y16p8")  # yaw / pitch bins
+PAPER_ABLATION = (
+    "resolutions studied (yaw/pitch bins): 4/1, 4/2, 8/1, 8/4, 16/1, 16/8, with 8/4 used in "
+    "the real world; high pitch resolutions did worse (bins in occluded regions)"
+)
+ABLATION_STRATEGIES = ("pca", "random")
+ABLATION_COLUMNS = (
+    ("ratio_kept", "ratio kept"),
+    ("success", "success"),
+    ("coverage", "coverage (2 cm, 10 deg)"),
+    ("auc", "success-coverage AUC"),
+    ("topk_success", "top-k success"),
+)
 COLUMNS = (
     ("ratio_kept", "ratio kept"),
     ("success", "success"),
@@ -101,6 +120,61 @@ def _paper_cell(method: str) -> str:
     return "; ".join(bits)
 
 
+def _resolution(label: str) -> BinSpec:
+    """The bin resolution of a GoNet run label (``y8p4``, or ``y8p4#2`` for a second run of
+    the same resolution: see :func:`acbins.evaluate.run._run_labels`)."""
+    return BinSpec.parse(label.split("#", 1)[0])
+
+
+def ablation(result: EvalResult) -> dict[str, Any] | None:
+    """The resolution ablation: per strategy in :data:`ABLATION_STRATEGIES`, one row per GoNet
+    run (sorted by yaw, then pitch bins) with its :data:`ABLATION_COLUMNS` metrics, plus the
+    paper's finding; None with fewer than two GoNet runs (nothing to compare)."""
+    labels = list(result.runs["gonet"])
+    if len(labels) < 2:
+        return None
+    specs = {lab: _resolution(lab) for lab in labels}
+    order = sorted(labels, key=lambda lab: (specs[lab].ny, specs[lab].np))  # stable: ties keep
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for strategy in ABLATION_STRATEGIES:
+        rows[strategy] = []
+        for lab in order:
+            spec = specs[lab]
+            summ = result.summary.get(f"gonet[{lab}]/{strategy}", {})
+            rows[strategy].append(
+                {
+                    "run": lab,
+                    "ny": spec.ny,
+                    "np": spec.np,
+                    "bins": spec.n_bins,
+                    "in_paper": spec.name in PAPER_RESOLUTIONS,
+                    **{k: summ.get(k, math.nan) for k, _ in ABLATION_COLUMNS},
+                    "trials": summ.get("trials", 0),
+                }
+            )
+    return {"strategies": rows, "paper": {"finding": PAPER_ABLATION, "source": PAPER_CITATION}}
+
+
+def _ablation_markdown(abl: dict[str, Any]) -> list[str]:
+    lines = [
+        "",
+        "## Resolution ablation",
+        "",
+        f"GoNet per bin resolution (`yYpP`: Y yaw x P pitch bins). Paper ({PAPER}, "
+        f"REFERENCES.md): {PAPER_ABLATION}.",
+    ]
+    heads = ["run", "yaw x pitch", "bins", "studied in paper"] + [h for _, h in ABLATION_COLUMNS]
+    for strategy, rows in abl["strategies"].items():
+        what = "PCA bins (+v2 and -v2)" if strategy == "pca" else f"{strategy} bin"
+        lines += ["", f"### {what}", "", "| " + " | ".join(heads) + " |", "|---" * len(heads) + "|"]
+        for r in rows:
+            cells = [f"`{r['run']}`", f"{r['ny']} x {r['np']}", str(r["bins"]),
+                     "yes" if r["in_paper"] else "no"]  # fmt: skip
+            cells += [_num(r[k]) if k == "auc" else _pct(r[k]) for k, _ in ABLATION_COLUMNS]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown(result: EvalResult) -> str:
     """The report's markdown text."""
     cfg = result.config
@@ -154,6 +228,9 @@ def markdown(result: EvalResult) -> str:
             d = mine - other.get("success", math.nan)
             ours = "-" if not math.isfinite(d) else f"{100 * d:+.1f} points"
             lines.append(f"| {text} ({lab}) | {ours} | {100 * paper:+.0f} points ({src}) |")
+    abl = ablation(result)
+    if abl is not None:
+        lines += _ablation_markdown(abl)
     lines += ["", "## Per object (success of kept samples / ratio kept)", ""]
     objs = sorted({o for m in result.per_object.values() for o in m})
     if objs:
@@ -177,8 +254,9 @@ def markdown(result: EvalResult) -> str:
         f"- GraspNet: `{result.runs['graspnet']}`",
         f"- evaluator: `{result.runs['evaluator']}`",
         "",
-        "Plots: `success_coverage.png`, `ratio_kept.png`, `bin_success.png`. "
-        "All numbers, per trial too, are in `report.json`.",
+        "Plots: `success_coverage.png`, `ratio_kept.png`, `bin_success.png`"
+        + (", `ablation.png`" if abl is not None else "")
+        + ". All numbers, per trial too, are in `report.json`.",
         "",
     ]
     return "\n".join(lines)
@@ -251,7 +329,33 @@ def _plots(result: EvalResult, out: Path) -> list[Path]:
     paths.append(out / "bin_success.png")
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
+
+    abl = ablation(result)
+    if abl is not None:
+        paths.append(_ablation_plot(plt, abl, out / "ablation.png"))
     return paths
+
+
+def _ablation_plot(plt: Any, abl: dict[str, Any], path: Path) -> Path:
+    """Success and ratio kept per resolution, side by side, one panel per strategy."""
+    strategies = list(abl["strategies"])
+    fig, axes = plt.subplots(1, len(strategies), figsize=(5.0 * len(strategies), 4.0),
+                             squeeze=False)  # fmt: skip
+    for ax, strategy in zip(axes[0], strategies, strict=True):
+        rows = abl["strategies"][strategy]
+        x = np.arange(len(rows))
+        for k, (key, label) in enumerate((("success", "success"), ("ratio_kept", "ratio kept"))):
+            vals = np.nan_to_num(np.asarray([r[key] for r in rows], dtype=float))
+            ax.bar(x + (k - 0.5) * 0.4, vals, width=0.4, color=f"C{k}", label=label)
+        ax.set_xticks(x, [f"{r['run']}\n({r['bins']} bins)" for r in rows], fontsize=8)
+        ax.set_ylim(0, 1)
+        ax.set_ylabel("fraction")
+        ax.set_title(f"GoNet per resolution, {strategy} bins", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def _arr(x: list[float | None]) -> np.ndarray:
@@ -264,7 +368,7 @@ def write_report(result: EvalResult, out_dir: str | Path) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     doc = {"note": ORACLE_NOTE, "paper": {"numbers": PAPER_NUMBERS, "source": PAPER_CITATION},
-           **result.as_dict()}  # fmt: skip
+           **result.as_dict(), "ablation": ablation(result)}  # fmt: skip
     paths = {"json": out / "report.json", "md": out / "report.md"}
     paths["json"].write_text(json.dumps(jsonable(doc), indent=1, allow_nan=False))
     paths["md"].write_text(markdown(result))
@@ -273,4 +377,13 @@ def write_report(result: EvalResult, out_dir: str | Path) -> dict[str, Path]:
     return paths
 
 
-__all__ = ["ORACLE_NOTE", "PAPER_NUMBERS", "jsonable", "markdown", "write_report"]
+__all__ = [
+    "ORACLE_NOTE",
+    "PAPER_ABLATION",
+    "PAPER_NUMBERS",
+    "PAPER_RESOLUTIONS",
+    "ablation",
+    "jsonable",
+    "markdown",
+    "write_report",
+]

@@ -32,12 +32,20 @@ best-scored kept ones.
 Metrics are computed per trial (object, view, method), averaged over an object's views, then
 over objects (coverage over the trials that have targets). Everything is seeded by
 ``(seed, object, view, method)``: the numbers do not depend on the order of the objects.
+
+With ``workers > 1`` the objects are spread over that many *spawned* processes, one task per
+object; each returns its trials, its contributions to the averaged curves and bin counts, and
+why it was skipped, if it was. The driver merges them in object order with the same code as
+the one-process path, so trials, summary, curves and bins are identical to ``workers=1``.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -82,6 +90,7 @@ class EvalConfig:
     device: str = "cpu"
     max_distance: float = M.MAX_DISTANCE
     max_angle_deg: float = M.MAX_ANGLE_DEG
+    workers: int = 1  # processes over objects; 0 = one per usable core
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -275,13 +284,17 @@ class _Accumulator:
         self.n = {m: np.zeros(shape, dtype=np.int64) for m in methods}
         self.s = {m: np.zeros(shape, dtype=np.int64) for m in methods}
 
-    def add(self, m: str, curve: dict[str, np.ndarray], kept_poses, kept_success) -> None:
-        for arr, sums, counts in ((curve["precision"], self.p, self.pn),
-                                  (curve["coverage"], self.c, self.cn)):  # fmt: skip
+    def add_curve(self, m: str, precision: np.ndarray, coverage: np.ndarray) -> None:
+        """One trial's curve on :data:`THRESHOLDS`. Float sums depend on the order of the
+        additions, so every path adds them trial by trial in object order."""
+        for arr, sums, counts in ((precision, self.p, self.pn),
+                                  (coverage, self.c, self.cn)):  # fmt: skip
             ok = np.isfinite(arr)
             sums[m][ok] += arr[ok]
             counts[m][ok] += 1
-        n, s = M.per_bin_counts(kept_poses, kept_success)
+
+    def add_bins(self, m: str, n: np.ndarray, s: np.ndarray) -> None:
+        """Per-bin sample and success counts (integers: any order gives the same sums)."""
         self.n[m] += n
         self.s[m] += s
 
@@ -334,6 +347,69 @@ def _nanmean(x: Sequence[float]) -> float:
     return float(a.mean()) if a.size else math.nan
 
 
+def resolve_workers(workers: int, n_objects: int) -> int:
+    """Processes to use: ``workers`` (0 = one per core this process may run on), never more
+    than there are objects, at least 1."""
+    if workers < 0:
+        raise ValueError(f"workers must be >= 0 (0 = one per core), got {workers}")
+    if workers == 0:
+        try:
+            workers = len(os.sched_getaffinity(0))  # honours taskset / cgroup CPU sets
+        except AttributeError:  # not on Linux
+            workers = os.cpu_count() or 1
+    return max(1, min(workers, n_objects))
+
+
+@dataclass
+class _Runs:
+    """The loaded, checked runs of an evaluation and the GoNet runs' labels."""
+
+    gonets: list[LoadedRun]
+    labels: list[str]
+    graspnet: LoadedRun
+    evaluator: LoadedRun
+
+
+def _load_runs(cfg: EvalConfig) -> _Runs:
+    gonets = [load_run(p, cfg.device) for p in cfg.gonet]
+    for r in gonets:
+        if not (isinstance(r.model, GraspCVAE) and r.model.spec is not None):
+            raise ValueError(f"{r.checkpoint} is not a GoNet run")
+    graspnet = load_run(cfg.graspnet, cfg.device)
+    if not (isinstance(graspnet.model, GraspCVAE) and graspnet.model.spec is None):
+        raise ValueError(f"{graspnet.checkpoint} is not a GraspNet (unconstrained) run")
+    evaluator = load_run(cfg.evaluator, cfg.device)
+    if not isinstance(evaluator.model, GraspEvaluator):
+        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
+    return _Runs(gonets, _run_labels(gonets), graspnet, evaluator)
+
+
+@dataclass
+class _ObjectOutcome:
+    """One object's share of an evaluation, as a worker sends it back: its trial rows, its
+    curves (one per trial, in trial order), its per-bin counts summed per method, and why it
+    was skipped (None when evaluated)."""
+
+    oid: str
+    skipped: str | None = None
+    trials: list[dict[str, Any]] = field(default_factory=list)
+    curves: list[tuple[str, np.ndarray, np.ndarray]] = field(default_factory=list)
+    bins: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+def _merge(result: EvalResult, acc: _Accumulator, out: _ObjectOutcome) -> None:
+    """Add one object's outcome to the result; called in object order on every path."""
+    if out.skipped is not None:
+        result.skipped[out.oid] = out.skipped
+        return
+    result.objects.append(out.oid)
+    result.trials.extend(out.trials)
+    for m, precision, coverage in out.curves:
+        acc.add_curve(m, precision, coverage)
+    for m, (n, k) in out.bins.items():
+        acc.add_bins(m, n, k)
+
+
 def run_evaluation(
     cfg: EvalConfig,
     *,
@@ -345,47 +421,90 @@ def run_evaluation(
     ``mesh_lookup(index)`` gives an object's mesh in the object frame (default
     :func:`acbins.model.negatives.find_mesh`, through the store's source folder); an object
     without one is skipped and listed in ``skipped``. ``progress(done, total, object_id)`` is
-    called after each object."""
+    called after each object, in the order objects finish.
+
+    ``cfg.workers`` other than 1 evaluates objects in spawned processes (0: one per core).
+    Those processes find meshes with the default lookup only (a lookup function need not
+    survive pickling), so a custom ``mesh_lookup`` with ``workers != 1`` raises ValueError.
+    A script that calls this with workers needs the ``if __name__ == "__main__":`` guard
+    (spawned processes import the main module)."""
     if not cfg.gonet:
         raise ValueError("evaluate needs at least one --gonet run")
+    if mesh_lookup is not None and cfg.workers != 1:
+        raise ValueError(
+            f"a custom mesh_lookup runs in this process only: use workers=1, not {cfg.workers}"
+            " (worker processes find meshes through the store's source folder)"
+        )
     store = open_store(cfg.store)
     lookup = mesh_lookup or (lambda i: find_mesh(store, i))
-    gonets = [load_run(p, cfg.device) for p in cfg.gonet]
-    for r in gonets:
-        if not (isinstance(r.model, GraspCVAE) and r.model.spec is not None):
-            raise ValueError(f"{r.checkpoint} is not a GoNet run")
-    graspnet = load_run(cfg.graspnet, cfg.device)
-    if not (isinstance(graspnet.model, GraspCVAE) and graspnet.model.spec is None):
-        raise ValueError(f"{graspnet.checkpoint} is not a GraspNet (unconstrained) run")
-    evaluator = load_run(cfg.evaluator, cfg.device)
-    if not isinstance(evaluator.model, GraspEvaluator):
-        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
-    labels = _run_labels(gonets)
-    methods = method_names(labels)
+    runs = _load_runs(cfg)  # in the driver too: bad runs fail before any process starts
+    methods = method_names(runs.labels)
     result = EvalResult(
         config=cfg.as_dict(),
         runs={
-            "gonet": {lab: str(r.checkpoint) for lab, r in zip(labels, gonets, strict=True)},
-            "graspnet": str(graspnet.checkpoint),
-            "evaluator": str(evaluator.checkpoint),
+            "gonet": {
+                lab: str(r.checkpoint) for lab, r in zip(runs.labels, runs.gonets, strict=True)
+            },
+            "graspnet": str(runs.graspnet.checkpoint),
+            "evaluator": str(runs.evaluator.checkpoint),
         },
         methods=methods,
     )
     acc = _Accumulator(methods)
-    ctx = _Context(cfg, gonets, labels, graspnet, evaluator, result, acc)
     indices = select_objects(store, cfg.objects)
-    for done, i in enumerate(indices, 1):
-        oid = str(store.objects.id[i])
-        mesh = lookup(i)
-        if mesh is None:
-            result.skipped[oid] = "mesh not reachable through the store's source folder"
-        else:
-            _evaluate_object(ctx, store, i, oid, mesh)
-        if progress is not None:
-            progress(done, len(indices), oid)
+    workers = resolve_workers(cfg.workers, len(indices))
+    if workers == 1:
+        ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator)
+        for done, i in enumerate(indices, 1):
+            out = _object_outcome(ctx, store, i, lookup)
+            _merge(result, acc, out)
+            if progress is not None:
+                progress(done, len(indices), out.oid)
+    else:
+        del runs  # the workers load their own copies
+        _run_parallel(cfg, indices, workers, lambda out: _merge(result, acc, out), progress)
     result.summary, result.per_object = aggregate(result.trials, methods)
     result.curves, result.bins = acc.curves(), acc.bins()
     return result
+
+
+def _run_parallel(
+    cfg: EvalConfig,
+    indices: Sequence[int],
+    workers: int,
+    merge: Callable[[_ObjectOutcome], None],
+    progress: Progress | None,
+) -> None:
+    """Evaluate ``indices`` in ``workers`` spawned processes, one task per object; outcomes
+    are merged in object order (a finished object waits for those before it) and progress is
+    reported as objects finish. A worker's error is raised here, the other tasks cancelled."""
+    # spawn, not fork: torch and zarr's threads do not survive a fork safely
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(cfg,),
+    )
+    try:
+        futures: dict[Future[_ObjectOutcome], int] = {
+            pool.submit(_worker_object, i): pos for pos, i in enumerate(indices)
+        }
+        ready: dict[int, _ObjectOutcome] = {}
+        pending, next_pos, done = set(futures), 0, 0
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            # completion order within one wake-up is arbitrary: report in object order
+            for fut in sorted(finished, key=futures.__getitem__):
+                out = fut.result()
+                ready[futures[fut]] = out
+                done += 1
+                if progress is not None:
+                    progress(done, len(indices), out.oid)
+            while next_pos in ready:
+                merge(ready.pop(next_pos))
+                next_pos += 1
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 @dataclass
@@ -397,29 +516,55 @@ class _Context:
     labels: Sequence[str]
     graspnet: LoadedRun
     evaluator: LoadedRun
-    result: EvalResult
-    acc: _Accumulator
 
 
-def _evaluate_object(ctx: _Context, store: Store, i: int, oid: str, mesh: trimesh.Trimesh) -> None:
+# --- worker processes -------------------------------------------------------------------------
+_WORKER: tuple[_Context, Store] | None = None  # set once per worker process by _init_worker
+
+
+def _init_worker(cfg: EvalConfig) -> None:
+    """Per worker process: one thread for torch (the processes are the parallelism), the
+    store opened and the runs loaded once for all the objects it gets."""
+    global _WORKER
+    torch.set_num_threads(1)
+    runs = _load_runs(cfg)
+    ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator)
+    _WORKER = (ctx, open_store(cfg.store))
+
+
+def _worker_object(i: int) -> _ObjectOutcome:
+    """One task: object ``i`` with the default mesh lookup."""
+    if _WORKER is None:
+        raise RuntimeError("_worker_object runs only in a process set up by _init_worker")
+    ctx, store = _WORKER
+    return _object_outcome(ctx, store, i, lambda j: find_mesh(store, j))
+
+
+# --- one object -------------------------------------------------------------------------------
+def _object_outcome(ctx: _Context, store: Store, i: int, lookup: MeshLookup) -> _ObjectOutcome:
+    oid = str(store.objects.id[i])
+    mesh = lookup(i)
+    if mesh is None:
+        return _ObjectOutcome(oid, skipped="mesh not reachable through the store's source folder")
     cfg = ctx.cfg
     views = store.views(i)
     chosen = select_views(views.n_points, cfg.views, cfg.seed, i)
     if len(chosen) == 0:
-        ctx.result.skipped[oid] = f"no view with at least {MIN_POINTS} points"
-        return
+        return _ObjectOutcome(oid, skipped=f"no view with at least {MIN_POINTS} points")
+    out = _ObjectOutcome(oid)
     oracle = GraspOracle(mesh)
     ok_grasps = np.asarray(store.grasps(i).success, dtype=bool)
-    ctx.result.objects.append(oid)
     for v in chosen.tolist():
         cam = np.asarray(views.camera_pose[v], dtype=np.float64)
         points = np.asarray(views.points[v][: int(views.n_points[v])], dtype=np.float64)
         gt = se3.pose_from_7(np.asarray(views.grasps7[v], dtype=np.float64))[ok_grasps]
-        _evaluate_view(ctx, oracle, i, oid, v, cam, points, gt)
+        _evaluate_view(ctx, out, oracle, i, oid, v, cam, points, gt)
+    return out
 
 
 def _evaluate_view(
     ctx: _Context,
+    out: _ObjectOutcome,
     oracle: GraspOracle,
     i: int,
     oid: str,
@@ -428,8 +573,8 @@ def _evaluate_view(
     points: np.ndarray,
     gt: np.ndarray,
 ) -> None:
-    """Every method on one view: ``cam`` its camera pose, ``points`` its cloud and ``gt`` its
-    successful ground-truth grasps (camera frame)."""
+    """Every method on one view, recorded into ``out``: ``cam`` its camera pose, ``points`` its
+    cloud and ``gt`` its successful ground-truth grasps (camera frame)."""
     cfg = ctx.cfg
     n = cfg.samples
     gravity = gravity_in_camera(cam)
@@ -443,8 +588,12 @@ def _evaluate_view(
             cfg.max_distance, cfg.max_angle_deg,
         )  # fmt: skip
         row.update(method=method, object=oid, index=i, view=v, asked=asked)
-        ctx.result.trials.append(row)
-        ctx.acc.add(method, curve, samples[kept], success[kept])
+        out.trials.append(row)
+        out.curves.append((method, curve["precision"], curve["coverage"]))
+        nb, sb = M.per_bin_counts(samples[kept], success[kept])
+        if method in out.bins:
+            nb, sb = out.bins[method][0] + nb, out.bins[method][1] + sb
+        out.bins[method] = (nb, sb)
 
     def verdicts(poses_cam: np.ndarray, mask: np.ndarray) -> np.ndarray:
         # the oracle works in the object frame: G_obj = camera_pose @ G_cam
@@ -492,6 +641,7 @@ __all__ = [
     "gravity_in_camera",
     "method_bins",
     "method_names",
+    "resolve_workers",
     "run_evaluation",
     "score_grasps",
     "select_objects",

@@ -249,19 +249,23 @@ class ShardFile:
         parts.append(np.uint32(google_crc32c.value(raw)).tobytes())
         return b"".join(parts)
 
-    def write(self, shard: tuple[int, ...], data: np.ndarray) -> None:
-        """Write the whole shard ``shard`` holding ``data``, atomically (a temporary file
-        renamed over the shard: a crash leaves the old shard or the new one, never half)."""
+    def write(self, shard: tuple[int, ...], data: np.ndarray, *, atomic: bool = True) -> None:
+        """Write the whole shard ``shard`` holding ``data``. ``atomic``: through a temporary
+        file renamed over the shard, so a crash leaves the old shard or the new one, never part
+        of one; writers whose done-record, written after the shard, is the commit (the label
+        writer) may pass ``atomic=False``, as zarr itself writes (~0.3 ms less per shard)."""
         shard = self._check(shard)
         if self._region(shard) != self.shard_shape:
             raise ValueError(f"{self.name}: shard {shard} is an edge shard; write it with zarr")
         blob = self.encode(data)
         p = self.path(shard)
         p.parent.mkdir(parents=True, exist_ok=True)
+        if not atomic:
+            p.write_bytes(blob)
+            return
         tmp = p.with_name(f".{p.name}.{uuid.uuid4().hex}.tmp")
         try:
-            with open(tmp, "wb") as f:
-                f.write(blob)
+            tmp.write_bytes(blob)
             os.replace(tmp, p)
         except BaseException:
             tmp.unlink(missing_ok=True)

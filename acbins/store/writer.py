@@ -455,7 +455,8 @@ class LabelWriter:
             )
         a = np.ascontiguousarray(a, dtype=np.uint8)
         if self.shards is not None:
-            self.shards.write((i, 0, 0), a)
+            # not atomic: the done-record below commits the object (none: labelled again)
+            self.shards.write((i, 0, 0), a, atomic=False)
         else:
             self.array[self.aspec.rows(i, c.views)] = a
         rec = DoneRecord(
