@@ -29,7 +29,7 @@ import shutil
 import threading
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -55,6 +55,7 @@ from acbins.store import (
     store_lock,
     write_failure,
 )
+from acbins.store.errors import is_store_write_error, stopped
 from acbins.store.shards import ShardFile
 from acbins.store.writer import LabelWriter
 
@@ -99,6 +100,7 @@ class LabelResult:
     labels: int = 0
     error: str | None = None
     seconds: dict[str, float] = field(default_factory=dict)
+    store_error: bool = False  # the store refused a write (disk full, read-only): stop the run
 
 
 @dataclass
@@ -416,8 +418,14 @@ class Labeller:
             t3 = time.perf_counter()
             seconds = {"read": t1 - t0, "compute": t2 - t1, "write": t3 - t2}
         except Exception as exc:
-            write_failure(self.store, index, _stage_label(), exc, spec_name=self.spec_name)
-            return LabelResult(index, False, 0, f"{type(exc).__name__}: {exc}", seconds)
+            error = f"{type(exc).__name__}: {exc}"
+            store_error = is_store_write_error(exc)
+            try:
+                write_failure(self.store, index, _stage_label(), exc, spec_name=self.spec_name)
+            except Exception as err:  # a full disk refuses the record too
+                error += f" (and recording it failed: {type(err).__name__}: {err})"
+                store_error = store_error or is_store_write_error(err)
+            return LabelResult(index, False, 0, error, seconds, store_error)
         return LabelResult(index, True, int(labels.shape[0] * labels.shape[1]), None, seconds)
 
 
@@ -572,10 +580,13 @@ def _thread_results(
         for task in tasks:
             yield task, labeller(task.index)
         return
-    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="acbins-label") as pool:
+    pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="acbins-label")
+    try:
         futures = {pool.submit(labeller, t.index): t for t in tasks}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
+    finally:  # also on close(): what has not started is cancelled
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _process_results(
@@ -591,12 +602,13 @@ def _process_results(
     store, spec = tasks[0].store, tasks[0].spec
     batches = [tasks[i : i + PROCESS_BATCH] for i in range(0, len(tasks), PROCESS_BATCH)]
     local: Labeller | None = None
-    with ProcessPoolExecutor(
+    pool = ProcessPoolExecutor(
         max_workers=min(n, len(batches)),
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_init_process,
         initargs=(store, spec, ids),
-    ) as pool:
+    )
+    try:
         futures: dict[Future, list[LabelTask]] = {
             pool.submit(_label_batch, [t.index for t in b]): b for b in batches
         }
@@ -608,6 +620,8 @@ def _process_results(
                 local = local or Labeller(store, spec, ids=ids)
                 results = [local(t.index) for t in batch]
             yield from zip(batch, results, strict=True)
+    finally:  # also on close(): batches not started are cancelled
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _dask_results(
@@ -633,7 +647,7 @@ def _dask_results(
 
 
 def _collect(
-    results: Iterator[tuple[LabelTask, LabelResult]],
+    results: Generator[tuple[LabelTask, LabelResult], None, None],
     tasks: list[LabelTask],
     summary: LabelSummary,
     progress: bool,
@@ -652,6 +666,12 @@ def _collect(
     failed: list[tuple[int, str]] = []
     with bar if bar is not None else contextlib.nullcontext():
         for _task, res in results:
+            if res.store_error:
+                # every later object would fail the same way: stop (closing the generator
+                # cancels what has not started); a re-run resumes from the done-records
+                results.close()
+                what = f"labelling object {res.index}: {res.error}"
+                raise stopped(summary.store, what, summary.labelled)
             if res.ok:
                 summary.labelled += 1
                 summary.labels += res.labels

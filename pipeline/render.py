@@ -22,7 +22,6 @@ were written), so the same command resumes once there is room.
 from __future__ import annotations
 
 import contextlib
-import errno
 import logging
 import time
 import uuid
@@ -46,7 +45,6 @@ from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files
 from acbins.store import (
     RenderSettings,
-    StoreError,
     StoreMismatch,
     create_store,
     done_indices,
@@ -55,19 +53,16 @@ from acbins.store import (
     write_failure,
     write_object,
 )
-
-TIMED_STAGES = ("load", "render", "transform", "write")
-# OSError numbers that mean "the store's file system refuses writes", whichever object it is.
-STORE_WRITE_ERRNOS = frozenset(
-    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES, errno.EPERM}
+from acbins.store.errors import (  # noqa: F401 - STORE_WRITE_ERRNOS, StoreWriteError: re-exported
+    STORE_WRITE_ERRNOS,
+    StoreWriteError,
+    is_store_write_error,
+    stopped,
 )
 
+TIMED_STAGES = ("load", "render", "transform", "write")
+
 log = logging.getLogger(__name__)
-
-
-class StoreWriteError(StoreError):
-    """The store cannot be written (full or read-only disk, no permission): the run stopped;
-    what was done before it is kept and a re-run of the same command resumes."""
 
 
 @dataclass(frozen=True)
@@ -146,12 +141,6 @@ def check_settings(out: Path, settings: RenderSettings) -> None:
     for name in RenderSettings.model_fields:
         if stored.get(name) != asked.get(name):
             raise StoreMismatch(out, f"settings.{name}", stored.get(name), asked.get(name))
-
-
-def is_store_write_error(exc: BaseException) -> bool:
-    """Whether ``exc`` is the store's file system refusing a write (full, read-only, no
-    permission), as opposed to something wrong with one object."""
-    return isinstance(exc, OSError) and exc.errno in STORE_WRITE_ERRNOS
 
 
 def render_task(task: RenderTask) -> TaskResult:
@@ -360,12 +349,7 @@ def _compute(
 
 
 def _stopped(store: Path, what: str, n_done: int) -> StoreWriteError:
-    return StoreWriteError(
-        store,
-        f"the store cannot be written, so the run stopped ({what}). Objects done before it "
-        f"stay done ({n_done} in this run) and the store is left valid: free space or make it "
-        "writable, then run the same command again to resume",
-    )
+    return stopped(store, what, n_done)
 
 
 def _lost(task: RenderTask, exc: BaseException | None) -> TaskResult:

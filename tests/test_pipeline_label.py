@@ -11,7 +11,7 @@ from zarr.storage import LocalStore
 import acbins.store as S
 from acbins import conventions, se3
 from acbins.bins import BinSpec
-from acbins.pipeline.label import LabelError, compute_labels, run_label
+from acbins.pipeline.label import LabelError, compute_labels, label_attrs, run_label
 from acbins.store import StoreError, StoreLocked, store_lock
 
 
@@ -293,3 +293,39 @@ def test_label_writer_writes_many_objects_with_their_ids(tmp_path):
     assert np.array_equal(S.open(fs.path).labels("y4p2", 2), lab)
     with pytest.raises(StoreError, match="c_pitch must be in"):
         w.write(1, lab + 4)
+
+
+@pytest.fixture
+def file_size_limit():
+    """Limit the size of files this process writes (RLIMIT_FSIZE): writes past it fail with
+    EFBIG, as a full disk fails them with ENOSPC (Python ignores SIGXFSZ)."""
+    import resource
+
+    old = resource.getrlimit(resource.RLIMIT_FSIZE)
+
+    def set_limit(n: int) -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (n, old[1]))
+
+    yield set_limit
+    resource.setrlimit(resource.RLIMIT_FSIZE, old)
+
+
+@pytest.mark.parametrize("engine", ["threads", "serial"])
+def test_a_store_that_cannot_be_written_stops_the_run_and_it_resumes(
+    tmp_path, file_size_limit, engine
+):
+    # shards of 500 random grasps' labels are a few kB; done-records under 1 kB
+    fs = make_store(tmp_path / "s.zarr", n_objects=4, n_grasps=500, specs=())
+    want = {i: compute_labels(S.open(fs.path).views(i).grasps7, BinSpec(8, 4)) for i in range(4)}
+    S.create_labels(fs.path, "y8p4", label_attrs(BinSpec(8, 4)))  # its zarr.json is 2 kB
+    file_size_limit(1500)
+    with pytest.raises(S.StoreWriteError, match="cannot be written") as e:
+        run_label(fs.path, 8, 4, engine="threads", workers=2 if engine == "threads" else 1)
+    file_size_limit(2**40)
+    assert str(fs.path) in str(e.value) and "File too large" in str(e.value)
+    st = S.open(fs.path)
+    assert not st.labels_done("y8p4").any()
+    s = run_label(fs.path, 8, 4)  # the same command again, with room
+    assert s.labelled == 4 and s.exit_code == 0 and not s.failed
+    for i in range(4):
+        assert np.array_equal(st.labels("y8p4", i), want[i])

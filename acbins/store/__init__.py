@@ -5,7 +5,13 @@
 :func:`write_labels`, under :func:`store_lock`.
 """
 
-from acbins.store.errors import StoreError, StoreLocked, StoreMismatch, StoreVersionError
+from acbins.store.errors import (
+    StoreError,
+    StoreLocked,
+    StoreMismatch,
+    StoreVersionError,
+    StoreWriteError,
+)
 from acbins.store.lock import LockHolder, StoreLock, read_holder, store_lock
 from acbins.store.reader import GraspBlock, ObjectTable, Store, ViewBlock, load_attrs, open_store
 from acbins.store.schema import (
@@ -55,6 +61,7 @@ __all__ = [
     "StoreLocked",
     "StoreMismatch",
     "StoreVersionError",
+    "StoreWriteError",
     "ViewBlock",
     "create_labels",
     "create_store",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 
 from acbins.errors import AcbinsError
@@ -48,3 +49,31 @@ class StoreVersionError(StoreError):
 
 class StoreLocked(StoreError):
     """Another live process holds the store's writer lock."""
+
+
+# errnos that mean the store's file system refuses writes (full, read-only, no permission): a
+# run stops on them instead of recording every remaining object as failed
+STORE_WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES, errno.EPERM}
+)
+
+
+def is_store_write_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is the store's file system refusing a write (full, read-only, no
+    permission), as opposed to something wrong with one object."""
+    return isinstance(exc, OSError) and exc.errno in STORE_WRITE_ERRNOS
+
+
+class StoreWriteError(StoreError):
+    """The store cannot be written (full or read-only disk, no permission): the run stopped;
+    what was done before it is kept and a re-run of the same command resumes."""
+
+
+def stopped(store: str | Path, what: str, n_done: int) -> StoreWriteError:
+    """The error a run raises when it stops because the store cannot be written."""
+    return StoreWriteError(
+        store,
+        f"the store cannot be written, so the run stopped ({what}). Objects done before it "
+        f"stay done ({n_done} in this run) and the store is left valid: free space or make it "
+        "writable, then run the same command again to resume",
+    )
