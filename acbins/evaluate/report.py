@@ -74,7 +74,14 @@ COLUMNS = (
     ("auc_translation", "AUC (2 cm only)"),
     ("topk_success", "top-k success"),
     ("failed_trial", "failed trials"),
+    ("targets", "targets per trial"),
 )
+
+
+def _cell(key: str, x: float | None) -> str:
+    if key == "targets":  # a count: how much ground truth the asked bins hold
+        return "-" if x is None or not math.isfinite(x) else f"{x:.1f}"
+    return _num(x) if key.startswith("auc") else _pct(x)
 
 
 def _family(method: str) -> str:
@@ -199,7 +206,7 @@ def markdown(result: EvalResult) -> str:
     ]
     for m in result.methods:
         row = s.get(m, {})
-        cells = [_num(row.get(k)) if k.startswith("auc") else _pct(row.get(k)) for k, _ in COLUMNS]
+        cells = [_cell(k, row.get(k)) for k, _ in COLUMNS]
         lines.append(
             f"| {m} | " + " | ".join(cells) + f" | {row.get('trials', 0)} | {_paper_cell(m)} |"
         )
@@ -209,7 +216,9 @@ def markdown(result: EvalResult) -> str:
         "random: one random bin; topdown: gravity's bin; topdown+pca: both). `graspnet`: "
         "unconstrained (every sample kept, every successful ground-truth grasp a target). "
         "`graspnet[R]/S`: GraspNet's samples filtered to the bins GoNet R was asked with S. "
-        "A trial that keeps no sample is a failed trial (success 0).",
+        "A trial that keeps no sample is a failed trial (success 0). Targets per trial: the "
+        "view's successful ground-truth grasps in bins overlapping the asked ones (how much "
+        "the data holds there).",
         "",
         f"Paper numbers: {PAPER_CITATION}. Its success and kept numbers come from real-robot "
         "experiments (success by a real grasp, not our oracle): context, not a like-for-like "

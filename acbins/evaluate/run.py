@@ -317,7 +317,7 @@ class _Accumulator:
 
 
 SCALARS = ("ratio_kept", "success", "coverage", "coverage_translation", "auc",
-           "auc_translation", "topk_success", "failed_trial")  # fmt: skip
+           "auc_translation", "topk_success", "failed_trial", "targets")  # fmt: skip
 
 
 def aggregate(
