@@ -34,7 +34,9 @@ items whatever the worker count. Labels come from ``labels/{spec}`` when the sto
 
 The dataset caches the arrays of the last few objects it read, so consecutive views of one
 object decode that object's shard once; :class:`ShardSampler` orders items so that they are
-consecutive (objects shuffled, then views within each object). The store re-opens its arrays
+consecutive (objects shuffled, then views within each object); with DataLoader workers,
+:class:`ShardBatchSampler` batches that order so that each worker reads its own objects
+(the DataLoader deals batch ``i`` to worker ``i % workers``). The store re-opens its arrays
 in every process (DataLoader workers included), and the cache is dropped on pickling.
 """
 
@@ -134,8 +136,10 @@ def _flat(spec: BinSpec, labels: np.ndarray) -> np.ndarray:
     """:meth:`BinSpec.flat` of uint8 labels ``(..., 2)``, checked with two reductions rather
     than BinSpec's general ones (a quarter of the time on an object's 100k labels)."""
     c_pitch, c_yaw = labels[..., 0], labels[..., 1]
-    if labels.dtype != np.uint8 or (c_pitch.max(initial=0) >= spec.np) or (
-        c_yaw.max(initial=0) >= spec.ny
+    if (
+        labels.dtype != np.uint8
+        or (c_pitch.max(initial=0) >= spec.np)
+        or (c_yaw.max(initial=0) >= spec.ny)
     ):
         return spec.flat(labels)  # the general path: converts, or says what is wrong
     return c_pitch.astype(np.int64) * spec.ny + c_yaw
@@ -373,3 +377,84 @@ class ShardSampler(Sampler[int]):
 
     def __len__(self) -> int:
         return self.per_rank
+
+
+class ShardBatchSampler(Sampler[list[int]]):
+    """Batches of a :class:`ShardSampler`'s epoch such that DataLoader worker ``w`` gets only
+    its own objects, so each object's shard is decoded by one worker.
+
+    The DataLoader hands batch ``i`` to worker ``i % num_workers``. So the epoch's order (the
+    sampler's items, its rank's block) is split into ``num_workers`` streams at object
+    boundaries: objects in order of first appearance, each dealt whole to the stream with the
+    fewest items so far (the lowest such stream on ties). Each stream is cut into batches of
+    ``batch_size`` and the streams' batches are interleaved ``s0, s1, ..., s0, s1, ...``; once a
+    stream runs out the others continue (those tail batches no longer match their worker). Every
+    item of the sampler's epoch is in one batch; each stream's last batch may be short, or with
+    ``drop_last`` is left out. With ``num_workers <= 1`` it is the plain batching of the
+    sampler's order. The batches depend only on the sampler's order (its seed and epoch), the
+    batch size and the worker count. ``seed`` and ``shuffle`` make the :class:`ShardSampler` when
+    a dataset is given.
+    """
+
+    def __init__(
+        self,
+        sampler: ShardSampler | ViewDataset,
+        batch_size: int,
+        num_workers: int,
+        drop_last: bool = False,
+        *,
+        seed: int = 0,
+        shuffle: bool = True,
+    ) -> None:
+        if batch_size < 1 or num_workers < 0:
+            raise ValueError(
+                f"need batch_size >= 1 and num_workers >= 0, got {batch_size}, {num_workers}"
+            )
+        if isinstance(sampler, ViewDataset):
+            sampler = ShardSampler(sampler, seed=seed, shuffle=shuffle)
+        self.sampler = sampler
+        self.batch_size, self.num_workers = int(batch_size), int(num_workers)
+        self.drop_last = bool(drop_last)
+
+    def set_epoch(self, epoch: int) -> None:
+        """Set the sampler's epoch (the order, hence the batches)."""
+        self.sampler.set_epoch(epoch)
+
+    def streams(self) -> list[np.ndarray]:
+        """This epoch's item indices per stream (one per worker; one when ``num_workers <= 1``)."""
+        order = np.asarray(list(self.sampler), dtype=np.int64)
+        w = max(1, self.num_workers)
+        if w == 1 or len(order) == 0:
+            return [order] + [order[:0]] * (w - 1)
+        _, first, inv = np.unique(
+            self.sampler.objects[order], return_index=True, return_inverse=True
+        )
+        appear = np.empty(len(first), dtype=np.int64)
+        appear[np.argsort(first)] = np.arange(len(first))
+        group = appear[inv]  # per item: its object's rank by first appearance
+        load, owner = [0] * w, np.empty(len(first), dtype=np.int64)
+        for j, n in enumerate(np.bincount(group).tolist()):
+            s = load.index(min(load))
+            owner[j], load[s] = s, load[s] + n
+        # stable: an object's items keep the sampler's order (and a padded rank block's repeats)
+        by_group = np.argsort(group, kind="stable")
+        item_owner = owner[group[by_group]]
+        return [order[by_group[item_owner == s]] for s in range(w)]
+
+    def batches(self) -> list[list[int]]:
+        """This epoch's batches, in the order the DataLoader hands them out."""
+        bs = self.batch_size
+        per_stream = []
+        for s in self.streams():
+            cut = len(s) - len(s) % bs if self.drop_last else len(s)
+            per_stream.append([s[k : k + bs].tolist() for k in range(0, cut, bs)])
+        longest = max((len(b) for b in per_stream), default=0)
+        return [b[r] for r in range(longest) for b in per_stream if r < len(b)]
+
+    def __iter__(self) -> Iterator[list[int]]:
+        return iter(self.batches())
+
+    def __len__(self) -> int:
+        bs = self.batch_size
+        sizes = [len(s) for s in self.streams()]
+        return sum(n // bs if self.drop_last else -(-n // bs) for n in sizes)

@@ -1,6 +1,7 @@
 """The training reader (`acbins.data.ViewDataset`): items per second from one process, in
 :class:`ShardSampler` order, on rendered objects (100 views, 1000 grasps, 1024 points), with the
-labels read from the store and computed from views/grasps; and through a DataLoader."""
+labels read from the store and computed from views/grasps; and through a DataLoader, with plain
+and with worker-aware batches."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ def _epoch(ds, order) -> tuple[float, float]:
 def run() -> list[str]:
     from torch.utils.data import DataLoader
 
-    from acbins.data import ShardSampler, ViewDataset
+    from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
     from acbins.pipeline.label import run_label
     from benchmarks.bench_label import rendered_store
 
@@ -38,12 +39,23 @@ def run() -> list[str]:
         cpu = statistics.median(x[1] for x in res)
         rows.append(f"| `{spec}`, {what} | {len(ds)} | {wall:.0f} | {cpu:.0f} |")
     ds = ViewDataset(store, spec="y8p4", k=64, split=None)
+    loaders = [
+        (
+            f"{w} workers",
+            DataLoader(ds, batch_size=32, sampler=ShardSampler(ds, seed=0), num_workers=w),
+        )
+        for w in (0, 2)
+    ]
+    # batch i from worker i % 2's own objects, so each object is decoded by one worker
+    aware = ShardBatchSampler(ShardSampler(ds, seed=0), 32, 2)
+    loaders.append(
+        ("2 workers, worker-aware batches", DataLoader(ds, batch_sampler=aware, num_workers=2))
+    )
     loader_rates = []
-    for workers in (0, 2):
-        dl = DataLoader(ds, batch_size=32, sampler=ShardSampler(ds, seed=0), num_workers=workers)
+    for what, dl in loaders:
         t = time.perf_counter()
         n = sum(len(b["object"]) for b in dl)
-        loader_rates.append((workers, n / (time.perf_counter() - t)))
+        loader_rates.append((what, n / (time.perf_counter() - t)))
     return [
         "## Training reader",
         "",
@@ -58,8 +70,9 @@ def run() -> list[str]:
         *rows,
         "",
         "DataLoader, batch 32, `y8p4`, one epoch including worker start: "
-        + ", ".join(f"{w} workers {r:.0f} items/s" for w, r in loader_rates)
-        + " (the DataLoader deals consecutive batches to different workers, so each worker "
-        "decodes most objects itself).",
+        + ", ".join(f"{w} {r:.0f} items/s" for w, r in loader_rates)
+        + " (the DataLoader deals consecutive batches to different workers, so with plain "
+        "batches each worker decodes most objects itself; `ShardBatchSampler` gives worker "
+        "`i % 2` batch `i` from its own objects).",
         "",
     ]

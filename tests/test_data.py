@@ -10,11 +10,11 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from store_factory import labels_from_grasps7, make_store
-from torch.utils.data import DataLoader
+from torch.utils.data import DataLoader, Dataset, get_worker_info
 
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.data import ShardSampler, ViewDataset
+from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
 
 G = 20
 
@@ -200,11 +200,142 @@ def test_sampler_ranks(counts, replicas, drop_last, seed):
         assert runs <= len(set(objs[b].tolist())) + 1
 
 
+def _stream_of(bs: ShardBatchSampler) -> dict[int, int]:
+    """Item index -> the stream that holds it (asserting each item is in one stream)."""
+    where: dict[int, int] = {}
+    for s, items in enumerate(bs.streams()):
+        for k in items.tolist():
+            assert k not in where, f"item {k} in two streams"
+            where[k] = s
+    return where
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    counts=st.lists(st.integers(1, 12), min_size=1, max_size=10),
+    workers=st.integers(2, 4),
+    batch=st.integers(1, 7),
+    replicas=st.integers(1, 3),
+    seed=st.integers(0, 1000),
+)
+def test_shard_batches_keep_workers_on_their_own_objects(counts, workers, batch, replicas, seed):
+    objs = np.repeat(np.arange(len(counts)), counts)
+    for rank in range(replicas):
+        base = ShardSampler(objs, seed=seed, num_replicas=replicas, rank=rank)
+        bs = ShardBatchSampler(base, batch, workers)
+        batches = list(bs)
+        assert len(bs) == len(batches)
+        # every item of the sampler's epoch (its rank's block, padding included) exactly once
+        assert sorted(k for b in batches for k in b) == sorted(base)
+        assert all(1 <= len(b) <= batch for b in batches)
+        where = _stream_of(bs)
+        stream_objs = [set(objs[s].tolist()) for s in bs.streams()]
+        assert sum(len(o) for o in stream_objs) == len(set().union(*stream_objs))  # disjoint
+        # streams balance item counts: they differ by at most the largest object's share
+        sizes = [len(s) for s in bs.streams()]
+        assert max(sizes) - min(sizes) <= max(counts)
+        # while every stream has batches left, batch i is stream i % W's (its worker's); after
+        # that (a stream ran out) each batch is still from one stream, in that stream's order
+        live = workers * min(-(-n // batch) for n in sizes)
+        for i, b in enumerate(batches):
+            owners = {where[k] for k in b}
+            assert len(owners) == 1
+            if i < live:
+                assert owners == {i % workers}
+        for s, items in enumerate(bs.streams()):
+            mine = [k for b in batches if where[b[0]] == s for k in b]
+            assert mine == items.tolist()
+
+
+def test_shard_batches_with_one_worker_are_the_plain_order():
+    objs = np.repeat(np.arange(6), [5, 1, 7, 3, 3, 2])
+    base = ShardSampler(objs, seed=4)
+    order = list(base)
+    for workers in (0, 1):
+        assert list(ShardBatchSampler(base, 4, workers)) == [
+            order[k : k + 4] for k in range(0, len(order), 4)
+        ]
+        dropped = list(ShardBatchSampler(base, 4, workers, drop_last=True))
+        assert dropped == [order[k : k + 4] for k in range(0, 20, 4)]
+
+
+def test_shard_batches_are_seeded_by_epoch(fs):
+    ds = ViewDataset(fs.path, split=None)
+    a = ShardBatchSampler(ds, 2, 2, seed=7)
+    first = list(a)
+    assert list(a) == first == list(ShardBatchSampler(ShardSampler(ds, seed=7), 2, 2))
+    a.set_epoch(1)
+    assert list(a) != first
+    assert sorted(k for b in a for k in b) == list(range(len(ds)))
+    a.set_epoch(0)
+    assert list(a) == first
+    assert list(ShardBatchSampler(ds, 2, 2, seed=8)) != first
+
+
+def test_shard_batches_drop_last_drops_each_streams_short_batch():
+    objs = np.repeat(np.arange(4), [3, 3, 3, 3])  # two streams of 6 items
+    bs = ShardBatchSampler(ShardSampler(objs, seed=1), 4, 2, drop_last=True)
+    batches = list(bs)
+    assert len(bs) == len(batches) == 2 and all(len(b) == 4 for b in batches)
+    assert len(list(ShardBatchSampler(ShardSampler(objs, seed=1), 4, 2))) == 4
+
+
+class _WithWorker(Dataset):
+    """A dataset's items plus the id of the DataLoader worker that made them."""
+
+    def __init__(self, ds: ViewDataset) -> None:
+        self.ds = ds
+
+    def __len__(self) -> int:
+        return len(self.ds)
+
+    def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
+        info = get_worker_info()
+        return {**self.ds[k], "worker": torch.tensor(-1 if info is None else info.id)}
+
+
+def test_two_workers_with_shard_batches_give_the_same_items(fs):
+    ds = ViewDataset(fs.path, k=5, split=None)
+    bs = ShardBatchSampler(ShardSampler(ds, seed=5), 2, 2)
+    items = _WithWorker(ds)
+    serial = list(DataLoader(items, batch_sampler=bs))
+    parallel = list(DataLoader(items, batch_sampler=bs, num_workers=2))
+    plain = list(DataLoader(items, batch_size=2, sampler=ShardSampler(ds, seed=5)))
+
+    def keyed(batches):
+        rows = []
+        for b in batches:
+            for j in range(len(b["object"])):
+                rows.append(
+                    (int(b["object"][j]), int(b["view"][j]), b["pos_pose"][j].numpy().tobytes())
+                )
+        return sorted(rows)
+
+    # the same items (and the same grasps drawn) as without workers and as plain batching
+    assert keyed(parallel) == keyed(serial) == keyed(plain) and len(keyed(plain)) == len(ds)
+    assert len(parallel) == len(bs)
+    for a, b in zip(serial, parallel, strict=True):  # the same batches, in the same order
+        assert all(torch.equal(a[k], b[k]) for k in a if k != "worker")
+    # the DataLoader deals batch i to worker i % 2, so each object is read by one worker
+    workers_of: dict[int, set[int]] = {}
+    for b in parallel:
+        for o, w in zip(b["object"].tolist(), b["worker"].tolist(), strict=True):
+            workers_of.setdefault(o, set()).add(w)
+    assert sorted(workers_of) == [0, 1, 2, 3]
+    # objects of 3, 4, 4 and 4 views: streams of 7 and 8 items, 4 batches each, so no tail
+    assert sorted(len(s) for s in bs.streams()) == [7, 8]
+    where = _stream_of(bs)
+    for k, s in where.items():
+        assert workers_of[int(ds.items[k, 0])] == {s}
+
+
 def test_bad_arguments(fs):
     with pytest.raises(ValueError, match="k must be"):
         ViewDataset(fs.path, k=0)
     with pytest.raises(ValueError, match="rank"):
         ShardSampler(np.zeros(3), num_replicas=2, rank=2)
+    with pytest.raises(ValueError, match="batch_size"):
+        ShardBatchSampler(ShardSampler(np.zeros(3)), 0, 2)
 
 
 @settings(max_examples=20, deadline=None)

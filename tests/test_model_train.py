@@ -120,3 +120,10 @@ def test_evaluator_hard_negatives_are_oracle_labelled(store, tmp_path):
     plain = _trainer(store, tmp_path / "ev2", "evaluator", hard_negatives=6)
     plain.fit(max_steps=1)
     assert plain.hard is not None and plain.hard.counts()[0] == 0
+
+
+def test_resuming_mid_epoch_with_other_workers_is_refused(store, tmp_path):
+    _trainer(store, tmp_path / "w").fit(max_steps=1)  # 0 workers, stopped inside epoch 1
+    with pytest.raises(TrainError, match="resume with --workers 0"):
+        _trainer(store, tmp_path / "w", resume=True, workers=2)
+    assert _trainer(store, tmp_path / "w", resume=True).step == 1

@@ -42,7 +42,7 @@ from torch.utils.data import DataLoader, Sampler
 
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.data import ShardSampler, ViewDataset
+from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
 from acbins.errors import AcbinsError
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.losses import KL_WEIGHT, cvae_loss, evaluator_loss
@@ -163,13 +163,14 @@ def poses_to_7(pose: torch.Tensor) -> torch.Tensor:
     return torch.from_numpy(se3.pose_to_7(pose.numpy().astype(np.float64)).astype(np.float32))
 
 
-class _Order(Sampler[int]):
-    """One epoch of :class:`ShardSampler`'s order, starting ``skip`` items in (for resume)."""
+class _Order(Sampler[Any]):
+    """One epoch of ``base``, starting ``skip`` in (for resume): the items of a
+    :class:`ShardSampler` or the batches of a :class:`ShardBatchSampler`."""
 
-    def __init__(self, base: ShardSampler, skip: int) -> None:
+    def __init__(self, base: ShardSampler | ShardBatchSampler, skip: int) -> None:
         self.items = list(base)[skip:]
 
-    def __iter__(self) -> Iterator[int]:
+    def __iter__(self) -> Iterator[Any]:
         return iter(self.items)
 
     def __len__(self) -> int:
@@ -295,6 +296,13 @@ class Trainer:
             )
         if ck["model_config"]["kind"] != self.cfg.model:
             raise TrainError(f"{path}: a {ck['model_config']['kind']} run, asked {self.cfg.model}")
+        saved = (ck.get("train_config") or {}).get("workers")
+        if int(ck["batch_in_epoch"]) and saved is not None and int(saved) != self.cfg.workers:
+            # worker-aware batches (ShardBatchSampler) order an epoch by the worker count
+            raise TrainError(
+                f"{path}: stopped mid-epoch with --workers {saved}; resume with --workers "
+                f"{saved} (the order of an epoch's batches depends on it)"
+            )
         self.model_config = ModelConfig.from_dict(ck["model_config"])
         self.model = build_model(self.model_config).to(self.device)
         self.model.load_state_dict(ck["model"])
@@ -398,7 +406,21 @@ class Trainer:
             out["in_bin"], out["prior_recon"] = held["in_bin"], held["prior_recon"]
         return out
 
-    def _loader(self, dataset: ViewDataset, sampler: Sampler[int] | None) -> DataLoader:
+    def _loader(
+        self,
+        dataset: ViewDataset,
+        sampler: Sampler[int] | None,
+        batches: Sampler[list[int]] | None = None,
+    ) -> DataLoader:
+        """Batches of ``dataset``: ``batches`` when given, else ``sampler``'s order cut into
+        ``batch_size`` (None: the dataset's order)."""
+        if batches is not None:
+            return DataLoader(
+                dataset,
+                batch_sampler=batches,
+                num_workers=self.cfg.workers,
+                persistent_workers=False,
+            )
         return DataLoader(
             dataset,
             batch_size=self.cfg.batch_size,
@@ -409,9 +431,14 @@ class Trainer:
         )
 
     def epoch_loader(self) -> DataLoader:
-        """This epoch's training batches, from where the run stands within it."""
+        """This epoch's training batches, from where the run stands within it. With workers,
+        worker-aware batches (:class:`ShardBatchSampler`: each worker decodes its own objects);
+        they are not cut from the plain order, so resume skips whole batches there."""
         self.sampler.set_epoch(self.epoch)
         self.train_set.set_epoch(self.epoch)
+        if self.cfg.workers > 0:
+            batches = ShardBatchSampler(self.sampler, self.cfg.batch_size, self.cfg.workers)
+            return self._loader(self.train_set, None, _Order(batches, self.batch_in_epoch))
         skip = self.batch_in_epoch * self.cfg.batch_size
         return self._loader(self.train_set, _Order(self.sampler, skip))
 
