@@ -44,6 +44,13 @@ THREAD_ENV = {
     "MKL_NUM_THREADS": "1",
     "LP_NUM_THREADS": "1",
 }
+# Unset in local workers (None removes a variable from distributed's pre-spawn-environ, whose
+# default sets it to 64 kB): setting it at all turns off glibc's adaptive mmap threshold, so
+# every numpy temporary above 128 kB (a view's rays, depths, points) is a fresh mmap and its
+# pages fault in again, view after view. Measured here (mug-20k, 600 views, one process): the
+# whole render task 8.0 ms a view without it, 10.1 ms with it (ray casting 3.4 -> 4.5 ms,
+# back-projection 0.34 -> 0.88 ms). docs/cluster.md says how to unset it on a cluster.
+UNSET_ENV = ("MALLOC_TRIM_THRESHOLD_",)
 DEFAULT_RETRIES = 2
 # How long a run that ends early (stopped, interrupted) waits for its cancelled tasks that are
 # still running on workers: Dask cannot stop a running task, and one that ends after the
@@ -99,7 +106,8 @@ def dask_client(
 @contextlib.contextmanager
 def local_cluster(workers: int | None = None, *, backend: str | None = None) -> Iterator[Any]:
     """A ``LocalCluster`` of ``workers`` spawned processes, one thread each, with
-    :func:`worker_env`; no dashboard port is claimed (``:0``, any free one)."""
+    :func:`worker_env` and without :data:`UNSET_ENV`; no dashboard port is claimed (``:0``,
+    any free one)."""
     import dask
     from distributed import LocalCluster
 
@@ -107,7 +115,11 @@ def local_cluster(workers: int | None = None, *, backend: str | None = None) -> 
     if n < 1:
         raise ValueError(f"workers must be >= 1, got {n}")
     env = worker_env(backend)
-    pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **env}
+    pre_spawn = {
+        **dask.config.get("distributed.nanny.pre-spawn-environ", {}),
+        **env,
+        **dict.fromkeys(UNSET_ENV),
+    }
     saved = dict(os.environ)
     try:
         # pre-spawn: in the environment the process starts with, i.e. before numpy is imported.

@@ -61,6 +61,20 @@ def assert_same_arrays(a: Path, b: Path) -> None:
         assert np.array_equal(x[name], y[name]), name
 
 
+def _worker_env() -> dict:
+    import os
+
+    names = (*engine.THREAD_ENV, *engine.UNSET_ENV)
+    return {k: os.environ.get(k) for k in names}
+
+
+def test_local_workers_have_one_thread_and_glibcs_adaptive_malloc(client):
+    # distributed's nanny sets MALLOC_TRIM_THRESHOLD_ by default; our local workers drop it
+    for env in client.run(_worker_env).values():
+        assert all(env[k] == "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")), env
+        assert all(env[k] is None for k in engine.UNSET_ENV), env
+
+
 def test_stored_views_are_correct(reference, source):
     st = S.open(reference)
     assert st.done.all() and st.failures == {}
