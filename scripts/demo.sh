@@ -49,7 +49,7 @@ done
 
 step "evaluate: the paper's metrics on the held-out objects (success decided by the oracle)"
 $ACBINS evaluate "$OUT/train.zarr" --gonet "$OUT/runs/gonet" --graspnet "$OUT/runs/graspnet" \
-  --evaluator "$OUT/runs/evaluator" --objects test --views 2 --samples 100 --seed 0 \
+  --evaluator "$OUT/runs/evaluator" --objects test --views 2 --samples 100 --seed 0 --workers 0 \
   --out "$OUT/report"
 
 echo
