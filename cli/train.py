@@ -30,6 +30,14 @@ def train(
     ny: Annotated[int, typer.Option("--ny", min=1, help="Yaw bins (GoNet's condition).")] = 8,
     np_: Annotated[int, typer.Option("--np", min=1, help="Pitch bins.")] = 4,
     epochs: Annotated[int, typer.Option("--epochs", min=1)] = 10,
+    time_limit: Annotated[
+        float | None,
+        typer.Option(
+            "--time-limit", min=0.0,
+            help="Seconds of training: then validate, save best/last.pt and stop (--resume "
+            "continues).",
+        ),
+    ] = None,
     preset: Annotated[
         Preset,
         typer.Option(
@@ -101,7 +109,7 @@ def train(
     )
     try:
         with progress_bar() as bar:
-            trainer.fit(progress=bar)
+            trainer.fit(progress=bar, max_seconds=time_limit)
     except KeyboardInterrupt:
         path = trainer.save()
         console.print(f"interrupted: saved {path}; continue with --resume", highlight=False)

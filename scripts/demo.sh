@@ -39,17 +39,16 @@ $ACBINS stats "$OUT/dataset.zarr" --ny 8 --np 4 --json > "$OUT/stats.json"
 step "show: one view of the first object"
 $ACBINS show "$OUT/dataset.zarr" --object 0 --view 0 --ny 8 --np 4 --out "$OUT/view-0-0.png"
 
-step "train: a short run of each model (tiny width, CPU) on a 4-view copy of the dataset"
-$ACBINS render "$OUT/source" --out "$OUT/train.zarr" --views 4 --seed 0
-$ACBINS label "$OUT/train.zarr" --ny 8 --np 4
-for model in gonet graspnet evaluator; do
-  $ACBINS train "$OUT/train.zarr" --model "$model" --out "$OUT/runs/$model" \
-    --epochs 1 --batch-size 8 --grasps 8 --width 0.125 --lr 1e-3 --device cpu
+step "train: each model for about a minute on the CPU (--preset cpu-small, --time-limit)"
+for run in "gonet 90" "graspnet 60" "evaluator 60"; do
+  set -- $run
+  $ACBINS train "$OUT/dataset.zarr" --model "$1" --out "$OUT/runs/$1" --preset cpu-small \
+    --epochs 1000 --time-limit "$2" --device cpu
 done
 
 step "evaluate: the paper's metrics on the held-out objects (success decided by the oracle)"
-$ACBINS evaluate "$OUT/train.zarr" --gonet "$OUT/runs/gonet" --graspnet "$OUT/runs/graspnet" \
-  --evaluator "$OUT/runs/evaluator" --objects test --views 2 --samples 100 --seed 0 --workers 0 \
+$ACBINS evaluate "$OUT/dataset.zarr" --gonet "$OUT/runs/gonet" --graspnet "$OUT/runs/graspnet" \
+  --evaluator "$OUT/runs/evaluator" --objects test --views 2 --samples 200 --seed 0 --workers 0 \
   --out "$OUT/report"
 
 echo

@@ -127,3 +127,15 @@ def test_resuming_mid_epoch_with_other_workers_is_refused(store, tmp_path):
     with pytest.raises(TrainError, match="resume with --workers 0"):
         _trainer(store, tmp_path / "w", resume=True, workers=2)
     assert _trainer(store, tmp_path / "w", resume=True).step == 1
+
+
+def test_a_time_limit_stops_with_a_validation_and_resumes(store, tmp_path):
+    t = _trainer(store, tmp_path / "t", epochs=50)
+    rec = t.fit(max_seconds=0.0)  # the first step is past the budget
+    assert rec["kind"] == "stop" and rec["step"] == t.step == 1 and rec["val_loss"] > 0
+    rows = read_metrics(tmp_path / "t" / "metrics.jsonl")
+    assert rows[-1]["kind"] == "stop"
+    for name in ("last.pt", "best.pt", "loss.png"):
+        assert (tmp_path / "t" / name).is_file()
+    again = _trainer(store, tmp_path / "t", resume=True, epochs=50)
+    assert (again.step, again.batch_in_epoch) == (1, 1)

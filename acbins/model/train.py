@@ -443,12 +443,21 @@ class Trainer:
         return self._loader(self.train_set, _Order(self.sampler, skip))
 
     # -- the loop ------------------------------------------------------------------------------
-    def fit(self, progress: Any | None = None, max_steps: int | None = None) -> dict[str, Any]:
+    def fit(
+        self,
+        progress: Any | None = None,
+        max_steps: int | None = None,
+        max_seconds: float | None = None,
+    ) -> dict[str, Any]:
         """Train until ``cfg.epochs`` (or ``max_steps`` more steps); returns the last epoch's
-        metrics. ``progress``: a rich Progress (optional)."""
+        metrics. ``max_seconds``: a time budget; the step that ends past it is the last, then
+        the model is validated (a ``"stop"`` record), best.pt kept if it improved and last.pt
+        saved where the run stands (``--resume`` continues it exactly). ``progress``: a rich
+        Progress (optional)."""
         metrics = self.out / "metrics.jsonl"
         last: dict[str, Any] = {}
         done_steps = 0
+        start = time.perf_counter()
         with metrics.open("a") as log:
             while self.epoch < self.cfg.epochs:
                 loader = self.epoch_loader()
@@ -472,6 +481,8 @@ class Trainer:
                         log.flush()
                         self.save()
                         return m
+                    if max_seconds is not None and time.perf_counter() - start >= max_seconds:
+                        return self._stop(log, metrics, start)
                 dt = time.perf_counter() - t0
                 val = self.validate()
                 self.epoch, self.batch_in_epoch = self.epoch + 1, 0
@@ -500,6 +511,30 @@ class Trainer:
         return last
 
 
+    def _stop(self, log: Any, metrics: Path, start: float) -> dict[str, Any]:
+        """End a run whose time budget ran out mid-epoch: validate, log, checkpoint."""
+        val = self.validate()
+        rec = {
+            "kind": "stop",
+            "epoch": self.epoch,
+            "step": self.step,
+            "seconds": time.perf_counter() - start,
+            **{f"val_{k}": v for k, v in val.items()},
+        }
+        log.write(json.dumps(rec) + "\n")
+        log.flush()
+        if val["loss"] < self.best:
+            self.best = val["loss"]
+            self.save("best.pt")
+        self.save()
+        self.log(
+            f"time limit reached at step {self.step} (epoch {self.epoch + 1}, batch "
+            f"{self.batch_in_epoch}): " + ", ".join(f"val {k} {v:.4f}" for k, v in val.items())
+        )
+        plot_metrics(metrics, self.out / "loss.png")
+        return rec
+
+
 def read_metrics(path: str | Path) -> list[dict[str, Any]]:
     """The records of a ``metrics.jsonl``."""
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
@@ -516,7 +551,7 @@ def plot_metrics(metrics: str | Path, png: str | Path) -> None:
 
     rows = read_metrics(metrics)
     steps = [r for r in rows if r["kind"] == "step"]
-    epochs = [r for r in rows if r["kind"] == "epoch"]
+    epochs = [r for r in rows if r["kind"] in ("epoch", "stop")]  # every validation
     base = next((r for r in rows if r["kind"] == "baseline"), None)
     in_bin = [r for r in epochs if "val_in_bin" in r]
     fig, axes = plt.subplots(1, 2 if in_bin else 1, figsize=(11 if in_bin else 6, 4))
