@@ -81,6 +81,7 @@ def evaluate(
             f"{m:28s} kept {fmt_rate(s.get('ratio_kept'))}, success {fmt_rate(s.get('success'))}"
             f", coverage {fmt_rate(s.get('coverage'))}",
             highlight=False,
+            markup=False,  # method names hold brackets: gonet[y8p4]/pca
         )
     if result.skipped:
         console.print(f"[yellow]{len(result.skipped)} object(s) skipped[/yellow] (see report.md)")

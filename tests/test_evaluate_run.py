@@ -191,6 +191,7 @@ def test_evaluate_cli(setup, tmp_path, monkeypatch):
     )  # fmt: skip
     assert res.exit_code == 0, res.output
     assert "oracle" in res.output
+    assert "gonet[y8p4]/pca" in res.output  # method names printed as they are, not as markup
     doc = json.loads((out / "report.json").read_text())
     assert doc["config"]["samples"] == 20 and len(doc["objects"]) == 2
 
