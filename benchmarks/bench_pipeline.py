@@ -13,7 +13,7 @@ import numpy as np
 
 from benchmarks.meshes import MESH_NAMES, mug
 
-N_OBJECTS = 6  # per mesh size: one mesh file at six scales, as Acronym has meshes at several
+N_OBJECTS = 12  # per mesh size: one mesh file at 12 scales, as Acronym has meshes at several
 REPEATS = 3
 ACRONYM_OBJECTS = 8836  # grasp files in the released Acronym tarball (REFERENCES.md)
 
@@ -64,10 +64,13 @@ def run() -> list[str]:
         "## Render stage, whole pipeline",
         "",
         f"`run_render` (what `acbins render SOURCE --out STORE --workers W` runs) on {N_OBJECTS} "
-        "objects per mesh (one mug mesh at six scales), 100 views, 1000 grasps, 1024 points, "
-        "400 x 400, raycast backend. Views per second of the compute phase (render, "
+        f"objects per mesh (one mug mesh at {N_OBJECTS} scales), 100 views, 1000 grasps, 1024 "
+        "points, 400 x 400, raycast backend. Views per second of the compute phase (render, "
         "back-projection, FPS, transform and the Zarr write, cluster start-up excluded); median "
-        f"of {REPEATS} runs each; peak RSS is the largest of any worker over all runs.",
+        f"of {REPEATS} runs each; peak RSS is the largest of any worker over all runs. Local "
+        "workers run without distributed's `MALLOC_TRIM_THRESHOLD_` (`engine.UNSET_ENV`: with "
+        "it every large numpy temporary is a fresh mmap; the task was ~25% slower). Aim: 200 "
+        "views/s on 2 workers at 20k faces, peak RSS under 1 GB.",
         "",
         "| mesh | faces | views/s, 1 worker | views/s, 2 workers | objects/s, 1 / 2 workers | "
         "scaling 2 vs 1 | peak RSS per worker |",
