@@ -104,3 +104,36 @@ def test_tiny_gonet_overfits_one_view():
         opt.step()
         first = float(parts["recon"]) if first is None else first
     assert float(parts["recon"]) < first / 5
+
+
+def _rigid_case(seed: int):
+    g = torch.Generator().manual_seed(seed)
+    xyz = torch.randn(2, 64, 3, generator=g) * 0.05
+    rng = np.random.default_rng(seed)
+    R = se3.random_rotations(rng, 2 * 3)
+    q = torch.as_tensor(se3.quat_from_matrix(R), dtype=torch.float32).reshape(2, 3, 4)
+    t = torch.randn(2, 3, 3, generator=g) * 0.05
+    Q = torch.as_tensor(se3.random_rotations(rng, 1)[0], dtype=torch.float32)
+    s = torch.tensor([0.3, -0.2, 0.5])
+    qQ = torch.as_tensor(se3.quat_from_matrix(Q.double().numpy()), dtype=torch.float32)
+    moved_q = torch.as_tensor(
+        se3.quat_multiply(qQ.double().numpy(), q.double().numpy()), dtype=torch.float32
+    )
+    moved = (xyz @ Q.T + s, torch.cat([t @ Q.T + s, moved_q], -1))
+    return (xyz, torch.cat([t, q], -1)), moved
+
+
+def test_grasp_frame_evaluator_sees_only_the_cloud_relative_to_each_grasp():
+    torch.manual_seed(0)
+    (xyz, g7), (xyz2, g72) = _rigid_case(3)
+    ev = GraspEvaluator(TINY, grasp_frame=True).eval()
+    with torch.no_grad():
+        a, b = ev(xyz, g7), ev(xyz2, g72)
+    # moving the cloud and its grasps together changes nothing in the grasps' frames
+    torch.testing.assert_close(a, b, atol=1e-4, rtol=1e-4)
+    cam = GraspEvaluator(TINY, grasp_frame=False).eval()
+    with torch.no_grad():
+        assert not torch.allclose(cam(xyz, g7), cam(xyz2, g72), atol=1e-4)
+    cfg = ModelConfig("evaluator", backbone=TINY, grasp_frame=True)
+    assert ModelConfig.from_dict(cfg.as_dict()) == cfg
+    assert build_model(cfg).grasp_frame

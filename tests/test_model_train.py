@@ -8,6 +8,7 @@ import pytest
 import torch
 from store_factory import make_store
 
+from acbins.bins import BinSpec
 from acbins.model.cvae import ModelConfig
 from acbins.model.pointnet2 import PointNet2Config
 from acbins.model.train import TrainConfig, Trainer, TrainError, read_metrics
@@ -139,3 +140,14 @@ def test_a_time_limit_stops_with_a_validation_and_resumes(store, tmp_path):
         assert (tmp_path / "t" / name).is_file()
     again = _trainer(store, tmp_path / "t", resume=True, epochs=50)
     assert (again.step, again.batch_in_epoch) == (1, 1)
+
+
+def test_cpu_small_evaluator_has_batchnorm_and_the_grasp_frame():
+    from acbins.model.train import PRESETS
+
+    p = PRESETS["cpu-small"]
+    ev = p.model_config("evaluator", None, None)
+    gonet = p.model_config("gonet", BinSpec(8, 4), None)
+    assert ev.backbone.norm and ev.grasp_frame and not ev.copies_head
+    assert not gonet.backbone.norm and not gonet.grasp_frame and gonet.copies_head
+    assert not PRESETS["paper"].model_config("evaluator", None, None).grasp_frame

@@ -60,6 +60,7 @@ class ModelConfig:
     latent: int = LATENT
     backbone: PointNet2Config = field(default_factory=PointNet2Config)
     copies_head: bool = False  # G / z and C also enter the FC head (a deviation, see above)
+    grasp_frame: bool = False  # evaluator: its input in each grasp's frame (evaluator.py)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -81,6 +82,7 @@ class ModelConfig:
             latent=int(d.get("latent", LATENT)),
             backbone=PointNet2Config(**b),
             copies_head=bool(d.get("copies_head", False)),
+            grasp_frame=bool(d.get("grasp_frame", False)),
         )
 
     @property
@@ -184,5 +186,5 @@ def build_model(config: ModelConfig) -> nn.Module:
     if config.kind == "graspnet":
         return GraspCVAE(None, config.latent, config.backbone, config.copies_head)
     if config.kind == "evaluator":
-        return GraspEvaluator(config.backbone)
+        return GraspEvaluator(config.backbone, config.grasp_frame)
     raise ValueError(f"unknown model kind {config.kind!r}: gonet, graspnet or evaluator")

@@ -100,12 +100,20 @@ class Preset:
     batch_size: int
     grasps: int
     about: str
+    grasp_frame: bool = False  # the evaluator's input in each grasp's frame (a deviation)
+    # The evaluator has no path from its input to its head other than PointNet++: without
+    # BatchNorm, the small net's logits hardly varied with the input (0.0418 +- 0.0002 at init)
+    # and it never left the class prior; with it, it learns (docs/evaluation/README.md).
+    evaluator_norm: bool | None = None  # None: the backbone's own setting
 
     def model_config(self, kind: str, spec: BinSpec | None, width: float | None) -> ModelConfig:
         bb = self.backbone if width is None else replace(self.backbone, width=float(width))
+        if kind == "evaluator" and self.evaluator_norm is not None:
+            bb = replace(bb, norm=self.evaluator_norm)
         return ModelConfig(
             kind, None if spec is None else spec.ny, None if spec is None else spec.np,
             backbone=bb, copies_head=self.copies_head and kind != "evaluator",
+            grasp_frame=self.grasp_frame and kind == "evaluator",
         )  # fmt: skip
 
 
@@ -118,7 +126,10 @@ PRESETS: dict[str, Preset] = {
             norm=False,
         ),
         True, 1e-3, 8, 16,
-        "SA 32/16 and 8/16 centres/neighbours, width 0.25, no BatchNorm, copies into the heads",
+        "SA 32/16 and 8/16 centres/neighbours, width 0.25, no BatchNorm, copies into the heads"
+        ", evaluator in the grasp frame with BatchNorm",
+        grasp_frame=True,
+        evaluator_norm=True,
     ),
 }  # fmt: skip
 
