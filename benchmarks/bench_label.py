@@ -128,25 +128,18 @@ def _drop_spec(path: Path, name: str) -> None:
     delete_labels(path, name)
 
 
-def _label_runs(path: Path, engine: str, workers: int | None, fsync: bool = True) -> dict:
+def _label_runs(path: Path, engine: str, workers: int | None) -> dict:
     """REPEATS runs, each labelling a resolution the store does not have yet (as a first
-    `acbins label` does), then deleting it. ``fsync=False`` skips the done-records' fsync (to
-    show what durability costs; the store always fsyncs them)."""
+    `acbins label` does), then deleting it."""
     from acbins.pipeline.label import run_label
 
     rates, per_obj, cpu = [], [], []
     for r in range(REPEATS):
-        ny = 9 + r + 3 * (workers or 0) + 20 * (engine == "processes") + 40 * (not fsync)
+        ny = 9 + r + 3 * (workers or 0) + 20 * (engine == "processes")
         os.sync()
-        real_fsync = os.fsync
-        if not fsync:
-            os.fsync = lambda fd: None
-        try:
-            c0 = os.times()
-            s = run_label(path, ny, 4, workers=workers, engine=engine)
-            c1 = os.times()
-        finally:
-            os.fsync = real_fsync
+        c0 = os.times()
+        s = run_label(path, ny, 4, workers=workers, engine=engine)
+        c1 = os.times()
         assert s.labelled > 0 and not s.failed, s.as_dict()
         rates.append(s.labels_per_s)
         per_obj.append({k: v / s.labelled * 1e3 for k, v in s.timings.items()})
@@ -297,8 +290,6 @@ def run() -> list[str]:
         (f"{n_obj} objects, in this process", _label_runs(tiled, "threads", 1)),
         (f"{n_obj} objects, 2 threads", _label_runs(tiled, "threads", 2)),
         (f"{n_obj} objects, 2 spawned processes", _label_runs(tiled, "processes", 2)),
-        (f"{n_obj} objects, in this process, no fsync of the done-records",
-         _label_runs(tiled, "threads", 1, fsync=False)),
         (f"{n_big} objects (linked), in this process", _label_runs(big, "threads", 1)),
         (f"{n_big} objects (linked), 2 spawned processes", _label_runs(big, "processes", 2)),
         (f"{n_big} objects (linked), `acbins label` default", _label_runs(big, "auto", None)),

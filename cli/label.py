@@ -22,7 +22,10 @@ def label(
     ] = False,
     workers: Annotated[
         int | None,
-        typer.Option(help="Parallel workers (default: the core count); threads in this process."),
+        typer.Option(
+            help="Parallel workers (default: the core count): threads in this process, "
+            "spawned processes from 1,000 objects on."
+        ),
     ] = None,
     scheduler: Annotated[
         str | None,

@@ -9,12 +9,14 @@ Re-running a resolution labels only the done objects whose labels are not record
 (nothing, when all are: a no-op); ``overwrite`` deletes the resolution and labels again.
 
 Engines: labelling is arithmetic on stored arrays, so it runs without a cluster by default: in
-this process for small stores (a local cluster costs ~4 s of start, imports and shutdown before
-the first label, measured here), in spawned worker processes, one per core, each opening the
-store once, from ``PROCESS_MIN_OBJECTS`` objects on (threads do not add throughput: zarr's
-Python-side overhead holds the GIL for most of a read or write; benchmarks/bench_label.py).
-``scheduler`` (or a ``client``) runs the same task on a Dask cluster, and ``engine="cluster"``
-forces a local one.
+one thread per core of this process for small stores (a local cluster costs ~4 s of start,
+imports and shutdown before the first label, measured here), in spawned worker processes, one
+per core, each opening the store once, from ``PROCESS_MIN_OBJECTS`` objects on. Threads add
+throughput since shards are read and written directly (:mod:`acbins.store.shards`: blosc and
+numpy release the GIL; through zarr its Python-side work held it): on 100 objects, 2 threads
+22-32 M labels/s against 20-21 in one, in two runs of benchmarks/bench_label.py (noisy: the
+threads' compute slows down while they share the machine). ``scheduler`` (or a
+``client``) runs the same task on a Dask cluster, and ``engine="cluster"`` forces a local one.
 
 This module imports no renderer (the engine and render modules do, for ~1.2 s): labelling
 starts, and its worker processes start, in ~0.5 s.
@@ -65,9 +67,9 @@ if TYPE_CHECKING:
 Engine = Literal["auto", "threads", "processes", "cluster"]
 ENGINES: tuple[str, ...] = ("auto", "threads", "processes", "cluster")
 LABEL_SOURCE = "views/grasps"
-# From this many objects to label (V=100, G=1000: ~10 s in one process here), "auto" spawns one
+# From this many objects to label (V=100, G=1000: ~5 s in one process here), "auto" spawns one
 # worker process per core: their start (~1-1.5 s: interpreters, numpy, zarr) is then a small
-# part of the run. Below it, or with one core, one thread labels in this process.
+# part of the run (1000 objects: 33 M labels/s on 2 processes). Below it, one thread per core.
 PROCESS_MIN_OBJECTS = 1000
 PROCESS_BATCH = 8  # objects per submitted process task: one result message per 8 objects
 
@@ -547,8 +549,6 @@ def run_label(
             procs = engine == "processes" or (
                 engine == "auto" and n > 1 and len(tasks) >= PROCESS_MIN_OBJECTS
             )
-            if engine == "auto" and not procs and workers is None:
-                n = 1  # threads add no throughput (module docstring): no idle pool
             ids = load_ids(path) if tasks else []
             if procs:
                 runner = _process_results(tasks, n, ids)

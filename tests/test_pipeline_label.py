@@ -238,10 +238,14 @@ def test_process_engine_labels_what_the_threads_do(tmp_path):
         assert S.load_attrs(fs.path) and st.labels_done("y8p4")[i]
 
 
-def test_auto_labels_a_small_store_in_this_process_with_one_thread(tmp_path):
+def test_auto_labels_a_small_store_in_this_process_one_thread_per_core(tmp_path):
+    from acbins.pipeline.engine import default_workers
+
     fs = make_store(tmp_path / "s.zarr", n_objects=2, specs=())
     s = run_label(fs.path, 4, 4)
-    assert (s.engine, s.workers) == ("serial", 1)
+    n = default_workers()
+    assert (s.engine, s.workers) == ("serial" if n == 1 else "threads", n)
+    assert run_label(fs.path, 4, 2, workers=1).engine == "serial"
     with pytest.raises(ValueError, match="engine"):
         run_label(fs.path, 4, 4, engine="gpu")
 

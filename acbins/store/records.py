@@ -26,16 +26,18 @@ def group_document(attributes: dict) -> bytes:
     return (json.dumps(doc, indent=2, sort_keys=True, ensure_ascii=False) + "\n").encode()
 
 
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see either nothing or all of it."""
+def atomic_write(path: Path, data: bytes, *, durable: bool = True) -> None:
+    """Write ``data`` to ``path`` so that readers see either nothing or all of it; ``durable``
+    also fsyncs it before it appears."""
     path.parent.mkdir(parents=True, exist_ok=True)
     # zarr's own LocalStore names its partial files the same way.
     tmp = path.with_suffix(f".{uuid.uuid4().hex}.partial")
     try:
         with open(tmp, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -51,9 +53,11 @@ def ensure_group(store: Path, key: str) -> None:
             atomic_write(p, group_document({}))
 
 
-def put(store: Path, key: str, record: BaseModel) -> None:
-    """Write ``record`` as the attributes of group ``key`` (its parent group must exist)."""
-    atomic_write(store / key / "zarr.json", group_document(record.model_dump(mode="json")))
+def put(store: Path, key: str, record: BaseModel, *, durable: bool = True) -> None:
+    """Write ``record`` as the attributes of group ``key`` (its parent group must exist);
+    ``durable``: fsynced before it appears (see :func:`atomic_write`)."""
+    doc = group_document(record.model_dump(mode="json"))
+    atomic_write(store / key / "zarr.json", doc, durable=durable)
 
 
 def remove(store: Path, key: str) -> None:

@@ -470,7 +470,12 @@ class LabelWriter:
             pid=os.getpid(),
             code_version=acbins.__version__,
         )
-        records.put(path, layout.record_key(layout.DONE, i, name), rec)
+        # Not fsynced: labels are derived data, relabelled in seconds, and an fsync of the
+        # record alone does not order the shard's data before it anyway (the record was the
+        # largest cost of a label write: 19.0 vs 13.6 M labels/s, benchmarks/bench_label.py).
+        # A power cut can so lose the last labels' records (they are labelled again) or leave
+        # a record whose shard is short: `acbins validate` names it, --overwrite redoes it.
+        records.put(path, layout.record_key(layout.DONE, i, name), rec, durable=False)
         records.remove(path, layout.record_key(layout.FAILURES, i, name))
         return rec
 
