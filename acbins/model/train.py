@@ -508,12 +508,7 @@ class Trainer:
                 if self.hard is not None:
                     have, lack = self.hard.counts()
                     last["hard_objects"], last["hard_objects_without_mesh"] = have, lack
-                log.write(json.dumps(last) + "\n")
-                log.flush()
-                if val["loss"] < self.best:
-                    self.best = val["loss"]
-                    self.save("best.pt")
-                self.save()
+                self._checkpoint(log, last, val)
                 self.log(
                     f"epoch {self.epoch}: train {last['train_loss']:.4f}, "
                     + ", ".join(f"val {k} {v:.4f}" for k, v in val.items())
@@ -521,6 +516,14 @@ class Trainer:
                 plot_metrics(metrics, self.out / "loss.png")
         return last
 
+    def _checkpoint(self, log: Any, rec: dict[str, Any], val: dict[str, float]) -> None:
+        """Log a validation record, keep best.pt if it improved, save last.pt."""
+        log.write(json.dumps(rec) + "\n")
+        log.flush()
+        if val["loss"] < self.best:
+            self.best = val["loss"]
+            self.save("best.pt")
+        self.save()
 
     def _stop(self, log: Any, metrics: Path, start: float) -> dict[str, Any]:
         """End a run whose time budget ran out mid-epoch: validate, log, checkpoint."""
@@ -532,12 +535,7 @@ class Trainer:
             "seconds": time.perf_counter() - start,
             **{f"val_{k}": v for k, v in val.items()},
         }
-        log.write(json.dumps(rec) + "\n")
-        log.flush()
-        if val["loss"] < self.best:
-            self.best = val["loss"]
-            self.save("best.pt")
-        self.save()
+        self._checkpoint(log, rec, val)
         self.log(
             f"time limit reached at step {self.step} (epoch {self.epoch + 1}, batch "
             f"{self.batch_in_epoch}): " + ", ".join(f"val {k} {v:.4f}" for k, v in val.items())
