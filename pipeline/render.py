@@ -11,7 +11,7 @@ resumes (every random draw comes from the object's own seed).
 Exit codes (:attr:`RenderSummary.exit_code`): 0 every object asked for is done, 3 some failed
 (recorded in the store; a re-run retries them). The CLI adds 2 for a refused run (a store made
 with other settings, a store in use, an unusable source) and for one stopped because the store
-cannot be written (:class:`StoreWriteError`: a full or read-only disk).
+cannot be written (:class:`acbins.store.StoreWriteError`: a full or read-only disk).
 
 A full or read-only disk is the store's failure, not the objects': the first task that cannot
 write (``ENOSPC``, ``EROFS``, ``EACCES``, ...) stops the run, the objects not started are not
@@ -53,12 +53,7 @@ from acbins.store import (
     write_failure,
     write_object,
 )
-from acbins.store.errors import (  # noqa: F401 - STORE_WRITE_ERRNOS, StoreWriteError: re-exported
-    STORE_WRITE_ERRNOS,
-    StoreWriteError,
-    is_store_write_error,
-    stopped,
-)
+from acbins.store.errors import is_store_write_error, stopped
 
 TIMED_STAGES = ("load", "render", "transform", "write")
 
@@ -92,7 +87,7 @@ class TaskResult:
     seconds: dict[str, float] = field(default_factory=dict)
     worker: str = ""
     peak_rss_mb: float = 0.0
-    store_error: bool = False  # the store refused a write: stop the run (STORE_WRITE_ERRNOS)
+    store_error: bool = False  # the store refused a write: stop the run (is_store_write_error)
 
 
 @dataclass(frozen=True)
@@ -238,7 +233,8 @@ def run_render(
     store raises :class:`acbins.store.StoreMismatch`, naming the setting). A second run on a
     store in use raises :class:`acbins.store.StoreLocked`; an unusable source folder
     :class:`acbins.errors.SourceError`; a store that cannot be written (full or read-only
-    disk) :class:`StoreWriteError`, after stopping the run (the objects done so far stay done).
+    disk) :class:`acbins.store.StoreWriteError`, after stopping the run (the objects done so
+    far stay done).
     Per-object failures do not raise: they are in the summary and the store.
     """
     settings = RenderSettings.model_validate(settings or {})
@@ -290,7 +286,7 @@ def run_render(
                 except OSError as exc:
                     if is_store_write_error(exc):
                         what = f"recording object {o.index} ({o.id}): {_describe(exc)}"
-                        raise _stopped(out, what, 0) from exc
+                        raise stopped(out, what, 0) from exc
                     raise
                 summary.failed.append(FailedObject(o.index, o.id, STAGE_PLAN, o.error or ""))
             todo = [o for o in plan.objects if o.ok and o.index not in done]
@@ -314,7 +310,7 @@ def _compute(
         timings[name] = 0.0
     bar, bar_task = _bar(progress, len(tasks))
     t0 = time.perf_counter()
-    stopped: TaskResult | None = None
+    halted: TaskResult | None = None
     results = engine.run_tasks(client, render_task, tasks, keys)
     # closing: on a stop the tasks not finished are cancelled now, not when garbage collected
     with bar if bar is not None else contextlib.nullcontext(), contextlib.closing(results):
@@ -322,7 +318,7 @@ def _compute(
             if res is None:
                 res = _lost(task, exc)
             if res.store_error:
-                stopped = res
+                halted = res
                 break
             if res.ok:
                 summary.done += 1
@@ -343,13 +339,9 @@ def _compute(
     timings["compute"] = time.perf_counter() - t0
     if summary.views:
         summary.views_per_s = summary.views / max(timings["compute"], 1e-9)
-    if stopped is not None:
-        what = f"writing object {stopped.index} ({stopped.id}): {stopped.error}"
-        raise _stopped(summary.store, what, summary.done)
-
-
-def _stopped(store: Path, what: str, n_done: int) -> StoreWriteError:
-    return stopped(store, what, n_done)
+    if halted is not None:
+        what = f"writing object {halted.index} ({halted.id}): {halted.error}"
+        raise stopped(summary.store, what, summary.done)
 
 
 def _lost(task: RenderTask, exc: BaseException | None) -> TaskResult:

@@ -35,7 +35,7 @@ from typer.testing import CliRunner
 import acbins.store as S
 from acbins.cli.app import app
 from acbins.pipeline import engine
-from acbins.pipeline.render import StoreWriteError, run_render
+from acbins.pipeline.render import run_render
 from acbins.store.lock import lock_path, read_holder
 from acbins.store.validate import validate
 
@@ -209,7 +209,7 @@ def test_writes_failing_in_the_workers_stop_the_run_and_leave_the_store_valid(
     source, client, reference, tmp_path
 ):
     out = tmp_path / "s.zarr"
-    with worker_file_size_limit(client, 1024), pytest.raises(StoreWriteError) as e:
+    with worker_file_size_limit(client, 1024), pytest.raises(S.StoreWriteError) as e:
         run_render(source, out, SETTINGS, client=client)
     msg = str(e.value)
     assert msg.startswith(f"{out}: the store cannot be written, so the run stopped")
@@ -251,7 +251,7 @@ def test_a_full_disk_stops_the_run_and_it_resumes_when_there_is_room(
         st = os.statvfs(disk)
         used = (st.f_blocks - st.f_bfree) * st.f_frsize
         _resize(disk, used + 48 * 1024)  # room for about one object (~40 kB here) of three
-        with pytest.raises(StoreWriteError) as e:
+        with pytest.raises(S.StoreWriteError) as e:
             run_render(source, out, SETTINGS, client=client)
         msg = str(e.value)
         assert "the store cannot be written" in msg and "No space left on device" in msg, msg
