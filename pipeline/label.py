@@ -390,16 +390,20 @@ class Labeller:
         self.shape = (c.views, c.grasps, 7)
         # the shard file directly when its layout allows (acbins' own: 2-3x faster), else zarr
         self.shards = ShardFile.open(store, LABEL_SOURCE)
-        self.source = zarr.open_array(
-            LocalStore(store, read_only=True), path=LABEL_SOURCE, mode="r"
-        )
+        if self.shards is not None and self.shards.shard_shape != self.shape:
+            self.shards = None
+        self.source = None
+        if self.shards is None:
+            self.source = zarr.open_array(
+                LocalStore(store, read_only=True), path=LABEL_SOURCE, mode="r"
+            )
         self._buffers = _ReadBuffers()
 
     def read(self, index: int) -> np.ndarray:
         """Object ``index``'s ``views/grasps`` (V, G, 7), into this thread's buffer (valid
         until its next read)."""
         out = self._buffers.get(self.shape)
-        if self.shards is not None and self.shards.shard_shape == self.shape:
+        if self.shards is not None:
             return self.shards.read((index, 0, 0), out=out)
         rows = slice(index * self.n_views, (index + 1) * self.n_views)
         nd = default_buffer_prototype().nd_buffer.from_numpy_array(out)

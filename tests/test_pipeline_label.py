@@ -333,3 +333,21 @@ def test_a_store_that_cannot_be_written_stops_the_run_and_it_resumes(
     assert s.labelled == 4 and s.exit_code == 0 and not s.failed
     for i in range(4):
         assert np.array_equal(st.labels("y8p4", i), want[i])
+
+
+def test_a_layout_the_shard_reader_does_not_handle_goes_through_zarr(tmp_path, monkeypatch):
+    from acbins.pipeline import label as L
+    from acbins.store import writer as W
+
+    monkeypatch.setattr(L.ShardFile, "open", classmethod(lambda cls, root, name: None))
+    assert W.ShardFile is L.ShardFile  # both modules take it from acbins.store.shards
+    fs = make_store(tmp_path / "s.zarr", n_objects=2, specs=())
+    S.create_labels(fs.path, "y8p4", label_attrs(BinSpec(8, 4)))
+    lab = L.Labeller(str(fs.path), "y8p4")
+    assert lab.shards is None and lab.writer.shards is None and lab.source is not None
+    s = run_label(fs.path, 8, 4, workers=1)
+    assert s.labelled == 2 and not s.failed
+    st = S.open(fs.path)
+    for i in range(2):
+        want = compute_labels(st.views(i).grasps7, BinSpec(8, 4))
+        assert np.array_equal(st.labels("y8p4", i), want)

@@ -151,8 +151,7 @@ class Store:
         )
 
     def _array(self, name: str) -> zarr.Array:
-        if self._pid != os.getpid():
-            self._arrays, self._pid = {}, os.getpid()
+        self._reopen_after_fork()
         arr = self._arrays.get(name)
         if arr is None:
             try:
@@ -162,13 +161,17 @@ class Store:
             self._arrays[name] = arr
         return arr
 
+    def _reopen_after_fork(self) -> None:
+        # a forked child opens its own arrays (the parent's hold no state it may share)
+        if self._pid != os.getpid():
+            self._arrays, self._shards, self._pid = {}, {}, os.getpid()
+
     def _object_block(self, name: str, i: int) -> np.ndarray:
         """Object ``i``'s rows of array ``name`` (V rows for ``views/*`` and ``labels/*``, its
         one row, without the leading axis, for ``grasps/*``): the shard file read directly
         when its layout allows (:mod:`acbins.store.shards`; ~3x faster), else through zarr."""
         per_view = not name.startswith("grasps/")
-        if self._pid != os.getpid():
-            self._arrays, self._shards, self._pid = {}, {}, os.getpid()
+        self._reopen_after_fork()
         if name not in self._shards:
             self._shards[name] = ShardFile.open(self.path, name)
         sf = self._shards[name]
