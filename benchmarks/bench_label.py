@@ -58,21 +58,30 @@ def _object_data(st, i: int) -> dict[str, np.ndarray]:
     )
 
 
-def copy_store(src: Path, dst: Path, reps: int, objects: int | None = None) -> list[float]:
-    """Write ``objects`` (default all) of ``src`` ``reps`` times into a new store ``dst`` with
-    this code's layout; returns each write_object's seconds."""
+def _repeated_store(src: Path, dst: Path, reps: int, tag: str, objects: int | None = None):
+    """A new, empty store ``dst`` with ``src``'s settings and its first ``objects`` (default
+    all) objects ``reps`` times, ids suffixed ``_{tag}{r}``: (src store, objects, table)."""
     import acbins.store as S
 
     st = S.open(src)
     n = st.n_objects if objects is None else objects
     t = st.objects
     table = [
-        (f"{t.id[i]}_copy{r}", t.category[i], t.mesh_sha256[i], t.split[i], float(t.scale[i]))
+        (f"{t.id[i]}_{tag}{r}", t.category[i], t.mesh_sha256[i], t.split[i], float(t.scale[i]))
         for r in range(reps)
         for i in range(n)
     ]
     shutil.rmtree(dst, ignore_errors=True)
     S.create_store(dst, settings=st.attrs.settings, objects=table)
+    return st, n, table
+
+
+def copy_store(src: Path, dst: Path, reps: int, objects: int | None = None) -> list[float]:
+    """Write ``objects`` (default all) of ``src`` ``reps`` times into a new store ``dst`` with
+    this code's layout; returns each write_object's seconds."""
+    import acbins.store as S
+
+    st, n, _ = _repeated_store(src, dst, reps, "copy", objects)
     secs = []
     for i in range(n):
         d = _object_data(st, i)
@@ -90,19 +99,9 @@ def link_store(src: Path, dst: Path, reps: int) -> Path:
     sizes; the page cache holds the 20 source objects' files either way."""
     import json
 
-    import acbins.store as S
     from acbins.store import layout, records
 
-    st = S.open(src)
-    n = st.n_objects
-    t = st.objects
-    table = [
-        (f"{t.id[i]}_link{r}", t.category[i], t.mesh_sha256[i], t.split[i], float(t.scale[i]))
-        for r in range(reps)
-        for i in range(n)
-    ]
-    shutil.rmtree(dst, ignore_errors=True)
-    S.create_store(dst, settings=st.attrs.settings, objects=table)
+    _, n, table = _repeated_store(src, dst, reps, "link")
     names = [a.name for a in layout.data_arrays(1, 1, 1, 1)]
     for i in range(n):
         rec = json.loads((src / layout.record_key(layout.DONE, i) / "zarr.json").read_bytes())
