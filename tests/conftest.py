@@ -1,4 +1,5 @@
-"""Shared fixtures: paths to the read-only Acronym sample and small meshes built in tmp_path."""
+"""Shared fixtures: paths to the read-only Acronym sample, small meshes built in tmp_path, and a
+local Dask cluster for the pipeline tests."""
 
 from __future__ import annotations
 
@@ -24,3 +25,15 @@ def acronym_sample_file(acronym_sample: Path) -> Path:
     files = sorted((acronym_sample / "grasps").glob("*.h5"))
     assert files, f"no .h5 grasp file under {acronym_sample / 'grasps'}"
     return files[0]
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A client of a local cluster of 2 spawned one-thread workers (acbins' own engine), one
+    per test module that asks for it."""
+    from distributed import Client
+
+    from acbins.pipeline import engine
+
+    with engine.local_cluster(2) as cluster, Client(cluster) as c:
+        yield c

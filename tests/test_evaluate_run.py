@@ -13,6 +13,7 @@ import pytest
 import torch
 import trimesh
 import typer
+from model_helpers import TINY
 from store_factory import RADIUS, labels_from_grasps7, make_store, object_data, object_entry
 from typer.testing import CliRunner
 
@@ -23,14 +24,10 @@ from acbins.cli.evaluate import evaluate
 from acbins.evaluate import run as R
 from acbins.evaluate.report import ORACLE_NOTE, PAPER_ABLATION, ablation, markdown, write_report
 from acbins.model.cvae import ModelConfig
-from acbins.model.pointnet2 import PointNet2Config
 from acbins.model.train import TrainConfig, Trainer
 from acbins.sources.acronym import write_grasp_file
 
 torch.set_num_threads(1)
-TINY = PointNet2Config(
-    sa1=(16, 0.05, 8, (8, 8, 16)), sa2=(8, 0.1, 8, (16, 16, 16)), global_mlp=(16, 32), fc=(32, 32)
-)
 
 
 def sphere(i: int) -> trimesh.Trimesh:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from model_helpers import random_poses
 
 from acbins import se3
 from acbins.bins import BinSpec
@@ -21,22 +22,15 @@ TINY = PointNet2Config(
 SPEC = BinSpec(8, 4)
 
 
-def _poses(rng: np.random.Generator, n: int) -> np.ndarray:
-    T = np.tile(np.eye(4), (n, 1, 1))
-    T[:, :3, :3] = se3.random_rotations(rng, n)
-    T[:, :3, 3] = rng.normal(scale=0.05, size=(n, 3))
-    return T
-
-
 def test_control_points_match_numpy_gripper():
-    T = _poses(np.random.default_rng(0), 10)
+    T = random_poses(np.random.default_rng(0), 10)
     ours = control_points(torch.from_numpy(se3.pose_to_7(T)))
     np.testing.assert_allclose(ours.numpy(), np_control_points(T), atol=1e-12)
 
 
 def test_symmetric_loss_is_invariant_to_the_flip():
     rng = np.random.default_rng(1)
-    true, pred = _poses(rng, 32), _poses(rng, 32)
+    true, pred = random_poses(rng, 32), random_poses(rng, 32)
     p = control_points(torch.from_numpy(se3.pose_to_7(pred)))
     a = symmetric_l1(p, control_points(torch.from_numpy(se3.pose_to_7(true))))
     b = symmetric_l1(p, control_points(torch.from_numpy(se3.pose_to_7(symmetric_poses(true)))))
@@ -57,7 +51,7 @@ def test_bin_one_hot_is_pitch_then_yaw():
 def test_gonet_graspnet_evaluator_shapes_and_gradients():
     torch.manual_seed(0)
     xyz = torch.randn(2, 64, 3) * 0.03
-    g7 = torch.from_numpy(se3.pose_to_7(_poses(np.random.default_rng(2), 10))).float()
+    g7 = torch.from_numpy(se3.pose_to_7(random_poses(np.random.default_rng(2), 10))).float()
     g7 = g7.reshape(2, 5, 7)
     labels = torch.randint(0, 4, (2, 5, 2))
     cases = ((GraspCVAE(SPEC, backbone=TINY), labels), (GraspCVAE(None, backbone=TINY), None))
@@ -90,7 +84,7 @@ def test_tiny_gonet_overfits_one_view():
     torch.manual_seed(0)
     rng = np.random.default_rng(3)
     xyz = torch.from_numpy(rng.normal(scale=0.03, size=(1, 128, 3))).float()
-    true = _poses(rng, 8)
+    true = random_poses(rng, 8)
     g7 = torch.from_numpy(se3.pose_to_7(true)).float()[None]
     labels = torch.from_numpy(SPEC.label_poses(true).astype(np.int64))[None]
     model = GraspCVAE(SPEC, backbone=TINY)

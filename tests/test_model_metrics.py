@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from model_helpers import TINY, random_poses
 from store_factory import make_store
 
 from acbins import se3
@@ -24,21 +25,11 @@ from acbins.model.metrics import (
     in_bin,
     mean_grasp_baselines,
 )
-from acbins.model.pointnet2 import PointNet2, PointNet2Config
+from acbins.model.pointnet2 import PointNet2
 from acbins.model.train import PRESETS, Trainer, TrainError, preset_config, read_metrics
 
 torch.set_num_threads(1)
-TINY = PointNet2Config(
-    sa1=(16, 0.05, 8, (8, 8, 16)), sa2=(8, 0.1, 8, (16, 16, 16)), global_mlp=(16, 32), fc=(32, 32)
-)
 SPEC = BinSpec(8, 4)
-
-
-def _poses(rng: np.random.Generator, n: int) -> np.ndarray:
-    T = np.tile(np.eye(4), (n, 1, 1))
-    T[:, :3, :3] = se3.random_rotations(rng, n)
-    T[:, :3, 3] = rng.normal(scale=0.05, size=(n, 3))
-    return T
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +39,7 @@ def store(tmp_path_factory) -> Path:
 
 def test_constant_fit_recovers_one_grasp_and_its_flip():
     rng = np.random.default_rng(0)
-    g = _poses(rng, 2)
+    g = random_poses(rng, 2)
     # a group of one grasp and its 180-degree roll: the symmetric loss makes them the same
     a = np.concatenate([np.repeat(g[:1], 5, 0), symmetric_poses(np.repeat(g[:1], 5, 0))])
     b = np.repeat(g[1:], 6, 0)
@@ -71,7 +62,7 @@ def test_chance_in_bin_is_the_views_sum_of_squares():
 
 
 def test_in_bin_reads_the_camera_frame_approach():
-    T = _poses(np.random.default_rng(1), 50)
+    T = random_poses(np.random.default_rng(1), 50)
     g7 = torch.from_numpy(se3.pose_to_7(T))
     want = torch.from_numpy(SPEC.flat(SPEC.label_poses(T)))
     assert in_bin(g7, want, SPEC).all()
@@ -102,7 +93,7 @@ def test_copies_head_cvae_shapes_gradients_round_trip(spec):
     assert isinstance(model, GraspCVAE) and model.copies_head
     assert model.decoder.head_features == 4 + (12 if spec else 0)
     xyz = torch.randn(2, 64, 3) * 0.03
-    g7 = torch.from_numpy(se3.pose_to_7(_poses(np.random.default_rng(2), 6))).float()
+    g7 = torch.from_numpy(se3.pose_to_7(random_poses(np.random.default_rng(2), 6))).float()
     labels = torch.randint(0, 4, (2, 3, 2)) if spec else None
     pred, mu, _ = model(xyz, g7.reshape(2, 3, 7), labels)
     assert pred.shape == (2, 3, 7) and mu.shape == (2, 3, 4)

@@ -6,17 +6,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from model_helpers import TINY
 from store_factory import make_store
 
 from acbins.bins import BinSpec
 from acbins.model.cvae import ModelConfig
-from acbins.model.pointnet2 import PointNet2Config
 from acbins.model.train import TrainConfig, Trainer, TrainError, read_metrics
 
 torch.set_num_threads(1)
-TINY = PointNet2Config(
-    sa1=(16, 0.05, 8, (8, 8, 16)), sa2=(8, 0.1, 8, (16, 16, 16)), global_mlp=(16, 32), fc=(32, 32)
-)
 
 
 def _trainer(store: Path, out: Path, kind: str = "gonet", resume: bool = False, **kw) -> Trainer:

@@ -28,14 +28,6 @@ ARRAYS = (
 
 
 @pytest.fixture(scope="module")
-def client():
-    from distributed import Client
-
-    with engine.local_cluster(2) as cluster, Client(cluster) as c:
-        yield c
-
-
-@pytest.fixture(scope="module")
 def source(tmp_path_factory) -> Path:
     return make_source(tmp_path_factory.mktemp("src") / "src", n_grasps=30)
 

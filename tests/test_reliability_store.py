@@ -34,7 +34,6 @@ from typer.testing import CliRunner
 
 import acbins.store as S
 from acbins.cli.app import app
-from acbins.pipeline import engine
 from acbins.pipeline.render import run_render
 from acbins.store.lock import lock_path, read_holder
 from acbins.store.validate import validate
@@ -43,14 +42,6 @@ SETTINGS = dict(views=5, grasps=40, points=96, width=80, height=80, backend="ray
 ARGS = ["--views", "5", "--grasps", "40", "--points", "96", "--width", "80", "--height", "80",
         "--seed", "3"]
 runner = CliRunner()
-
-
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client
-
-    with engine.local_cluster(2) as cluster, Client(cluster) as c:
-        yield c
 
 
 @pytest.fixture(scope="module")
