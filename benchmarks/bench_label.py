@@ -42,7 +42,7 @@ def rendered_store() -> tuple[Path, Path]:
     assert s.done == s.objects == N_RENDERED and not s.failed, s.as_dict()
     tiled = tmp / "tiled.zarr"
     copy_store(tmp / "rendered.zarr", tiled, TILE)
-    os.sync()  # the stores' write-back would otherwise slow the first label runs' fsyncs
+    os.sync()  # the stores' write-back would otherwise land in the first label runs
     return tmp / "rendered.zarr", tiled
 
 
