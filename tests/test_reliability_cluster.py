@@ -113,6 +113,10 @@ def _kill_mid_task(cluster: DaskCluster, out: Path, proc: subprocess.Popen, mode
                 for key in keys
                 if key.startswith("acbins-render-")
             ]
+            # a task the scheduler still lists may have written its done-record already (its
+            # result on the way): read the records after the listing, kill one not done yet
+            done = done_records(out)
+            running = [(a, k) for a, k in running if int(k.rsplit("-", 1)[1]) not in done]
             if running:
                 addr, key = running[0]
                 pid = cluster.worker_pids()[addr]
