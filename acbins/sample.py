@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -21,6 +20,7 @@ import torch
 from acbins import se3
 from acbins.bins import BinSpec
 from acbins.errors import SourceError
+from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.evaluator import GraspEvaluator
 
@@ -81,13 +81,13 @@ def load_run(run: str | Path, device: str | torch.device = "cpu") -> LoadedRun:
         ck_path = run / "best.pt" if (run / "best.pt").is_file() else run / "last.pt"
     if not ck_path.is_file():
         raise SourceError(run, "no checkpoint (best.pt or last.pt) here")
-    ck: dict[str, Any] = torch.load(ck_path, map_location=device, weights_only=False)
-    config = ModelConfig.from_dict(ck["model_config"])
+    ck = checkpoint.load(ck_path, map_location=device)  # never runs code from the file
+    config = ModelConfig.from_dict(ck.meta["model_config"])
     model = build_model(config).to(device)
-    model.load_state_dict(ck["model"])
+    model.load_state_dict(ck.model)
     model.eval()
-    spec = BinSpec.from_dict(ck["bin_spec"])
-    return LoadedRun(model, config, spec, int(ck["store"]["counts"]["points"]), ck_path)
+    spec = BinSpec.from_dict(ck.meta["bin_spec"])
+    return LoadedRun(model, config, spec, int(ck.meta["store"]["counts"]["points"]), ck_path)
 
 
 def parse_gravity(text: str | None) -> np.ndarray:

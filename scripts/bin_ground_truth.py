@@ -17,7 +17,8 @@ import numpy as np
 import acbins.store as S
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.evaluate.run import MIN_POINTS, gravity_in_camera
+from acbins.evaluate.methods import gravity_in_camera
+from acbins.evaluate.run import MIN_POINTS
 
 
 def main() -> None:

@@ -21,6 +21,8 @@ import acbins.store as S
 from acbins import se3
 from acbins.bins import BinSpec
 from acbins.cli.evaluate import evaluate
+from acbins.evaluate import aggregate as A
+from acbins.evaluate import methods as Mth
 from acbins.evaluate import run as R
 from acbins.evaluate.report import ORACLE_NOTE, PAPER_ABLATION, ablation, markdown, write_report
 from acbins.model.cvae import ModelConfig
@@ -102,7 +104,7 @@ def _cfg(setup, **kw) -> R.EvalConfig:
 def test_end_to_end_report_has_every_method_and_metric(setup, tmp_path):
     res = R.run_evaluation(_cfg(setup), mesh_lookup=sphere)
     assert res.objects == ["Can_0002abababababababab_0.03", "Mug_0005abababababababab_0.06"]
-    methods = R.method_names(["y8p4", "y4p2"])
+    methods = Mth.method_names(["y8p4", "y4p2"])
     assert res.methods == methods and len(methods) == 2 * 4 * 2 + 1
     assert len(res.trials) == 2 * 2 * len(methods)  # objects x views x methods
     paths = write_report(res, tmp_path / "rep")
@@ -112,10 +114,10 @@ def test_end_to_end_report_has_every_method_and_metric(setup, tmp_path):
     doc = json.loads(paths["json"].read_text())
     assert set(doc["summary"]) == set(methods)
     for m in methods:
-        assert set(R.SCALARS) <= set(doc["summary"][m])
+        assert set(A.SCALARS) <= set(doc["summary"][m])
         assert 0.0 <= doc["summary"][m]["ratio_kept"] <= 1.0
         assert np.asarray(doc["bins"][m]["samples"]).shape == (8, 16)
-        assert len(doc["curves"][m]["precision"]) == len(R.THRESHOLDS)
+        assert len(doc["curves"][m]["precision"]) == len(A.THRESHOLDS)
     assert doc["summary"]["graspnet"]["ratio_kept"] == 1.0
     assert doc["note"] == ORACLE_NOTE
     md = paths["md"].read_text()
@@ -141,17 +143,17 @@ def test_deterministic_with_the_seed_and_objects_without_mesh_are_skipped(setup)
 def test_gravity_in_camera():
     # a camera above the object looking straight down sees gravity along its +z (forward)
     cam = se3.look_at(np.array([0.0, 0.0, 0.8]), np.zeros(3), np.array([0.0, 1.0, 0.0]))
-    np.testing.assert_allclose(R.gravity_in_camera(cam), [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(Mth.gravity_in_camera(cam), [0, 0, 1], atol=1e-12)
     # a level camera (looking along object +x, up +z) sees gravity along its +y (down)
     cam = se3.look_at(np.array([-0.8, 0.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, 1.0]))
-    np.testing.assert_allclose(R.gravity_in_camera(cam), [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(Mth.gravity_in_camera(cam), [0, 1, 0], atol=1e-12)
 
 
 def test_method_bins_topdown_plus_pca():
     spec = BinSpec(8, 4)
     pts = np.random.default_rng(0).normal(size=(200, 3)) * [0.1, 0.03, 0.01]
     g = np.array([0.0, 1.0, 0.0])
-    bins = R.method_bins(spec, pts, "topdown+pca", 9, g, np.random.default_rng(0))
+    bins = Mth.method_bins(spec, pts, "topdown+pca", 9, g, np.random.default_rng(0))
     pca, _ = spec.pca_bins(pts)
     assert bins.tolist() == [spec.topdown_bin(g)] * 3 + [pca[0]] * 3 + [pca[1]] * 3
 
@@ -163,14 +165,14 @@ def test_trial_metrics_hand_made():
     scores = np.array([0.9, 0.1, 0.5])
     success = np.array([True, False, False])
     kept = np.array([True, True, False])
-    row, curve = R.trial_metrics(T, samples, kept, success, scores, np.arange(3), topk=1)
+    row, curve = A.trial_metrics(T, samples, kept, success, scores, np.arange(3), topk=1)
     assert row["coverage"] == 0.5 and row["success"] == 0.5 and row["ratio_kept"] == 2 / 3
     assert row["topk_success"] == 1.0 and not row["failed_trial"]
     assert row["auc"] == pytest.approx(0.0)  # coverage never rises above 0.5
-    assert curve["precision"].shape == R.THRESHOLDS.shape
-    row, _ = R.trial_metrics(T, samples, np.zeros(3, bool), success, scores, np.arange(3))
+    assert curve["precision"].shape == A.THRESHOLDS.shape
+    row, _ = A.trial_metrics(T, samples, np.zeros(3, bool), success, scores, np.arange(3))
     assert row["failed_trial"] and row["success"] == 0.0 and row["auc"] == 0.0
-    row, _ = R.trial_metrics(T[:0], samples, kept, success, scores, np.arange(3))
+    row, _ = A.trial_metrics(T[:0], samples, kept, success, scores, np.arange(3))
     assert math.isnan(row["coverage"]) and math.isnan(row["auc"])
 
 
@@ -260,16 +262,16 @@ def test_evaluate_cli_workers_and_ablation(tmp_path, monkeypatch):
 def _hand_result(labels: list[str]) -> R.EvalResult:
     """An EvalResult made by hand: GoNet run ``k`` keeps ``0.9 - 0.1 k`` and succeeds at
     ``0.5 + 0.1 k`` with PCA bins, half that with random bins."""
-    methods = R.method_names(labels)
-    summary = {m: {k: 0.25 for k in R.SCALARS} | {"trials": 4, "objects": 2} for m in methods}
+    methods = Mth.method_names(labels)
+    summary = {m: {k: 0.25 for k in A.SCALARS} | {"trials": 4, "objects": 2} for m in methods}
     for k, lab in enumerate(labels):
         for strategy, f in (("pca", 1.0), ("random", 0.5)):
             summary[f"gonet[{lab}]/{strategy}"].update(
                 ratio_kept=f * (0.9 - 0.1 * k), success=f * (0.5 + 0.1 * k), auc=0.125 * f
             )
     zeros = np.zeros((8, 16), dtype=int).tolist()
-    k = len(R.THRESHOLDS)
-    curve = {"threshold": R.THRESHOLDS.tolist(), "precision": [0.5] * k, "coverage": [0.25] * k}
+    k = len(A.THRESHOLDS)
+    curve = {"threshold": A.THRESHOLDS.tolist(), "precision": [0.5] * k, "coverage": [0.25] * k}
     cfg = dict(store="s.zarr", objects="test", views=1, samples=10, topk=1, topk_samples=10,
                seed=0, max_distance=0.02, max_angle_deg=10.0)  # fmt: skip
     return R.EvalResult(

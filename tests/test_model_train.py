@@ -10,6 +10,7 @@ from model_helpers import TINY
 from store_factory import make_store
 
 from acbins.bins import BinSpec
+from acbins.model import checkpoint
 from acbins.model.cvae import ModelConfig
 from acbins.model.train import TrainConfig, Trainer, TrainError, read_metrics
 
@@ -43,8 +44,8 @@ def test_tiny_run_writes_metrics_curve_and_checkpoints(store, tmp_path, kind):
         assert 0.0 <= last["val_in_bin"] <= 1.0
     for name in ("last.pt", "best.pt", "loss.png", "config.json"):
         assert (tmp_path / "run" / name).stat().st_size > 0
-    ck = torch.load(tmp_path / "run" / "last.pt", weights_only=False)
-    assert ck["store"]["counts"]["grasps"] == 20 and ck["bin_spec"]["name"] == "y8p4"
+    meta = checkpoint.load(tmp_path / "run" / "last.pt").meta
+    assert meta["store"]["counts"]["grasps"] == 20 and meta["bin_spec"]["name"] == "y8p4"
 
 
 def test_resume_gives_identical_next_steps(store, tmp_path):

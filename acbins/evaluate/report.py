@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from acbins.bins import GROUND_TRUTH, BinSpec
-from acbins.evaluate.run import STRATEGIES, EvalResult
+from acbins.evaluate.methods import STRATEGIES
+from acbins.evaluate.run import EvalResult
 
 ORACLE_NOTE = (
     "Success is decided by the acbins grasp oracle (acbins.grasps.oracle.GraspOracle: "
@@ -129,7 +130,7 @@ def _paper_cell(method: str) -> str:
 
 def _resolution(label: str) -> BinSpec:
     """The bin resolution of a GoNet run label (``y8p4``, or ``y8p4#2`` for a second run of
-    the same resolution: see :func:`acbins.evaluate.run._run_labels`)."""
+    the same resolution: see :func:`acbins.evaluate.methods.run_labels`)."""
     return BinSpec.parse(label.split("#", 1)[0])
 
 

@@ -41,7 +41,6 @@ the one-process path, so trials, summary, curves and bins are identical to ``wor
 
 from __future__ import annotations
 
-import math
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
@@ -54,20 +53,24 @@ import torch
 import trimesh
 
 from acbins import se3
-from acbins.bins import GROUND_TRUTH, BinSpec
 from acbins.evaluate import metrics as M
+from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
+from acbins.evaluate.methods import (
+    STRATEGIES,
+    gravity_in_camera,
+    method_bins,
+    method_names,
+    run_labels,
+    score_grasps,
+)
 from acbins.grasps.oracle import GraspOracle
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
 from acbins.model.negatives import find_mesh
-from acbins.sample import LoadedRun, choose_bins, load_run, resample, sample_grasps
+from acbins.sample import LoadedRun, load_run, sample_grasps
 from acbins.store.reader import Store, open_store
 
-STRATEGIES = ("pca", "random", "topdown", "topdown+pca")
-OBJECT_GRAVITY = np.array([0.0, 0.0, -1.0])  # objects stand on their +z (Acronym, built-in)
 MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
-THRESHOLDS = np.linspace(0.0, 1.0, 51)  # score grid of the averaged success-coverage curves
-SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
 
 MeshLookup = Callable[[int], trimesh.Trimesh | None]
 Progress = Callable[[int, int, str], None]
@@ -119,34 +122,9 @@ class EvalResult:
         return asdict(self)
 
 
-# --- small pure helpers ---------------------------------------------------------------------
-def gravity_in_camera(camera_pose: np.ndarray, gravity: np.ndarray = OBJECT_GRAVITY) -> np.ndarray:
-    """Unit gravity ``(3,)`` in the camera frame of ``camera_pose`` (camera in the object frame,
-    OpenCV): ``R_c^T g_obj``, a direction, so the translation plays no part."""
-    g = np.asarray(camera_pose, dtype=np.float64)[:3, :3].T @ np.asarray(gravity, float)
-    return g / np.linalg.norm(g)
-
-
 def derive_seed(*parts: int) -> int:
     """A 32-bit seed from integers (root seed, object, view, method): order-independent runs."""
     return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
-
-
-def method_bins(
-    spec: BinSpec,
-    points: np.ndarray,
-    strategy: str,
-    n: int,
-    gravity: np.ndarray,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """Flat bins ``(n,)`` of ``spec`` asked of ``n`` samples under ``strategy`` (one of
-    :data:`STRATEGIES`) for the camera-frame cloud ``points`` and gravity (camera frame)."""
-    if strategy == "topdown+pca":
-        k = n // 3
-        top = choose_bins(spec, points, "topdown", k, gravity)
-        return np.concatenate([top, choose_bins(spec, points, "pca", n - k)])
-    return choose_bins(spec, points, strategy, n, gravity, rng)
 
 
 def select_objects(store: Store, which: str) -> list[int]:
@@ -180,173 +158,7 @@ def select_views(n_points: np.ndarray, views: int, seed: int, index: int) -> np.
     return np.sort(rng.choice(ok, views, replace=False))
 
 
-@torch.no_grad()
-def score_grasps(
-    evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0
-) -> np.ndarray:
-    """Evaluator success probabilities ``(M,)`` of camera-frame grasps ``poses (M, 4, 4)`` for
-    the camera-frame cloud ``points (N, 3)``; the cloud is resampled and centred as in training,
-    the grasps shifted alike, and scored in chunks of :data:`SCORE_CHUNK` (memory)."""
-    model = evaluator.model
-    if not isinstance(model, GraspEvaluator):
-        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
-    rng = np.random.default_rng(seed)
-    cloud = resample(np.asarray(points, dtype=np.float64), evaluator.n_points, rng)
-    shift = cloud.mean(axis=0)
-    device = next(model.parameters()).device
-    xyz = torch.from_numpy((cloud - shift).astype(np.float32))[None].to(device)
-    g7 = se3.pose_to_7(np.asarray(poses, dtype=np.float64))
-    g7[:, :3] -= shift
-    g7t = torch.from_numpy(g7.astype(np.float32)).to(device)
-    out = np.empty(len(g7))
-    for s in range(0, len(g7), SCORE_CHUNK):
-        logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
-        out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
-    return out
-
-
-def trial_metrics(
-    targets: np.ndarray,
-    samples: np.ndarray,
-    kept: np.ndarray,
-    success: np.ndarray,
-    scores: np.ndarray,
-    topk_subset: np.ndarray,
-    topk: int = M.TOP_K,
-    max_distance: float = M.MAX_DISTANCE,
-    max_angle_deg: float = M.MAX_ANGLE_DEG,
-) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-    """The scalar metrics of one trial and its success-coverage curve on :data:`THRESHOLDS`.
-
-    ``targets (T, 4, 4)`` and ``samples (M, 4, 4)`` in one frame (camera); ``kept``,
-    ``success`` (oracle; only read where kept) and ``scores`` ``(M,)``; ``topk_subset``: the
-    indices of the samples that make the top-k draw."""
-    kept = np.asarray(kept, dtype=bool)
-    K = samples[kept]
-    sc, ok = scores[kept], success[kept]
-    best = M.best_cover_score(targets, K, sc, max_distance, max_angle_deg)
-    best_t = M.best_cover_score(targets, K, sc, max_distance, None)
-    curve = M.success_coverage_curve(sc, ok, best)
-    curve_t = M.success_coverage_curve(sc, ok, best_t)
-    grid = M.success_coverage_curve(sc, ok, best, THRESHOLDS)
-    sub = np.zeros(len(samples), dtype=bool)
-    sub[topk_subset] = True
-    n_t = len(targets)
-    auc, auc_t = (math.nan, math.nan)
-    if n_t:
-        # a trial that keeps nothing covers nothing: area 0, like its success
-        auc = M.curve_auc(curve["coverage"], curve["precision"]) if kept.any() else 0.0
-        auc_t = M.curve_auc(curve_t["coverage"], curve_t["precision"]) if kept.any() else 0.0
-    row = {
-        "samples": len(samples),
-        "kept": int(kept.sum()),
-        "targets": n_t,
-        "failed_trial": bool(not kept.any()),
-        "ratio_kept": M.ratio_kept(kept),
-        "success": M.success_rate(success, kept),
-        "coverage": float(np.isfinite(best).mean()) if n_t else math.nan,
-        "coverage_translation": float(np.isfinite(best_t).mean()) if n_t else math.nan,
-        "auc": auc,
-        "auc_translation": auc_t,
-        "topk_success": M.topk_success(scores, success, topk, kept & sub),
-    }
-    return row, {"precision": grid["precision"], "coverage": grid["coverage"]}
-
-
 # --- the runner -------------------------------------------------------------------------------
-def _run_labels(runs: Sequence[LoadedRun]) -> list[str]:
-    labels, seen = [], {}
-    for r in runs:
-        name = r.spec.name
-        seen[name] = seen.get(name, 0) + 1
-        labels.append(name if seen[name] == 1 else f"{name}#{seen[name]}")
-    return labels
-
-
-def method_names(labels: Sequence[str]) -> list[str]:
-    """Every method of a report, in table order."""
-    out = [f"gonet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
-    out.append("graspnet")
-    out += [f"graspnet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
-    return out
-
-
-class _Accumulator:
-    """Running sums of the curves and per-bin counts of each method."""
-
-    def __init__(self, methods: Sequence[str]) -> None:
-        k = len(THRESHOLDS)
-        self.p = {m: np.zeros(k) for m in methods}
-        self.pn = {m: np.zeros(k) for m in methods}
-        self.c = {m: np.zeros(k) for m in methods}
-        self.cn = {m: np.zeros(k) for m in methods}
-        shape = (GROUND_TRUTH.np, GROUND_TRUTH.ny)
-        self.n = {m: np.zeros(shape, dtype=np.int64) for m in methods}
-        self.s = {m: np.zeros(shape, dtype=np.int64) for m in methods}
-
-    def add_curve(self, m: str, precision: np.ndarray, coverage: np.ndarray) -> None:
-        """One trial's curve on :data:`THRESHOLDS`. Float sums depend on the order of the
-        additions, so every path adds them trial by trial in object order."""
-        for arr, sums, counts in ((precision, self.p, self.pn),
-                                  (coverage, self.c, self.cn)):  # fmt: skip
-            ok = np.isfinite(arr)
-            sums[m][ok] += arr[ok]
-            counts[m][ok] += 1
-
-    def add_bins(self, m: str, n: np.ndarray, s: np.ndarray) -> None:
-        """Per-bin sample and success counts (integers: any order gives the same sums)."""
-        self.n[m] += n
-        self.s[m] += s
-
-    def curves(self) -> dict[str, dict[str, list[float]]]:
-        def mean(s, n):
-            with np.errstate(invalid="ignore", divide="ignore"):
-                return np.where(n > 0, s / np.maximum(n, 1), np.nan).tolist()
-
-        return {
-            m: {
-                "threshold": THRESHOLDS.tolist(),
-                "precision": mean(self.p[m], self.pn[m]),
-                "coverage": mean(self.c[m], self.cn[m]),
-            }
-            for m in self.p
-        }
-
-    def bins(self) -> dict[str, dict[str, list[list[int]]]]:
-        return {m: {"samples": self.n[m].tolist(), "successes": self.s[m].tolist()} for m in self.n}
-
-
-SCALARS = ("ratio_kept", "success", "coverage", "coverage_translation", "auc",
-           "auc_translation", "topk_success", "failed_trial", "targets")  # fmt: skip
-
-
-def aggregate(
-    trials: Sequence[dict[str, Any]], methods: Sequence[str]
-) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, dict[str, float]]]]:
-    """Per method: each metric averaged over an object's views (NaN trials left out), then over
-    the objects; also the per-object means. ``failed_trial`` becomes the fraction of trials."""
-    summary: dict[str, dict[str, float]] = {}
-    per_object: dict[str, dict[str, dict[str, float]]] = {}
-    for m in methods:
-        rows = [t for t in trials if t["method"] == m]
-        objs = sorted({t["object"] for t in rows})
-        per_object[m] = {}
-        for o in objs:
-            mine = [t for t in rows if t["object"] == o]
-            per_object[m][o] = {k: _nanmean([float(t[k]) for t in mine]) for k in SCALARS}
-            per_object[m][o]["trials"] = len(mine)
-        summary[m] = {k: _nanmean([per_object[m][o][k] for o in objs]) for k in SCALARS}
-        summary[m]["trials"] = len(rows)
-        summary[m]["objects"] = len(objs)
-    return summary, per_object
-
-
-def _nanmean(x: Sequence[float]) -> float:
-    a = np.asarray(x, dtype=np.float64)
-    a = a[np.isfinite(a)]
-    return float(a.mean()) if a.size else math.nan
-
-
 def resolve_workers(workers: int, n_objects: int) -> int:
     """Processes to use: ``workers`` (0 = one per core this process may run on), never more
     than there are objects, at least 1."""
@@ -381,7 +193,7 @@ def _load_runs(cfg: EvalConfig) -> _Runs:
     evaluator = load_run(cfg.evaluator, cfg.device)
     if not isinstance(evaluator.model, GraspEvaluator):
         raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
-    return _Runs(gonets, _run_labels(gonets), graspnet, evaluator)
+    return _Runs(gonets, run_labels(gonets), graspnet, evaluator)
 
 
 @dataclass
@@ -397,7 +209,7 @@ class _ObjectOutcome:
     bins: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
 
-def _merge(result: EvalResult, acc: _Accumulator, out: _ObjectOutcome) -> None:
+def _merge(result: EvalResult, acc: Accumulator, out: _ObjectOutcome) -> None:
     """Add one object's outcome to the result; called in object order on every path."""
     if out.skipped is not None:
         result.skipped[out.oid] = out.skipped
@@ -450,7 +262,7 @@ def run_evaluation(
         },
         methods=methods,
     )
-    acc = _Accumulator(methods)
+    acc = Accumulator(methods)
     indices = select_objects(store, cfg.objects)
     workers = resolve_workers(cfg.workers, len(indices))
     if workers == 1:
@@ -631,20 +443,11 @@ def _evaluate_view(
 
 
 __all__ = [
-    "OBJECT_GRAVITY",
-    "STRATEGIES",
-    "THRESHOLDS",
+    "MIN_POINTS",
     "EvalConfig",
     "EvalResult",
-    "aggregate",
-    "derive_seed",
-    "gravity_in_camera",
-    "method_bins",
-    "method_names",
     "resolve_workers",
     "run_evaluation",
-    "score_grasps",
     "select_objects",
     "select_views",
-    "trial_metrics",
 ]

@@ -44,14 +44,14 @@ from acbins import se3
 from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
 from acbins.errors import AcbinsError
+from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.losses import KL_WEIGHT, cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.negatives import HardNegatives, MeshLookup
+from acbins.model.plots import plot_metrics, read_metrics
 from acbins.model.pointnet2 import PointNet2Config
 from acbins.store.reader import Store, open_store
-
-CHECKPOINT_FORMAT = 1
 
 
 class TrainError(AcbinsError):
@@ -266,65 +266,63 @@ class Trainer:
         return mean_grasp_baselines(train, test, self.cfg.spec.n_bins)
 
     # -- checkpoints ---------------------------------------------------------------------------
-    def state(self) -> dict[str, Any]:
+    def state(self) -> checkpoint.Checkpoint:
         rng = {"torch": torch.get_rng_state(), "gen": self.gen.get_state()}
         if self.device.type == "cuda":
             rng["cuda"] = torch.cuda.get_rng_state(self.device)
-        return {
-            "format": CHECKPOINT_FORMAT,
+        meta = {
             "model_config": self.model_config.as_dict(),
             "train_config": self.cfg.as_dict(),
             "bin_spec": self.cfg.spec.as_dict(),
             "store": store_identity(self.store),
-            "model": self.model.state_dict(),
-            "optimizer": self.opt.state_dict(),
             "epoch": self.epoch,
             "step": self.step,
             "batch_in_epoch": self.batch_in_epoch,
             "best": self.best,
-            "rng": rng,
         }
+        return checkpoint.Checkpoint(meta, self.model.state_dict(), self.opt.state_dict(), rng)
 
     def save(self, name: str = "last.pt") -> Path:
-        path = self.out / name
-        tmp = path.with_suffix(".tmp")
-        torch.save(self.state(), tmp)
-        tmp.replace(path)  # never a half-written checkpoint
-        return path
+        return checkpoint.save(self.state(), self.out / name)
 
     def _load(self, path: Path) -> None:
-        ck = torch.load(path, map_location=self.device, weights_only=False)
-        ident, ours = ck["store"], store_identity(self.store)
+        ck = checkpoint.load(path, map_location=self.device)
+        meta = ck.meta
+        ident, ours = meta["store"], store_identity(self.store)
         for key in ("created", "counts", "source_sha256", "seed", "format_version"):
             if ident.get(key) != ours.get(key):
                 raise TrainError(
                     f"{path}: trained on another store ({key}: {ident.get(key)} there, "
                     f"{ours.get(key)} in {self.store.path})"
                 )
-        if BinSpec.from_dict(ck["bin_spec"]) != self.cfg.spec:
+        if BinSpec.from_dict(meta["bin_spec"]) != self.cfg.spec:
             raise TrainError(
-                f"{path}: trained with bins {ck['bin_spec']['name']}, asked {self.cfg.spec.name}"
+                f"{path}: trained with bins {meta['bin_spec']['name']}, asked {self.cfg.spec.name}"
             )
-        if ck["model_config"]["kind"] != self.cfg.model:
-            raise TrainError(f"{path}: a {ck['model_config']['kind']} run, asked {self.cfg.model}")
-        saved = (ck.get("train_config") or {}).get("workers")
-        if int(ck["batch_in_epoch"]) and saved is not None and int(saved) != self.cfg.workers:
+        if meta["model_config"]["kind"] != self.cfg.model:
+            raise TrainError(
+                f"{path}: a {meta['model_config']['kind']} run, asked {self.cfg.model}"
+            )
+        saved = (meta.get("train_config") or {}).get("workers")
+        if int(meta["batch_in_epoch"]) and saved is not None and int(saved) != self.cfg.workers:
             # worker-aware batches (ShardBatchSampler) order an epoch by the worker count
             raise TrainError(
                 f"{path}: stopped mid-epoch with --workers {saved}; resume with --workers "
                 f"{saved} (the order of an epoch's batches depends on it)"
             )
-        self.model_config = ModelConfig.from_dict(ck["model_config"])
+        if ck.optimizer is None or ck.rng is None:
+            raise TrainError(f"{path}: holds no optimizer or RNG state: it cannot be resumed")
+        self.model_config = ModelConfig.from_dict(meta["model_config"])
         self.model = build_model(self.model_config).to(self.device)
-        self.model.load_state_dict(ck["model"])
+        self.model.load_state_dict(ck.model)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=self.cfg.lr)
-        self.opt.load_state_dict(ck["optimizer"])
-        self.epoch, self.step = int(ck["epoch"]), int(ck["step"])
-        self.batch_in_epoch, self.best = int(ck["batch_in_epoch"]), float(ck["best"])
-        torch.set_rng_state(ck["rng"]["torch"].cpu())
-        self.gen.set_state(ck["rng"]["gen"].cpu())
-        if "cuda" in ck["rng"] and self.device.type == "cuda":
-            torch.cuda.set_rng_state(ck["rng"]["cuda"].cpu(), self.device)
+        self.opt.load_state_dict(ck.optimizer)
+        self.epoch, self.step = int(meta["epoch"]), int(meta["step"])
+        self.batch_in_epoch, self.best = int(meta["batch_in_epoch"]), float(meta["best"])
+        torch.set_rng_state(ck.rng["torch"].cpu())
+        self.gen.set_state(ck.rng["gen"].cpu())
+        if "cuda" in ck.rng and self.device.type == "cuda":
+            torch.cuda.set_rng_state(ck.rng["cuda"].cpu(), self.device)
 
     # -- steps ---------------------------------------------------------------------------------
     def _loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
@@ -542,61 +540,6 @@ class Trainer:
         )
         plot_metrics(metrics, self.out / "loss.png")
         return rec
-
-
-def read_metrics(path: str | Path) -> list[dict[str, Any]]:
-    """The records of a ``metrics.jsonl``."""
-    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
-
-
-def plot_metrics(metrics: str | Path, png: str | Path) -> None:
-    """Training loss per step and validation loss per epoch against steps, with the held-out
-    mean-grasp baselines as lines; for the CVAEs a second panel with the held-out in-bin
-    fraction and its chance level. Written to ``png``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = read_metrics(metrics)
-    steps = [r for r in rows if r["kind"] == "step"]
-    epochs = [r for r in rows if r["kind"] in ("epoch", "stop")]  # every validation
-    base = next((r for r in rows if r["kind"] == "baseline"), None)
-    in_bin = [r for r in epochs if "val_in_bin" in r]
-    fig, axes = plt.subplots(1, 2 if in_bin else 1, figsize=(11 if in_bin else 6, 4))
-    ax = axes[0] if in_bin else axes
-    ax.plot([r["step"] for r in steps], [r["loss"] for r in steps], lw=0.4, alpha=0.4,
-            label="train (step)")  # fmt: skip
-    w = min(50, len(steps))
-    if w > 1:  # the per-step loss is noisy: its running mean shows the trend
-        smooth = np.convolve([r["loss"] for r in steps], np.ones(w) / w, mode="valid")
-        ax.plot([r["step"] for r in steps[w - 1 :]], smooth, lw=1, label=f"train (mean of {w})")
-    if epochs:
-        x = [r["step"] for r in epochs]
-        ax.plot(x, [r["val_loss"] for r in epochs], "o-", ms=2, label="val loss (epoch)")
-        if "val_prior_recon" in epochs[0]:
-            pr = [r["val_prior_recon"] for r in epochs]
-            ax.plot(x, pr, "s-", ms=2, label="val control-point loss, z = 0")
-    if base is not None:
-        ax.axhline(base["mean_grasp"], color="k", ls="--", lw=1, label="mean grasp (held out)")
-        ax.axhline(base["bin_mean_grasp"], color="gray", ls=":", lw=1, label="per-bin mean grasp")
-    ax.set_xlabel("step")
-    ax.set_ylabel("loss (m; train/val add KL)")
-    ax.set_yscale("log")
-    ax.legend(fontsize=8)
-    if in_bin:
-        ax2 = axes[1]
-        ax2.plot([r["step"] for r in in_bin], [r["val_in_bin"] for r in in_bin], "o-", ms=2,
-                 label="in asked bin (held-out objects)")  # fmt: skip
-        if base is not None:
-            ax2.axhline(base["chance_in_bin"], color="gray", ls=":", lw=1, label="chance")
-        ax2.set_ylim(0, 1.02)
-        ax2.set_xlabel("step")
-        ax2.set_ylabel("fraction of samples")
-        ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
 
 
 def defaults_text(cfg: TrainConfig) -> str:

@@ -1,0 +1,89 @@
+"""The methods an evaluation compares and how each asks for bins and scores its samples.
+
+Strategies (GoNet): ``pca``, ``random``, ``topdown``, ``topdown+pca`` (see
+:mod:`acbins.evaluate.run` for what each means); a method is named ``gonet[R]/S``,
+``graspnet`` or ``graspnet[R]/S`` for a GoNet run of resolution ``R`` and a strategy ``S``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.model.evaluator import GraspEvaluator
+from acbins.sample import LoadedRun, choose_bins, resample
+
+STRATEGIES = ("pca", "random", "topdown", "topdown+pca")
+OBJECT_GRAVITY = np.array([0.0, 0.0, -1.0])  # objects stand on their +z (Acronym, built-in)
+SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
+
+
+def gravity_in_camera(camera_pose: np.ndarray, gravity: np.ndarray = OBJECT_GRAVITY) -> np.ndarray:
+    """Unit gravity ``(3,)`` in the camera frame of ``camera_pose`` (camera in the object frame,
+    OpenCV): ``R_c^T g_obj``, a direction, so the translation plays no part."""
+    g = np.asarray(camera_pose, dtype=np.float64)[:3, :3].T @ np.asarray(gravity, float)
+    return g / np.linalg.norm(g)
+
+
+def method_bins(
+    spec: BinSpec,
+    points: np.ndarray,
+    strategy: str,
+    n: int,
+    gravity: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Flat bins ``(n,)`` of ``spec`` asked of ``n`` samples under ``strategy`` (one of
+    :data:`STRATEGIES`) for the camera-frame cloud ``points`` and gravity (camera frame)."""
+    if strategy == "topdown+pca":
+        k = n // 3
+        top = choose_bins(spec, points, "topdown", k, gravity)
+        return np.concatenate([top, choose_bins(spec, points, "pca", n - k)])
+    return choose_bins(spec, points, strategy, n, gravity, rng)
+
+
+@torch.no_grad()
+def score_grasps(
+    evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0
+) -> np.ndarray:
+    """Evaluator success probabilities ``(M,)`` of camera-frame grasps ``poses (M, 4, 4)`` for
+    the camera-frame cloud ``points (N, 3)``; the cloud is resampled and centred as in training,
+    the grasps shifted alike, and scored in chunks of :data:`SCORE_CHUNK` (memory)."""
+    model = evaluator.model
+    if not isinstance(model, GraspEvaluator):
+        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
+    rng = np.random.default_rng(seed)
+    cloud = resample(np.asarray(points, dtype=np.float64), evaluator.n_points, rng)
+    shift = cloud.mean(axis=0)
+    device = next(model.parameters()).device
+    xyz = torch.from_numpy((cloud - shift).astype(np.float32))[None].to(device)
+    g7 = se3.pose_to_7(np.asarray(poses, dtype=np.float64))
+    g7[:, :3] -= shift
+    g7t = torch.from_numpy(g7.astype(np.float32)).to(device)
+    out = np.empty(len(g7))
+    for s in range(0, len(g7), SCORE_CHUNK):
+        logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
+        out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
+    return out
+
+
+def run_labels(runs: Sequence[LoadedRun]) -> list[str]:
+    """One label per GoNet run: its resolution, ``#2``, ``#3`` ... for repeats."""
+    labels, seen = [], {}
+    for r in runs:
+        name = r.spec.name
+        seen[name] = seen.get(name, 0) + 1
+        labels.append(name if seen[name] == 1 else f"{name}#{seen[name]}")
+    return labels
+
+
+def method_names(labels: Sequence[str]) -> list[str]:
+    """Every method of a report, in table order."""
+    out = [f"gonet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
+    out.append("graspnet")
+    out += [f"graspnet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
+    return out
