@@ -57,6 +57,7 @@ from torch.utils.data import Dataset, Sampler
 from zarr.storage import LocalStore
 
 from acbins.bins import BinSpec
+from acbins.seeds import Stream, rng_for
 from acbins.store.reader import Store, open_store
 
 _EYE = np.eye(4, dtype=np.float32)
@@ -286,7 +287,7 @@ class ViewDataset(Dataset):
         valid = o.points[v, :n]
         # the valid points repeat into the padding, so every row is a point of the cloud
         points = (valid if n == N else valid[np.arange(N) % n]) - shift
-        rng = np.random.default_rng((self.seed, self.epoch, i, v))
+        rng = rng_for(Stream.TRAIN_GRASPS, self.seed, self.epoch, i, v)
         pos = o.pos if len(o.pos) <= self.k else rng.choice(o.pos, self.k, replace=False)
         neg = o.neg if len(o.neg) <= self.k_neg else rng.choice(o.neg, self.k_neg, replace=False)
         g7 = o.grasps7[v]
@@ -361,7 +362,7 @@ class ShardSampler(Sampler[int]):
         m = len(self.objects)
         if not self.shuffle:
             return np.arange(m)
-        rng = np.random.default_rng((self.seed, self.epoch))
+        rng = rng_for(Stream.TRAIN_ORDER, self.seed, self.epoch)
         uniq, inv = np.unique(self.objects, return_inverse=True)
         object_rank = rng.permutation(len(uniq))[inv]
         # lexsort: last key is primary; random ties-breakers shuffle views within an object

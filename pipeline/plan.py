@@ -1,9 +1,9 @@
 """Stage 1, plan: list a source folder's objects, hash their inputs, give each a seed and a split.
 
 Everything here is deterministic and independent of the order objects are listed or inspected
-in: an object's seed is ``derive_seed(root_seed, id)`` and the test split is the
+in: an object's seed is ``acbins.seeds.object_seed(root_seed, id)`` and the test split is the
 ``round(split_test * O)`` objects (half up) that rank lowest by
-``derive_seed(root_seed, "split", id)`` (ties, which need a 63-bit collision, broken by id), so
+``seed_for(Stream.SPLIT, root_seed, id)`` (ties, which need a 63-bit collision, broken by id), so
 the same source and seed always hold out the same objects, as the GoNet paper holds out 112 of
 8,872 by object.
 
@@ -22,14 +22,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from acbins.errors import SourceError
-from acbins.pipeline.seeds import derive_seed
+from acbins.seeds import Stream, object_seed, seed_for
 from acbins.sources.acronym import read_grasp_file
 from acbins.sources.folder import list_grasp_files, object_id, sha256_file
 from acbins.store.schema import SourceInfo
 from acbins.store.writer import ObjectEntry
 
 PLAN_STAGE = "plan"
-SPLIT_KEY = "split"
 SOURCE_KIND = "acronym"
 
 
@@ -161,18 +160,13 @@ def inspect_object(grasp_path: str | Path) -> ObjectInputs:
 
 def assign_splits(ids: Sequence[str], root_seed: int, split_test: float) -> list[str]:
     """``"test"`` for the ``round(split_test * len(ids))`` ids (half up) ranked lowest by
-    ``derive_seed(root_seed, "split", id)``, ``"train"`` for the others; in the order given."""
+    ``seed_for(Stream.SPLIT, root_seed, id)``, ``"train"`` for the others; in the order given."""
     if not 0.0 <= split_test <= 1.0:
         raise ValueError(f"split_test must be in [0, 1], got {split_test}")
     n_test = math.floor(split_test * len(ids) + 0.5)
-    ranked = sorted(ids, key=lambda i: (derive_seed(root_seed, SPLIT_KEY, i), i))
+    ranked = sorted(ids, key=lambda i: (seed_for(Stream.SPLIT, root_seed, i), i))
     test = set(ranked[:n_test])
     return ["test" if i in test else "train" for i in ids]
-
-
-def object_seed(root_seed: int, oid: str) -> int:
-    """The per-object seed: derived from the root seed and the object id only."""
-    return derive_seed(root_seed, oid)
 
 
 def make_plan(

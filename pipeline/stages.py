@@ -4,9 +4,9 @@ Frames and units (DESIGN.md, Conventions): the mesh and grasps are in the object
 frame after ``object/scale``, metres); ``camera_pose`` is the OpenCV camera's pose in the object
 frame; points and ``grasps7`` are in the camera frame.
 
-Randomness: every stage draws from its own stream, ``rng_for(object_seed, stage)``, so camera
-poses do not change when only the grasp count does, and nothing depends on which worker runs
-the object, in what order, or how often it was retried.
+Randomness: every stage draws from its own stream (``acbins.seeds.rng_for(stream,
+object_seed)``), so camera poses do not change when only the grasp count does, and nothing
+depends on which worker runs the object, in what order, or how often it was retried.
 
 Precision: camera poses and grasp poses are rounded to float32 *before* they are used, so the
 stored float32 ``camera_pose`` is exactly the pose the depth was rendered from, and
@@ -31,10 +31,10 @@ import trimesh
 
 from acbins.conventions import Intrinsics
 from acbins.errors import AcbinsError
-from acbins.pipeline.seeds import rng_for
 from acbins.render.backends import Renderer, render_views
 from acbins.render.cameras import camera_poses_for_mesh
 from acbins.se3 import relative_poses_7
+from acbins.seeds import Stream, rng_for
 from acbins.store.schema import RenderSettings
 
 # Stage names, as failure records carry them.
@@ -86,7 +86,7 @@ def camera_poses(mesh: trimesh.Trimesh, settings: RenderSettings, object_seed: i
     """``(V, 4, 4)`` float64 (float32-exact) camera poses aimed at the centre of the mesh's
     bounding box, from the object's ``"cameras"`` stream (see :mod:`acbins.render.cameras`)."""
     poses = camera_poses_for_mesh(
-        mesh, settings.views, rng_for(object_seed, "cameras"), tuple(settings.distance)
+        mesh, settings.views, rng_for(Stream.CAMERAS, object_seed), tuple(settings.distance)
     )
     return as_float32_exact(poses)
 
@@ -118,7 +118,7 @@ def render_object(
         poses,
         intrinsics_of(settings),
         settings.points,
-        rng_for(object_seed, "points"),
+        rng_for(Stream.POINTS, object_seed),
     )
     if not n_points.any():
         lo, hi = mesh.bounds
@@ -167,7 +167,7 @@ def transform_grasps(
         raise ValueError(
             f"transforms (n, 4, 4) and success (n,) expected, got {T.shape} and {s.shape}"
         )
-    idx = select_grasps(T.shape[0], n_grasps, rng_for(object_seed, "grasps"))
+    idx = select_grasps(T.shape[0], n_grasps, rng_for(Stream.GRASPS, object_seed))
     pose = as_float32_exact(T[idx])
     return GraspArrays(
         pose=pose.astype(np.float32),

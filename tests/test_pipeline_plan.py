@@ -15,7 +15,7 @@ from acbins.pipeline.plan import (
     plan_source,
     scale_from_id,
 )
-from acbins.pipeline.seeds import derive_seed
+from acbins.seeds import derive_seed
 from acbins.sources.folder import sha256_file
 
 

@@ -68,6 +68,7 @@ from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
 from acbins.model.negatives import find_mesh
 from acbins.sample import LoadedRun, load_run, sample_grasps
+from acbins.seeds import Stream, seed_for
 from acbins.store.reader import Store, open_store
 
 MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
@@ -122,11 +123,6 @@ class EvalResult:
         return asdict(self)
 
 
-def derive_seed(*parts: int) -> int:
-    """A 32-bit seed from integers (root seed, object, view, method): order-independent runs."""
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
-
-
 def select_objects(store: Store, which: str) -> list[int]:
     """Done objects to evaluate: a split name (``test``, ``train``), ``all``, or a comma list of
     object ids or indices."""
@@ -154,7 +150,7 @@ def select_views(n_points: np.ndarray, views: int, seed: int, index: int) -> np.
     ok = np.flatnonzero(np.asarray(n_points) >= MIN_POINTS)
     if len(ok) <= views:
         return ok
-    rng = np.random.default_rng(derive_seed(seed, index, 1))
+    rng = np.random.default_rng(seed_for(Stream.EVAL_VIEWS, seed, index))
     return np.sort(rng.choice(ok, views, replace=False))
 
 
@@ -390,7 +386,7 @@ def _evaluate_view(
     cfg = ctx.cfg
     n = cfg.samples
     gravity = gravity_in_camera(cam)
-    sub = np.random.default_rng(derive_seed(cfg.seed, i, v, 2)).choice(
+    sub = np.random.default_rng(seed_for(Stream.EVAL_TOPK, cfg.seed, i, v)).choice(
         n, min(n, cfg.topk_samples), replace=False
     )
 
@@ -415,7 +411,7 @@ def _evaluate_view(
         return out
 
     # GraspNet once per view, reused by every filtered variant
-    gseed = derive_seed(cfg.seed, i, v, 3)
+    gseed = seed_for(Stream.EVAL_GRASPNET, cfg.seed, i, v)
     g = sample_grasps(ctx.graspnet, points, np.zeros(n, dtype=np.int64), seed=gseed)
     g_scores = score_grasps(ctx.evaluator, points, g["poses"], gseed)
     g_success = verdicts(g["poses"], np.ones(n, dtype=bool))
@@ -425,7 +421,7 @@ def _evaluate_view(
         spec = run.spec
         g_flat = spec.flat(spec.label_poses(g["poses"]))
         for s_i, strategy in enumerate(STRATEGIES):
-            seed = derive_seed(cfg.seed, i, v, 10 + k, s_i)
+            seed = seed_for(Stream.EVAL_GONET, cfg.seed, i, v, k, s_i)
             asked = method_bins(spec, points, strategy, n, gravity, np.random.default_rng(seed))
             res = sample_grasps(run, points, asked, seed=seed)
             kept = res["in_bin"]

@@ -25,6 +25,7 @@ import trimesh
 
 from acbins import se3
 from acbins.grasps.oracle import GraspOracle
+from acbins.seeds import Stream, rng_for
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.store.reader import Store
 
@@ -116,7 +117,7 @@ class HardNegatives:
         ok = np.asarray(g.pose, dtype=np.float64)[np.asarray(g.success, dtype=bool)]
         if mesh is None or len(ok) == 0:
             return None
-        rng = np.random.default_rng((self.seed, index, 7))
+        rng = rng_for(Stream.HARD_NEGATIVES, self.seed, index)
         poses = perturb(ok, self.per_object, rng)
         return poses, GraspOracle(mesh).label(poses)
 

@@ -51,6 +51,7 @@ from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_basel
 from acbins.model.negatives import HardNegatives, MeshLookup
 from acbins.model.plots import plot_metrics, read_metrics
 from acbins.model.pointnet2 import PointNet2Config
+from acbins.seeds import Stream, rng_for
 from acbins.store.reader import Store, open_store
 
 
@@ -365,7 +366,7 @@ class Trainer:
         out = []
         for b in range(len(batch["object"])):
             i, v = int(batch["object"][b]), int(batch["view"][b])
-            rng = np.random.default_rng((self.cfg.seed, self.epoch, i, v, 1))
+            rng = rng_for(Stream.HARD_NEGATIVES, self.cfg.seed, self.epoch, i, v)
             out.append(
                 self.hard.for_view(
                     i, batch["camera_pose"][b].numpy(), batch["shift"][b].numpy(),

@@ -40,6 +40,8 @@ VIEWS_PER_CHUNK = 10
 LABEL_FILL = 255  # an unwritten label is not a bin
 
 OBJECT_ARRAYS = ("objects/id", "objects/category", "objects/mesh_sha256", "objects/split")
+OBJECT_SEED = "objects/seed"
+SEED_SINCE = (1, 3)  # the format version that added objects/seed
 SPLITS = ("train", "test")
 
 
@@ -71,12 +73,14 @@ def views_per_chunk(n_views: int) -> int:
 
 
 def object_arrays(n_objects: int) -> list[ArraySpec]:
-    """``objects/*``: (O,) strings and ``objects/scale`` (O,) f8, one shard per object."""
+    """``objects/*``: (O,) strings, ``objects/scale`` (O,) f8 and ``objects/seed`` (O,) i8 (the
+    object's render seed, :func:`acbins.seeds.object_seed`), one shard per object."""
     c = (1,)
     specs = [
         ArraySpec(n, (n_objects,), str, c, c, "", ("object",), "store") for n in OBJECT_ARRAYS
     ]
     specs.append(ArraySpec("objects/scale", (n_objects,), "f8", c, c, 0.0, ("object",), "store"))
+    specs.append(ArraySpec(OBJECT_SEED, (n_objects,), "i8", c, c, -1, ("object",), "store"))
     return specs
 
 

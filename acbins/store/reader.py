@@ -19,6 +19,7 @@ import zarr
 from pydantic import ValidationError
 from zarr.storage import LocalStore
 
+from acbins.seeds import object_seed
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
 from acbins.store.schema import (
@@ -88,6 +89,7 @@ class ObjectTable:
     mesh_sha256: np.ndarray
     split: np.ndarray
     scale: np.ndarray
+    seed: np.ndarray  # (O,) i8, acbins.seeds.object_seed(root seed, id)
 
     def __len__(self) -> int:
         return len(self.id)
@@ -207,7 +209,12 @@ class Store:
         """The object table (read once, then cached)."""
         if self._objects is None:
             cols = {n.split("/")[1]: self._array(n)[:] for n in layout.OBJECT_ARRAYS}
-            self._objects = ObjectTable(scale=self._array("objects/scale")[:], **cols)
+            if parse_version(self.attrs.format_version)[:2] >= layout.SEED_SINCE:
+                seed = np.asarray(self._array(layout.OBJECT_SEED)[:], dtype=np.int64)
+            else:  # made before objects/seed was stored: the same derivation
+                root = self.attrs.settings.seed
+                seed = np.array([object_seed(root, str(i)) for i in cols["id"]], np.int64)
+            self._objects = ObjectTable(scale=self._array("objects/scale")[:], seed=seed, **cols)
         return self._objects
 
     @property

@@ -32,7 +32,8 @@ from acbins import conventions
 # 1.1: grasps/source_index (row of each grasp in its source file).
 # 1.2: views/grasps and labels/* compressed with lz4 + bitshuffle, labels/* one chunk per shard
 # (acbins.store.layout; the arrays' shapes, dtypes and meaning are unchanged).
-FORMAT_VERSION = "1.2.0"
+# 1.3: objects/seed (each object's render seed, acbins.seeds.object_seed of the root seed and id).
+FORMAT_VERSION = "1.3.0"
 FORMAT_MAJOR = 1
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 _SEMVER = r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$"

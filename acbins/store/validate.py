@@ -27,6 +27,7 @@ from zarr.storage import LocalStore
 
 from acbins import conventions, se3
 from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
+from acbins.seeds import object_seed
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
 from acbins.store.reader import load_attrs
@@ -65,7 +66,8 @@ CORE = (
     "views/n_points",
     "views/grasps",
 )
-SINCE = {"grasps/source_index": (1, 1)}  # array -> the format version that added it
+SINCE = {"grasps/source_index": (1, 1), layout.OBJECT_SEED: layout.SEED_SINCE}  # array -> the
+# format version that added it
 
 
 @dataclass(frozen=True)
@@ -159,7 +161,7 @@ def _structure(path: Path, spec: layout.ArraySpec) -> tuple[zarr.Array | None, l
 
 
 # --- objects and records -----------------------------------------------------------------------
-def _objects_defects(table: dict[str, np.ndarray]) -> list[Defect]:
+def _objects_defects(table: dict[str, np.ndarray], root_seed: int) -> list[Defect]:
     out = []
     ids = table.get("objects/id")
     if ids is not None:
@@ -181,6 +183,17 @@ def _objects_defects(table: dict[str, np.ndarray]) -> list[Defect]:
         bad = np.flatnonzero(~(np.isfinite(scale) & (scale > 0)))
         if bad.size:
             out.append(Defect("objects/scale", f"not a positive number at index {_listed(bad)}"))
+    seed = table.get(layout.OBJECT_SEED)
+    if seed is not None and ids is not None:
+        want = np.array([object_seed(root_seed, str(i)) for i in ids], dtype=np.int64)
+        bad = np.flatnonzero(np.asarray(seed) != want)
+        if bad.size:
+            out.append(
+                Defect(
+                    layout.OBJECT_SEED,
+                    f"not the seed derived from the root seed and the id at index {_listed(bad)}",
+                )
+            )
     return out
 
 
@@ -499,8 +512,12 @@ def validate(
         if arr is not None:
             arrays[spec.name] = arr
             specs[spec.name] = spec
-    table = {n: arrays[n][:] for n in (*layout.OBJECT_ARRAYS, "objects/scale") if n in arrays}
-    out += _objects_defects(table)
+    table = {
+        n: arrays[n][:]
+        for n in (*layout.OBJECT_ARRAYS, "objects/scale", layout.OBJECT_SEED)
+        if n in arrays
+    }
+    out += _objects_defects(table, attrs.settings.seed)
     ids = table.get("objects/id")
 
     done, defects = _record_defects(path, layout.DONE, DoneRecord, c.objects, ids)

@@ -26,6 +26,7 @@ import zarr
 from zarr.storage import LocalStore
 
 import acbins
+from acbins.seeds import object_seed
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreMismatch
 from acbins.store.reader import Store, load_attrs
@@ -200,9 +201,13 @@ def _build(path: Path, attrs: RootAttrs, table: list[ObjectEntry]) -> None:
     root = zarr.create_group(_zstore(path), attributes=attrs.model_dump(mode="json"))
     for spec in layout.object_arrays(c.objects):
         arr = _create(root, spec)
-        if c.objects:
-            col = [getattr(e, spec.name.split("/")[1]) for e in table]
-            arr[:] = np.array(col, dtype=np.dtypes.StringDType() if spec.dtype is str else "f8")
+        if not c.objects:
+            continue
+        if spec.name == layout.OBJECT_SEED:
+            arr[:] = np.array([object_seed(attrs.settings.seed, e.id) for e in table], "i8")
+            continue
+        col = [getattr(e, spec.name.split("/")[1]) for e in table]
+        arr[:] = np.array(col, dtype=np.dtypes.StringDType() if spec.dtype is str else "f8")
     for spec in layout.data_arrays(c.objects, c.views, c.grasps, c.points):
         _create(root, spec)
     root.create_group("labels")

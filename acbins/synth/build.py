@@ -40,6 +40,7 @@ import trimesh
 from acbins.errors import SourceError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
 from acbins.grasps.oracle import GraspOracle, Reason
+from acbins.seeds import Stream, rng_for
 from acbins.sources.acronym import write_grasp_file
 from acbins.sources.folder import GRASP_DIR, MESH_DIR
 from acbins.synth.shapes import builtin_object
@@ -194,7 +195,7 @@ def _synth_object(
     obj_mesh = trimesh.load(mesh_path, force="mesh", process=True)
     obj_mesh.apply_scale(scale)
     oracle = GraspOracle(obj_mesh)
-    rng = np.random.default_rng([seed, int(digest, 16)])
+    rng = rng_for(Stream.SYNTH_GRASPS, seed, digest)
 
     def collision_free(poses: np.ndarray) -> np.ndarray:
         return oracle.evaluate(poses).reason != Reason.COLLISION

@@ -6,7 +6,8 @@ household scale, and every shape has a part narrower than the Panda's 0.08 m ope
 
 Object ``index`` of seed ``seed`` has category ``CATEGORIES[index % len(CATEGORIES)]`` (so any
 run of ``len(CATEGORIES)`` consecutive objects holds every category) and its parameters come
-from ``numpy.random.default_rng([seed, index])``: building one object never needs the others.
+from ``acbins.seeds.rng_for(Stream.SYNTH_SHAPE, seed, index)``: building one object never
+needs the others.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 import trimesh.creation as creation
+
+from acbins.seeds import Stream, rng_for
 
 # CamelCase without underscores: Acronym file names are "<Category>_<hash>_<scale>.h5".
 CATEGORIES: tuple[str, ...] = (
@@ -63,7 +66,7 @@ def builtin_object(index: int, seed: int) -> BuiltinObject:
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     category = category_of(index)
-    rng = np.random.default_rng([seed, index])
+    rng = rng_for(Stream.SYNTH_SHAPE, seed, index)
     mesh, params = make_shape(category, rng)
     return BuiltinObject(index=index, seed=seed, category=category, mesh=mesh, params=params)
 

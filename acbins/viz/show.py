@@ -27,6 +27,7 @@ from matplotlib.figure import Figure
 from acbins import se3
 from acbins.bins import BinSpec
 from acbins.conventions import APPROACH_AXIS, CONTROL_POINTS
+from acbins.seeds import Stream, rng_for
 from acbins.store.errors import StoreError
 from acbins.store.reader import Store
 
@@ -219,7 +220,7 @@ def show_view(
     flat = spec.flat(labels)
     colours = bin_colors(spec)
     counts = np.bincount(flat[success], minlength=spec.n_bins)
-    rng = np.random.default_rng([seed, index, view])
+    rng = rng_for(Stream.PICTURE, seed, index, view)
 
     def pick(mask: np.ndarray) -> np.ndarray:
         idx = np.flatnonzero(mask)

@@ -1,0 +1,66 @@
+"""Every seed acbins draws from: one derivation, named streams.
+
+A seed is ``derive_seed(root, *keys)``: the first 63 bits of SHA-256 of the keys' text, stable
+across processes, machines and Python versions (unlike ``hash()``, salted per process). So a
+result never depends on worker count, order, retries or resumes, only on the root seed and the
+keys that name the draw.
+
+Streams (:class:`Stream`) name what is drawn; a stream's keys follow its name:
+
+* render: an object's seed is ``object_seed(root, object_id)`` (recorded in the store as
+  ``objects/seed``, so one object can be reproduced without the pipeline); from it the
+  ``cameras``, ``points`` and ``grasps`` streams draw; the test split ranks objects by
+  ``split`` of the root seed.
+* evaluate: the views chosen per object, the top-k subset, GraspNet's and each GoNet
+  method's samples, all from the evaluation's seed.
+* training: the grasps drawn per view and epoch, the item order per epoch, hard negatives.
+* synth: the built-in shapes and their grasps; pictures (``acbins show``): the grasps drawn.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from enum import StrEnum
+
+import numpy as np
+
+
+class Stream(StrEnum):
+    """The named random streams. Values are part of the derivation: never rename one."""
+
+    CAMERAS = "cameras"
+    POINTS = "points"
+    GRASPS = "grasps"
+    SPLIT = "split"
+    EVAL_VIEWS = "evaluate/views"
+    EVAL_TOPK = "evaluate/topk"
+    EVAL_GRASPNET = "evaluate/graspnet"
+    EVAL_GONET = "evaluate/gonet"
+    TRAIN_GRASPS = "train/grasps"
+    TRAIN_ORDER = "train/order"
+    HARD_NEGATIVES = "train/hard-negatives"
+    SYNTH_SHAPE = "synth/shape"
+    SYNTH_GRASPS = "synth/grasps"
+    PICTURE = "show/grasps"
+
+
+def derive_seed(root_seed: int, *keys: str | int) -> int:
+    """A 63-bit seed from the root seed and any keys (SHA-256 of their text joined by US)."""
+    text = "\x1f".join(str(k) for k in (root_seed, *keys))
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "little") >> 1
+
+
+def object_seed(root_seed: int, object_id: str) -> int:
+    """An object's render seed: the root of its ``cameras``, ``points`` and ``grasps``
+    streams."""
+    return derive_seed(root_seed, object_id)
+
+
+def seed_for(stream: Stream, root_seed: int, *keys: str | int) -> int:
+    """The seed of draw ``keys`` of ``stream`` under ``root_seed``."""
+    return derive_seed(root_seed, Stream(stream).value, *keys)
+
+
+def rng_for(stream: Stream, root_seed: int, *keys: str | int) -> np.random.Generator:
+    """A numpy Generator seeded by :func:`seed_for`."""
+    return np.random.default_rng(seed_for(stream, root_seed, *keys))
