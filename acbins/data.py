@@ -57,6 +57,7 @@ from torch.utils.data import Dataset, Sampler
 from zarr.storage import LocalStore
 
 from acbins.bins import BinSpec
+from acbins.label_kernel import compute_labels
 from acbins.seeds import Stream, rng_for
 from acbins.store.reader import Store, open_store
 
@@ -253,10 +254,7 @@ class ViewDataset(Dataset):
             if self.stored_labels:
                 lab = st.labels(self.spec.name, i)
             else:
-                # BinSpec.label_poses, exactly, ~10x faster (imported here: the pipeline is
-                # not needed when the store has the labels)
-                from acbins.pipeline.label import compute_labels
-
+                # BinSpec.label_poses, exactly, ~10x faster
                 lab = compute_labels(v.grasps7, self.spec)
             flat = _flat(self.spec, lab)
         n = self._n_points[i]

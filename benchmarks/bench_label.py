@@ -152,9 +152,9 @@ def _label_runs(path: Path, engine: str, workers: int | None) -> dict:
 
 def _arithmetic(path: Path) -> list[str]:
     import acbins.store as S
+    from acbins import label_kernel as L
     from acbins import se3
     from acbins.bins import BinSpec
-    from acbins.pipeline import label as L
     from benchmarks.common import repeat
 
     g7 = S.open(path).views(0).grasps7
@@ -191,9 +191,9 @@ def _arithmetic(path: Path) -> list[str]:
 
 def _error_budget() -> list[str]:
     """Measured float32 angle errors (the operations of ``_fast_block``) against the budget."""
+    from acbins import label_kernel as L
     from acbins import se3
     from acbins.bins import BinSpec
-    from acbins.pipeline import label as L
 
     rng = np.random.default_rng(0)
     q32 = (rng.normal(size=(1_000_000, 4)) * 10.0 ** rng.uniform(-3, 3, (1_000_000, 1))).astype(

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 
 from rich.console import Console
 from rich.progress import (
@@ -13,6 +15,8 @@ from rich.progress import (
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+
+from acbins.progress import Progress as ProgressCallback
 
 console = Console(stderr=True)
 
@@ -30,6 +34,24 @@ def progress_bar(disable: bool = False, *extra_columns) -> Progress:
         console=console,
         disable=disable,
     )
+
+
+@contextlib.contextmanager
+def progress_callback(description: str, disable: bool = False) -> Iterator[ProgressCallback | None]:
+    """A rich progress bar shown while the block runs, as the library's ``progress(done, total,
+    note)`` callback (:mod:`acbins.progress`): the note (a rate) in its own column. None when
+    ``disable``."""
+    if disable:
+        yield None
+        return
+    bar = progress_bar(False, TextColumn("{task.fields[note]}"))
+    task = bar.add_task(description, total=None, note="")
+
+    def tick(done: int, total: int, note: str) -> None:
+        bar.update(task, completed=done, total=total, note=note)
+
+    with bar:
+        yield tick
 
 
 def bin_spec_option(ny: int, np_: int):

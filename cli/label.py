@@ -51,7 +51,7 @@ def label(
     store). 2: refused (bad bin counts, not an acbins store, objects not rendered yet, store
     in use).
     """
-    from acbins.cli.console import console
+    from acbins.cli.console import console, progress_callback
     from acbins.errors import AcbinsError
     from acbins.pipeline.label import run_label
 
@@ -59,10 +59,11 @@ def label(
         console.print("[red]error:[/red] give --workers or --scheduler, not both")
         raise typer.Exit(EXIT_USAGE)
     try:
-        s = run_label(
-            store, ny, np_, overwrite=overwrite, workers=workers, scheduler=scheduler,
-            engine="cluster" if cluster else "auto", progress=not (json_ or no_progress),
-        )
+        with progress_callback(f"label y{ny}p{np_}", disable=json_ or no_progress) as tick:
+            s = run_label(
+                store, ny, np_, overwrite=overwrite, workers=workers, scheduler=scheduler,
+                engine="cluster" if cluster else "auto", progress=tick,
+            )
     except (AcbinsError, ValueError, OSError) as exc:
         console.print(f"[red]error:[/red] {exc}", highlight=False)
         raise typer.Exit(EXIT_USAGE) from None

@@ -99,7 +99,7 @@ def render(
     refused (a store made with other settings, a store in use by another run, an unusable
     source, bad options).
     """
-    from acbins.cli.console import console
+    from acbins.cli.console import console, progress_callback
     from acbins.errors import AcbinsError
     from acbins.pipeline.render import run_render
 
@@ -112,10 +112,11 @@ def render(
         split_test=split_test,
     )
     try:
-        summary = run_render(
-            source, out, settings, workers=workers, scheduler=scheduler, limit=limit,
-            overwrite=overwrite, progress=not (json_ or no_progress),
-        )
+        with progress_callback("render", disable=json_ or no_progress) as tick:
+            summary = run_render(
+                source, out, settings, workers=workers, scheduler=scheduler, limit=limit,
+                overwrite=overwrite, progress=tick,
+            )
     except (AcbinsError, ValueError, OSError) as exc:
         console.print(f"[red]error:[/red] {exc}", highlight=False)
         raise typer.Exit(EXIT_USAGE) from None

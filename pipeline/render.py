@@ -31,15 +31,16 @@ from typing import Any
 
 from acbins.pipeline import engine
 from acbins.pipeline.plan import plan_source
-from acbins.pipeline.stages import (
+from acbins.pipeline.stages import render_object, transform_grasps
+from acbins.pipeline.summary import (
     STAGE_PLAN,
     STAGE_RENDER,
     STAGE_TRANSFORM,
     STAGE_WRITE,
-    render_object,
-    transform_grasps,
+    FailedObject,
+    RunSummary,
 )
-from acbins.pipeline.summary import RunSummary
+from acbins.progress import Progress
 from acbins.render.backends import BACKENDS
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files
@@ -88,14 +89,6 @@ class TaskResult:
     worker: str = ""
     peak_rss_mb: float = 0.0
     store_error: bool = False  # the store refused a write: stop the run (is_store_write_error)
-
-
-@dataclass(frozen=True)
-class FailedObject:
-    index: int
-    id: str
-    stage: str
-    error: str
 
 
 @dataclass
@@ -198,18 +191,6 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def _bar(enabled: bool, total: int):
-    """A rich progress bar (objects done, views/s, elapsed, ETA) or None."""
-    if not enabled:
-        return None, None
-    from rich.progress import TextColumn
-
-    from acbins.cli.console import progress_bar
-
-    bar = progress_bar(False, TextColumn("{task.fields[rate]}"))
-    return bar, bar.add_task("render", total=total, rate="")
-
-
 def run_render(
     source: str | Path,
     out: str | Path,
@@ -220,7 +201,7 @@ def run_render(
     client: Any = None,
     limit: int | None = None,
     overwrite: bool = False,
-    progress: bool = False,
+    progress: Progress | None = None,
 ) -> RenderSummary:
     """Render every object of the Acronym-style folder ``source`` into the store ``out``.
 
@@ -236,6 +217,7 @@ def run_render(
     disk) :class:`acbins.store.StoreWriteError`, after stopping the run (the objects done so
     far stay done).
     Per-object failures do not raise: they are in the summary and the store.
+    ``progress(done, total, rate)`` is called after each object computed in this run.
     """
     settings = RenderSettings.model_validate(settings or {})
     if settings.backend not in BACKENDS:
@@ -303,18 +285,21 @@ def run_render(
 
 
 def _compute(
-    client: Any, tasks: list[RenderTask], keys: list[str], summary: RenderSummary, progress: bool
+    client: Any,
+    tasks: list[RenderTask],
+    keys: list[str],
+    summary: RenderSummary,
+    progress: Progress | None,
 ) -> None:
     timings = summary.timings
     for name in TIMED_STAGES:
         timings[name] = 0.0
-    bar, bar_task = _bar(progress, len(tasks))
     t0 = time.perf_counter()
     halted: TaskResult | None = None
     results = engine.run_tasks(client, render_task, tasks, keys)
     # closing: on a stop the tasks not finished are cancelled now, not when garbage collected
-    with bar if bar is not None else contextlib.nullcontext(), contextlib.closing(results):
-        for task, res, exc in results:
+    with contextlib.closing(results):
+        for n_done, (task, res, exc) in enumerate(results, 1):
             if res is None:
                 res = _lost(task, exc)
             if res.store_error:
@@ -333,9 +318,9 @@ def _compute(
                 summary.peak_rss_mb[res.worker] = max(
                     summary.peak_rss_mb.get(res.worker, 0.0), res.peak_rss_mb
                 )
-            if bar is not None:
+            if progress is not None:
                 elapsed = max(time.perf_counter() - t0, 1e-9)
-                bar.update(bar_task, advance=1, rate=f"{summary.views / elapsed:.0f} views/s")
+                progress(n_done, len(tasks), f"{summary.views / elapsed:.0f} views/s")
     timings["compute"] = time.perf_counter() - t0
     if summary.views:
         summary.views_per_s = summary.views / max(timings["compute"], 1e-9)

@@ -37,13 +37,6 @@ from acbins.se3 import relative_poses_7
 from acbins.seeds import Stream, rng_for
 from acbins.store.schema import RenderSettings
 
-# Stage names, as failure records carry them.
-STAGE_PLAN = "plan"
-STAGE_RENDER = "render"
-STAGE_TRANSFORM = "transform"
-STAGE_WRITE = "write"
-STAGE_LABEL = "label"
-
 
 class NothingVisibleError(AcbinsError):
     """No view of an object hit its mesh: every view would have 0 points."""

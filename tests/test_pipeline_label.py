@@ -11,7 +11,8 @@ from zarr.storage import LocalStore
 import acbins.store as S
 from acbins import conventions, se3
 from acbins.bins import BinSpec
-from acbins.pipeline.label import LabelError, compute_labels, label_attrs, run_label
+from acbins.label_kernel import compute_labels
+from acbins.pipeline.label import LabelError, label_attrs, run_label
 from acbins.store import StoreError, StoreLocked, store_lock
 
 
@@ -177,7 +178,7 @@ def _near_edges(spec: BinSpec, n: int, rng: np.random.Generator) -> np.ndarray:
 @settings(max_examples=25, deadline=None)
 @given(SPECS, st.integers(0, 2**32 - 1))
 def test_float32_labels_are_trusted_only_where_float64_agrees(spec, seed):
-    from acbins.pipeline.label import _fast_block, compute_labels_exact
+    from acbins.label_kernel import _fast_block, compute_labels_exact
 
     rng = np.random.default_rng(seed)
     q = rng.normal(size=(2000, 4)) * 10.0 ** rng.uniform(-3, 3, (2000, 1))
@@ -215,7 +216,7 @@ def test_extreme_quaternions_fall_back_to_float64():
 
 
 def test_labels_of_more_grasps_than_a_block():
-    from acbins.pipeline.label import BLOCK
+    from acbins.label_kernel import BLOCK
 
     rng = np.random.default_rng(5)
     g7 = np.concatenate([np.zeros((BLOCK + 123, 3)), rng.normal(size=(BLOCK + 123, 4))], 1)

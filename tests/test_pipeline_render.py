@@ -209,8 +209,12 @@ def test_a_second_run_on_a_store_in_use_is_refused(source, tmp_path):
 def test_each_worker_reuses_one_renderer(source, client, tmp_path):
     run_render(source, tmp_path / "a.zarr", SETTINGS, client=client)
     before = client.run(engine.renderers_made)
-    summary = run_render(source, tmp_path / "b.zarr", SETTINGS, client=client, progress=True)
+    seen: list[tuple[int, int, str]] = []
+    summary = run_render(source, tmp_path / "b.zarr", SETTINGS, client=client,
+                         progress=lambda d, t, note: seen.append((d, t, note)))  # fmt: skip
     assert summary.done == 3 and summary.views_per_s > 0
+    assert [(d, t) for d, t, _ in seen] == [(1, 3), (2, 3), (3, 3)]
+    assert all(note.endswith("views/s") for _, _, note in seen)
     assert client.run(engine.renderers_made) == before
     assert set(summary.peak_rss_mb) and all(0 < m < 2048 for m in summary.peak_rss_mb.values())
     for stage in ("load", "render", "transform", "write", "plan", "compute"):

@@ -67,6 +67,7 @@ from acbins.grasps.oracle import GraspOracle
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
 from acbins.model.negatives import find_mesh
+from acbins.progress import Progress
 from acbins.sample import LoadedRun, load_run, sample_grasps
 from acbins.seeds import Stream, seed_for
 from acbins.store.reader import Store, open_store
@@ -74,7 +75,6 @@ from acbins.store.reader import Store, open_store
 MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
 
 MeshLookup = Callable[[int], trimesh.Trimesh | None]
-Progress = Callable[[int, int, str], None]
 
 
 @dataclass(frozen=True)
