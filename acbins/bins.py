@@ -49,7 +49,8 @@ TWO_PI = 2.0 * math.pi
 # Largest double below 2 pi: where float rounding of ``mod`` lands on 2 pi itself.
 _BELOW_TWO_PI = float(numpy.nextafter(TWO_PI, 0.0))
 MAX_BINS_PER_AXIS = 255  # labels are uint8
-_NAME = re.compile(r"^y(\d+)p(\d+)$")
+# the one spelling of a resolution: y{ny}p{np}, no sign, no leading zeros (labels/y8p4)
+SPEC_NAME = re.compile(r"^y([1-9]\d*)p([1-9]\d*)$")
 
 C_PITCH_FORMULA = "min(floor(np * beta / pi), np - 1)"
 C_YAW_FORMULA = "min(floor(ny * gamma / (2pi)), ny - 1)"
@@ -106,13 +107,13 @@ class BinSpec:
     np: int
 
     def __post_init__(self) -> None:
-        for field in ("ny", "np"):
+        for field, axis in (("ny", "yaw"), ("np", "pitch")):
             v = getattr(self, field)
             if isinstance(v, bool) or not isinstance(v, int | numpy.integer):
-                raise ValueError(f"BinSpec.{field} must be an integer, got {v!r}")
+                raise ValueError(f"{axis} bins (--{field}) must be an integer, got {v!r}")
             if not 1 <= int(v) <= MAX_BINS_PER_AXIS:
                 raise ValueError(
-                    f"BinSpec.{field} must be in [1, {MAX_BINS_PER_AXIS}] "
+                    f"{axis} bins (--{field}) must be in [1, {MAX_BINS_PER_AXIS}] "
                     f"(labels are uint8), got {v}"
                 )
             object.__setattr__(self, field, int(v))
@@ -125,8 +126,9 @@ class BinSpec:
 
     @classmethod
     def parse(cls, name: str) -> BinSpec:
-        """``BinSpec.parse("y8p4") == BinSpec(8, 4)``."""
-        m = _NAME.match(name.strip()) if isinstance(name, str) else None
+        """``BinSpec.parse("y8p4") == BinSpec(8, 4)``: the inverse of :attr:`name`, exactly
+        (``y08p4`` or `` y8p4`` are refused: one resolution has one name)."""
+        m = SPEC_NAME.match(name) if isinstance(name, str) else None
         if m is None:
             raise ValueError(
                 f"bin resolution must look like 'y8p4' (yaw bins, pitch bins), got {name!r}"

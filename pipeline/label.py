@@ -39,8 +39,7 @@ import zarr
 from zarr.core.buffer import default_buffer_prototype
 from zarr.storage import LocalStore
 
-from acbins import conventions
-from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
+from acbins.bins import BinSpec
 from acbins.errors import AcbinsError
 from acbins.label_kernel import compute_labels
 from acbins.pipeline import executors
@@ -222,20 +221,18 @@ def _label_batch(tasks: list[LabelTask]) -> list[LabelResult]:
 
 
 def bin_spec(ny: int, np_: int) -> BinSpec:
-    """The resolution, or :class:`LabelError` saying what is wrong with it."""
-    for axis, n in (("yaw (--ny)", ny), ("pitch (--np)", np_)):
-        if isinstance(n, bool) or not isinstance(n, int | np.integer):
-            raise LabelError(f"{axis} bins must be an integer, got {n!r}")
-        if not 1 <= n <= MAX_BINS_PER_AXIS:
-            raise LabelError(
-                f"{axis} bins must be in [1, {MAX_BINS_PER_AXIS}] (labels are uint8), got {n}"
-            )
-    return BinSpec(int(ny), int(np_))
+    """The resolution, or :class:`LabelError` saying what is wrong with it (BinSpec's own
+    validation)."""
+    try:
+        return BinSpec(ny, np_)
+    except ValueError as exc:
+        raise LabelError(str(exc)) from None
 
 
 def label_attrs(spec: BinSpec) -> dict[str, Any]:
-    """Attributes recorded with ``labels/<spec>``, next to its :class:`LabelSpec` fields."""
-    return {"bins": spec.as_dict(), "conventions": conventions.record(), "from": LABEL_SOURCE}
+    """Attributes recorded with ``labels/<spec>`` beside its :class:`LabelSpec` fields (which
+    already hold the resolution and the conventions): where the labels come from."""
+    return {"from": LABEL_SOURCE}
 
 
 def delete_labels(store: str | Path, spec_name: str) -> None:

@@ -53,7 +53,7 @@ def test_name_parse_and_counts():
     "ny, np_", [(0, 1), (1, 0), (256, 1), (1, 256), (-3, 2), (True, 2), (4.0, 2), ("8", 4)]
 )
 def test_invalid_spec_raises(ny, np_):
-    with pytest.raises(ValueError, match=r"BinSpec\.n[yp]"):
+    with pytest.raises(ValueError, match=r"(yaw|pitch) bins \(--n[yp]\)"):
         BinSpec(ny, np_)
 
 

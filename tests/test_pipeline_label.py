@@ -86,8 +86,10 @@ def test_labels_every_object_and_record_the_spec(tmp_path):
         assert np.array_equal(st.labels("y8p4", i), stored_reference(fs.path, BinSpec(8, 4), i))
     spec = st.label_spec("y8p4")
     assert (spec.n_yaw, spec.n_pitch, spec.yaw_convention) == (8, 4, conventions.YAW_CONVENTION)
-    assert spec.attrs["bins"] == BinSpec(8, 4).as_dict()
-    assert spec.attrs["conventions"] == conventions.record()
+    assert spec.attrs == {"from": "views/grasps"}  # resolution and conventions: once, above
+    assert (spec.pitch, spec.yaw, spec.bin_index) == (
+        conventions.PITCH_DEFINITION, conventions.YAW_DEFINITION, conventions.BIN_INDEX
+    )
 
 
 def test_several_resolutions_side_by_side_and_engines_agree(tmp_path):

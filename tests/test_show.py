@@ -97,4 +97,4 @@ def test_cli(fs, tmp_path):
     r = CliRunner().invoke(cli(), [str(fs.path), "--object", "2", "--out", str(out)])
     assert r.exit_code == 2 and "no done-record" in r.output  # object 2 is pending
     r = CliRunner().invoke(cli(), [*args, "--np", "0"])
-    assert r.exit_code == 2 and "BinSpec.np" in r.output
+    assert r.exit_code == 2 and "pitch bins (--np)" in r.output

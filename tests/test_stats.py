@@ -125,6 +125,6 @@ def test_cli_plot_without_labels_and_bad_inputs(fs, tmp_path):
     assert r.exit_code == 0, r.output
     assert "labels y16p8 are not in the store" in r.output and imread(png).size > 0
     r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "0"])
-    assert r.exit_code == 2 and "BinSpec.ny" in r.output
+    assert r.exit_code == 2 and "yaw bins (--ny)" in r.output
     r = CliRunner().invoke(cli(), [str(tmp_path / "nothing.zarr")])
     assert r.exit_code == 2 and "no zarr store here" in r.output

@@ -99,9 +99,14 @@ def test_strip_unknown_drops_newer_fields_recursively():
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(1, 512), st.integers(1, 512))
+@given(st.integers(1, 255), st.integers(1, 255))
 def test_spec_name_round_trips(ny, np_):
     assert parse_spec_name(spec_name(ny, np_)) == (ny, np_)
+
+
+def test_spec_names_past_uint8_are_refused():
+    with pytest.raises(ValueError, match="uint8"):
+        spec_name(256, 4)
 
 
 @pytest.mark.parametrize("bad", ["y0p4", "p4y8", "y8", "y8p4x", "Y8P4", "y-1p2"])

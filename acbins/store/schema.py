@@ -28,6 +28,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from acbins import conventions
+from acbins.bins import SPEC_NAME, BinSpec
 
 # 1.1: grasps/source_index (row of each grasp in its source file).
 # 1.2: views/grasps and labels/* compressed with lz4 + bitshuffle, labels/* one chunk per shard
@@ -37,7 +38,6 @@ FORMAT_VERSION = "1.3.0"
 FORMAT_MAJOR = 1
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 _SEMVER = r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$"
-SPEC_NAME = re.compile(r"^y([1-9]\d*)p([1-9]\d*)$")
 
 
 class _Model(BaseModel):
@@ -187,18 +187,14 @@ class LabelSpec(_Model):
 
 
 def spec_name(n_yaw: int, n_pitch: int) -> str:
-    """``labels/`` array name of a resolution: ``y{n_yaw}p{n_pitch}``."""
-    if n_yaw < 1 or n_pitch < 1:
-        raise ValueError(f"bin counts must be positive, got yaw {n_yaw}, pitch {n_pitch}")
-    return f"y{n_yaw}p{n_pitch}"
+    """``labels/`` array name of a resolution: ``y{n_yaw}p{n_pitch}`` (:attr:`BinSpec.name`)."""
+    return BinSpec(n_yaw, n_pitch).name
 
 
 def parse_spec_name(name: str) -> tuple[int, int]:
     """``"y8p4"`` -> ``(8, 4)`` (yaw bins, pitch bins)."""
-    m = SPEC_NAME.match(name)
-    if m is None:
-        raise ValueError(f"label spec name must look like y8p4 (yaw, pitch bins), got {name!r}")
-    return int(m.group(1)), int(m.group(2))
+    spec = BinSpec.parse(name)
+    return spec.ny, spec.np
 
 
 def parse_version(version: str) -> tuple[int, int, int]:

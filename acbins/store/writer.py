@@ -53,6 +53,8 @@ class ObjectEntry(NamedTuple):
     scale: float
 
 
+# Label attributes older acbins wrote beside the spec's own fields, which hold the same facts.
+_IMPLIED_ATTRS = ("bins", "conventions")
 # Compared in this order, so the error names the setting a user changed (settings.views) rather
 # than what follows from it (counts.views). created and code_version may differ on resume.
 _COMPARED = ("format_version", "settings", "source", "conventions", "counts", "intrinsics")
@@ -395,6 +397,10 @@ def create_labels(path: str | Path, spec_name: str, attrs: dict[str, Any] | None
         existing = None
     if existing is not None:
         have = dict(existing.attrs)
+        if isinstance(have.get("attrs"), dict):
+            # acbins < 0.2 also wrote the resolution and conventions into attrs: the spec's own
+            # fields hold them, so a resumed labelling of such a store compares those
+            have["attrs"] = {k: v for k, v in have["attrs"].items() if k not in _IMPLIED_ATTRS}
         d = _first_difference(have, want, f"labels.{spec_name}")
         if d is not None:
             raise StoreMismatch(path, *d)
