@@ -20,6 +20,10 @@ from acbins.progress import Progress as ProgressCallback
 
 console = Console(stderr=True)
 
+# The --ny/--np options of every command that takes a bin resolution (acbins.bins.BinSpec).
+NY_HELP = "Yaw bins over [0, 2pi), 1-255."
+NP_HELP = "Pitch bins over [0, pi], 1-255."
+
 
 def progress_bar(disable: bool = False, *extra_columns) -> Progress:
     """A rich progress bar on stderr: description, bar, done/total, extra columns, elapsed, ETA."""

@@ -10,13 +10,14 @@ from typing import Annotated
 
 import typer
 
+from acbins.cli.console import NP_HELP, NY_HELP
 from acbins.pipeline.summary import EXIT_USAGE
 
 
 def label(
     store: Annotated[Path, typer.Argument(help="A store written by `acbins render`.")],
-    ny: Annotated[int, typer.Option("--ny", help="Yaw bins over [0, 2pi), 1-255.")] = 8,
-    np_: Annotated[int, typer.Option("--np", help="Pitch bins over [0, pi], 1-255.")] = 4,
+    ny: Annotated[int, typer.Option("--ny", help=NY_HELP)] = 8,
+    np_: Annotated[int, typer.Option("--np", help=NP_HELP)] = 4,
     overwrite: Annotated[
         bool, typer.Option(help="Delete and redo this resolution's labels if it exists.")
     ] = False,

@@ -13,8 +13,10 @@ from typing import Annotated
 import typer
 
 from acbins.pipeline.summary import EXIT_USAGE
+from acbins.store.schema import RenderSettings
 
 MAX_LISTED = 20
+_D = RenderSettings()  # the defaults of every option below: one home, the settings type
 
 
 class Backend(StrEnum):
@@ -34,27 +36,27 @@ def render(
     out: Annotated[
         Path, typer.Option("--out", "-o", help="The Zarr store to write (or resume).")
     ],
-    views: Annotated[int, typer.Option(help="Views per object.")] = 100,
+    views: Annotated[int, typer.Option(help="Views per object.")] = _D.views,
     grasps: Annotated[
         int,
         typer.Option(
             help="Grasps per object: a seeded subset of the file's; an object with fewer keeps "
             "all of them, repeated to fill (grasps/source_index records each one's row)."
         ),
-    ] = 1000,
+    ] = _D.grasps,
     points: Annotated[
         int, typer.Option(help="Points per view (farthest-point sampled; padded when fewer).")
-    ] = 1024,
-    width: Annotated[int, typer.Option(help="Image width, pixels.")] = 400,
-    height: Annotated[int, typer.Option(help="Image height, pixels.")] = 400,
-    yfov: Annotated[float, typer.Option(help="Vertical field of view, degrees.")] = 30.0,
+    ] = _D.points,
+    width: Annotated[int, typer.Option(help="Image width, pixels.")] = _D.width,
+    height: Annotated[int, typer.Option(help="Image height, pixels.")] = _D.height,
+    yfov: Annotated[float, typer.Option(help="Vertical field of view, degrees.")] = _D.yfov_deg,
     distance: Annotated[
         tuple[float, float],
         typer.Option(help="Camera distance range LO HI from the object's box centre, metres."),
-    ] = (0.7, 0.9),
+    ] = _D.distance,
     seed: Annotated[
         int, typer.Option(help="Root seed: the same seed gives identical arrays.")
-    ] = 0,
+    ] = _D.seed,
     workers: Annotated[
         int | None,
         typer.Option(help="Local worker processes (default: the core count)."),
@@ -69,7 +71,7 @@ def render(
     backend: Annotated[
         Backend,
         typer.Option(help="Depth renderer: embree ray casting (fastest on CPUs) or pyrender."),
-    ] = Backend.raycast,
+    ] = Backend(_D.backend),
     limit: Annotated[
         int | None,
         typer.Option(
@@ -79,7 +81,7 @@ def render(
     ] = None,
     split_test: Annotated[
         float, typer.Option(help="Fraction of objects held out as the test split.")
-    ] = 0.1,
+    ] = _D.split_test,
     overwrite: Annotated[
         bool,
         typer.Option(help="Replace a store made with other settings instead of refusing it."),

@@ -6,13 +6,15 @@ from pathlib import Path
 
 import typer
 
+from acbins.cli.console import NP_HELP, NY_HELP
+
 
 def show(
     store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
     object_: str = typer.Option(..., "--object", help="Object id (objects/id) or index."),
     view: int = typer.Option(0, "--view", min=0, help="View index of that object."),
-    ny: int = typer.Option(8, "--ny", help="Yaw bins to colour the grasps by."),
-    np_: int = typer.Option(4, "--np", help="Pitch bins to colour the grasps by."),
+    ny: int = typer.Option(8, "--ny", help=NY_HELP + " Grasps are coloured by their bin."),
+    np_: int = typer.Option(4, "--np", help=NP_HELP),
     out: Path = typer.Option(..., "--out", help="PNG file to write."),
     max_grasps: int = typer.Option(40, "--max-grasps", min=0, help="Grippers drawn at most."),
     failed: bool = typer.Option(False, "--failed", help="Also draw failed grasps, in grey."),

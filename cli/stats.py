@@ -9,6 +9,8 @@ from typing import Any
 
 import typer
 
+from acbins.cli.console import NP_HELP, NY_HELP
+
 
 def _fmt(x: float | int | None, digits: int = 1) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
@@ -90,8 +92,8 @@ def _print(s: dict[str, Any]) -> None:
 
 def stats(
     store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
-    ny: int = typer.Option(8, "--ny", help="Yaw bins of the resolution to summarise."),
-    np_: int = typer.Option(4, "--np", help="Pitch bins of the resolution to summarise."),
+    ny: int = typer.Option(8, "--ny", help=NY_HELP + " The resolution to summarise."),
+    np_: int = typer.Option(4, "--np", help=NP_HELP),
     json_: bool = typer.Option(False, "--json", help="Print the statistics as JSON."),
     plot: Path | None = typer.Option(
         None, "--plot", help="Write the per-bin heatmap and histograms to this PNG."
