@@ -8,8 +8,9 @@ STAMP := $(VENV)/.acbins-installed
 # resolving a multi-GB CUDA build (pyproject only asks for a range it satisfies).
 TORCH ?= torch==2.13.0
 PYOPENGL := 3.1.7
-# Debian packages: Mesa's EGL (software rendering, no display) and OSMesa for pyrender.
-APT_PACKAGES := libegl1 libgl1 libgl1-mesa-dri libgles2 libosmesa6
+# Debian packages: Mesa's EGL (software rendering, no display) and OSMesa for pyrender;
+# chromium for the viewer's browser tests (Playwright drives it; it cannot download its own).
+APT_PACKAGES := libegl1 libgl1 libgl1-mesa-dri libgles2 libosmesa6 chromium
 DEMO_OUT ?= demo-out
 PYTEST_FLAGS ?=
 

@@ -20,6 +20,7 @@ from acbins.cli.stats import stats
 from acbins.cli.synth import synth
 from acbins.cli.train import train
 from acbins.cli.validate import validate
+from acbins.cli.view import view
 from acbins.errors import AcbinsError
 
 app = typer.Typer(
@@ -51,6 +52,7 @@ app.command("check-labels")(check_labels)
 app.command("stats")(stats)
 app.command("validate")(validate)
 app.command("show")(show)
+app.command("view")(view)
 app.command("train")(train)
 app.command("sample")(sample)
 app.command("evaluate")(evaluate)

@@ -1,4 +1,4 @@
-"""`acbins show STORE --object ID --view K [--ny 8 --np 4] --out FILE.png`."""
+"""`acbins show STORE --object ID --view K [--ny 8 --np 4] --out FILE.png [--html FILE.html]`."""
 
 from __future__ import annotations
 
@@ -13,7 +13,10 @@ def show(
     view: int = typer.Option(0, "--view", min=0, help="View index of that object."),
     ny: int = typer.Option(8, "--ny", help="Yaw bins to colour the grasps by."),
     np_: int = typer.Option(4, "--np", help="Pitch bins to colour the grasps by."),
-    out: Path = typer.Option(..., "--out", help="PNG file to write."),
+    out: Path | None = typer.Option(None, "--out", help="PNG file to write."),
+    html: Path | None = typer.Option(
+        None, "--html", help="Also (or instead) write every view as one self-contained HTML file."
+    ),
     max_grasps: int = typer.Option(40, "--max-grasps", min=0, help="Grippers drawn at most."),
     failed: bool = typer.Option(False, "--failed", help="Also draw failed grasps, in grey."),
     seed: int = typer.Option(0, "--seed", help="Seed of the drawn subset of grasps."),
@@ -25,11 +28,20 @@ def show(
     from acbins.viz.show import resolve_object, show_view
 
     spec = bin_spec_option(ny, np_)
+    if out is None and html is None:
+        raise typer.BadParameter("give --out FILE.png, --html FILE.html or both")
     try:
         st = open_store(store)
         index = resolve_object(st, object_)
-        show_view(st, index, view, spec, out, max_grasps=max_grasps, failed=failed, seed=seed)
+        if out is not None:
+            show_view(st, index, view, spec, out, max_grasps=max_grasps, failed=failed, seed=seed)
+            typer.echo(f"wrote {out}")
+        if html is not None:
+            from acbins.viz.html import write_html
+
+            write_html(st, index, spec, html, view=view, max_grasps=max_grasps, failed=failed,
+                       seed=seed)  # fmt: skip
+            typer.echo(f"wrote {html}")
     except AcbinsError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
-    typer.echo(f"wrote {out}")

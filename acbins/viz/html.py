@@ -1,0 +1,97 @@
+"""``acbins show ... --html FILE.html``: every view of one object as one self-contained HTML file.
+
+The file needs no network and no other file: the data is embedded (little-endian float32 /
+uint8 arrays in base64) and drawn by a small hand-written canvas renderer in the same file
+(perspective camera starting at the view's camera, drag to orbit, wheel to zoom). It offers
+the viewer's controls: view, grasps by success, colour by bin or success, one bin, a maximum
+count, the point cloud on or off, and the grid of successful grasps per bin (click a cell to
+show that bin). Everything is in the view's camera frame (OpenCV: x right, y down, z forward;
+metres), built by :mod:`acbins.viz.scene`.
+
+Grasps are stored as their 3x4 pose rows in a seeded random order per view, so "at most N" is
+the first N that pass the filters, a random subset; the gripper wireframe's grasp-frame
+points come from :func:`acbins.viz.scene.gripper_wireframes` of the identity. Size: about
+``V * (12 N + 49 G)`` bytes before base64 (4/3): 8 MB for 100 views of 1024 points and 1000
+grasps.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from acbins.bins import BinSpec
+from acbins.store.reader import Store
+from acbins.viz import scene as S
+from acbins.viz.show import bin_colors
+
+TEMPLATE = "page.html"  # beside this module: the page, its style and its renderer
+
+
+def _b64(a: np.ndarray, dtype: str) -> str:
+    """``a`` as little-endian ``dtype`` bytes in base64 (JS typed arrays read little-endian)."""
+    arr = np.ascontiguousarray(a, dtype=np.dtype(dtype).newbyteorder("<"))
+    return base64.b64encode(arr.tobytes()).decode("ascii")
+
+
+def scene_document(
+    store: Store, index: int, spec: BinSpec, *, view: int = 0, max_grasps: int = 40,
+    failed: bool = False, seed: int = 0,
+) -> dict:  # fmt: skip
+    """The JSON-able scene of every view of object ``index`` (see the module docstring);
+    :class:`acbins.viz.scene.SceneError` when the object has no data."""
+    info = S.object_infos_one(store, index)
+    views = []
+    for v in range(store.n_views):
+        sc = S.view_scene(store, index, v, spec)
+        order = np.random.default_rng([seed, index, v]).permutation(len(sc.poses))
+        rows = sc.poses[order, :3, :].reshape(len(order), 12)
+        views.append({
+            "points": _b64(sc.points, "f4"),
+            "n_points": len(sc.points),
+            "poses": _b64(rows, "f4"),
+            "flat": _b64(sc.flat[order], "u1" if spec.n_bins <= 256 else "u2"),
+            "success": _b64(sc.success[order], "u1"),
+            "n_grasps": len(order),
+            "labels": sc.label_source,
+        })  # fmt: skip
+    intr = store.attrs.intrinsics
+    yfov = 2 * math.degrees(math.atan(intr.height / (2 * intr.fy)))
+    wire = S.gripper_wireframes(np.eye(4)[None])[0]  # (4, 2, 3) grasp frame
+    return {
+        "store": str(store.path),
+        "object": {"index": info.index, "id": info.id, "category": info.category,
+                   "split": info.split, "state": info.state, "failure": info.failure},
+        "spec": {"name": spec.name, "ny": spec.ny, "np": spec.np,
+                 "bin_names": [S.bin_name(spec, f) for f in range(spec.n_bins)]},
+        "bin_colours": np.round(bin_colors(spec) * 255).astype(int).tolist(),
+        "good_rgb": np.round(S.GOOD_RGB * 255).astype(int).tolist(),
+        "bad_rgb": np.round(S.BAD_RGB * 255).astype(int).tolist(),
+        "wire": wire.reshape(-1, 3).tolist(),
+        "flat_bytes": 1 if spec.n_bins <= 256 else 2,
+        "yfov_deg": yfov,
+        "start": {"view": int(view), "max": int(max_grasps),
+                  "which": "all" if failed else "success"},
+        "views": views,
+    }  # fmt: skip
+
+
+def write_html(store: Store, index: int, spec: BinSpec, out: str | Path, **kwargs) -> Path:
+    """Write the self-contained HTML of object ``index`` to ``out`` (keyword arguments as
+    :func:`scene_document`); returns the path."""
+    doc = scene_document(store, index, spec, **kwargs)
+    title = html.escape(f"acbins: {doc['object']['id']} ({spec.name})")
+    # "</" never appears inside a JSON string here except through ids; escape it anyway
+    data = json.dumps(doc, separators=(",", ":")).replace("</", "<\\/")
+    template = resources.files("acbins.viz").joinpath(TEMPLATE).read_text(encoding="utf-8")
+    page = template.replace("@TITLE@", title).replace("@DATA@", data)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page, encoding="utf-8")
+    return out

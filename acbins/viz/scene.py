@@ -1,0 +1,331 @@
+"""What the viewer and the HTML file draw, built from a store, pure numpy (no drawing here).
+
+Everything is in one view's camera frame (OpenCV: x right, y down, z forward; metres): the
+view's valid points, its grasps as 4x4 poses, their success labels and their pitch/yaw bins
+(the store's labels where it has them, else computed by :class:`acbins.bins.BinSpec`). The
+grippers are drawn as 6-DOF GraspNet's control-point wireframe (:func:`acbins.gripper.
+control_points`): base -> between the finger bases, across the finger bases, each finger to
+its tip. Colours: a bin's colour is :func:`acbins.viz.show.bin_colors`' (hue = yaw bin, shade =
+pitch bin), the same as ``acbins show``'s PNG; by success, green succeeds and red fails.
+
+Also here: reading an ``acbins sample`` output (.npz) and the trials of an ``acbins evaluate``
+report (``report.json``; it holds per-trial metrics and asked bins, not the samples).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.errors import AcbinsError, SourceError
+from acbins.gripper import control_points
+from acbins.store.errors import StoreError
+from acbins.store.reader import Store
+from acbins.viz.show import bin_colors, view_labels
+
+SuccessFilter = Literal["all", "success", "failed"]
+ColourBy = Literal["bin", "success"]
+
+GOOD_RGB = np.array([0.10, 0.70, 0.25])  # a successful grasp / a sample kept in its bin
+BAD_RGB = np.array([0.85, 0.15, 0.15])  # a failed grasp / a sample outside its asked bin
+# wireframe: pairs of indices into [6 control points, finger-base midpoint (index 6)]
+WIRE_SEGMENTS = ((0, 6), (2, 3), (2, 4), (3, 5))
+
+
+class SceneError(AcbinsError):
+    """A view cannot be drawn (object failed, not written yet, out of range); the message says
+    why and is meant for the page and the terminal alike."""
+
+
+# --- objects ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ObjectInfo:
+    """One object's table row and state: ``done``, ``failed`` (with its stage and error) or
+    ``pending`` (no done-record yet)."""
+
+    index: int
+    id: str
+    category: str
+    split: str
+    state: Literal["done", "failed", "pending"]
+    failure: str | None = None
+
+    @property
+    def label(self) -> str:
+        """``"3: Mug_1a2b... (test)"``, with the state when the object has no data."""
+        tail = "" if self.state == "done" else f" [{self.state}]"
+        return f"{self.index}: {self.id} ({self.split}){tail}"
+
+
+def object_infos(store: Store) -> list[ObjectInfo]:
+    """Every object of ``store`` in store order, with its state and failure reason."""
+    done = store.done
+    fails = store.failures
+    ob = store.objects
+    out = []
+    for i in range(store.n_objects):
+        f = fails.get(i)
+        state = "done" if done[i] else ("failed" if f is not None else "pending")
+        reason = None if f is None else f"{f.stage}: {f.error_type}: {f.message}"
+        out.append(
+            ObjectInfo(i, str(ob.id[i]), str(ob.category[i]), str(ob.split[i]), state, reason)
+        )
+    return out
+
+
+# --- one view -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ViewScene:
+    """One view, camera frame: ``points (N, 3)`` (valid points only), ``poses (G, 4, 4)``,
+    ``success (G,)``, ``labels (G, 2)`` ``[c_pitch, c_yaw]`` of ``spec`` (``label_source`` says
+    stored or computed), ``camera_pose (4, 4)`` (the camera in the object frame)."""
+
+    info: ObjectInfo
+    view: int
+    n_views: int
+    spec: BinSpec
+    points: np.ndarray
+    poses: np.ndarray
+    success: np.ndarray
+    labels: np.ndarray
+    label_source: str
+    camera_pose: np.ndarray
+
+    @property
+    def flat(self) -> np.ndarray:
+        """Flat bin index ``c_pitch * ny + c_yaw`` of each grasp, ``(G,)``."""
+        return self.spec.flat(self.labels)
+
+    def counts(self, which: SuccessFilter = "success") -> np.ndarray:
+        """Grasps per flat bin ``(n_bins,)`` among the successful / failed / all ones."""
+        return np.bincount(self.flat[_mask(self.success, which)], minlength=self.spec.n_bins)
+
+
+def _mask(success: np.ndarray, which: SuccessFilter) -> np.ndarray:
+    if which == "success":
+        return np.asarray(success, dtype=bool)
+    if which == "failed":
+        return ~np.asarray(success, dtype=bool)
+    if which == "all":
+        return np.ones(len(success), dtype=bool)
+    raise ValueError(f"success filter must be all, success or failed, got {which!r}")
+
+
+def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
+    """View ``view`` of object ``index`` as a :class:`ViewScene`; :class:`SceneError` naming
+    the store when the object failed, has no data yet or the indices are out of range."""
+    if not 0 <= int(index) < store.n_objects:
+        raise SceneError(f"{store.path}: object {index} out of range [0, {store.n_objects})")
+    info = object_infos_one(store, int(index))
+    if info.state == "failed":
+        raise SceneError(f"{store.path}: object {info.id} failed ({info.failure}); no data")
+    if info.state == "pending":
+        raise SceneError(f"{store.path}: object {info.id} has no data yet (no done-record)")
+    if not 0 <= int(view) < store.n_views:
+        raise SceneError(f"{store.path}: view {view} out of range [0, {store.n_views})")
+    try:
+        v = store.view(info.index, int(view))
+        success = np.asarray(store.grasps(info.index).success, dtype=bool)
+        labels, source = view_labels(store, info.index, int(view), spec, v.grasps7)
+    except StoreError as e:
+        raise SceneError(str(e)) from None
+    n = int(v.n_points)
+    return ViewScene(
+        info=info,
+        view=int(view),
+        n_views=store.n_views,
+        spec=spec,
+        points=np.asarray(v.points[:n], dtype=np.float32),
+        poses=se3.pose_from_7(np.asarray(v.grasps7, dtype=np.float64)),
+        success=success,
+        labels=np.asarray(labels, dtype=np.int64),
+        label_source=source,
+        camera_pose=np.asarray(v.camera_pose, dtype=np.float64),
+    )
+
+
+def object_infos_one(store: Store, index: int) -> ObjectInfo:
+    """:func:`object_infos` of one object (reads only its own records)."""
+    ob = store.objects
+    f = store.failures.get(index)
+    done = bool(store.done[index])
+    state = "done" if done else ("failed" if f is not None else "pending")
+    reason = None if f is None else f"{f.stage}: {f.error_type}: {f.message}"
+    return ObjectInfo(
+        index, str(ob.id[index]), str(ob.category[index]), str(ob.split[index]), state, reason
+    )
+
+
+# --- choosing and drawing grasps ----------------------------------------------------------------
+def select_grasps(
+    flat: np.ndarray,
+    success: np.ndarray,
+    *,
+    bin: int | None = None,
+    which: SuccessFilter = "success",
+    max_count: int | None = None,
+    seed: int = 0,
+) -> np.ndarray:
+    """Sorted indices of the grasps to draw: those in flat bin ``bin`` (all bins when None)
+    with the asked success, at most ``max_count`` of them (a seeded random subset)."""
+    m = _mask(success, which)
+    if bin is not None:
+        m &= np.asarray(flat) == int(bin)
+    idx = np.flatnonzero(m)
+    if max_count is not None and len(idx) > max_count:
+        rng = np.random.default_rng(seed)
+        idx = np.sort(rng.choice(idx, size=max(int(max_count), 0), replace=False))
+    return idx
+
+
+def gripper_wireframes(poses: np.ndarray) -> np.ndarray:
+    """Line segments ``(k, 4, 2, 3)`` of the control-point gripper of each pose ``(k, 4, 4)``,
+    in the poses' frame, metres (see :data:`WIRE_SEGMENTS`)."""
+    cp = control_points(np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4))  # (k, 6, 3)
+    pts = np.concatenate([cp, 0.5 * (cp[:, 2:3] + cp[:, 3:4])], axis=1)  # (k, 7, 3)
+    return pts[:, np.array(WIRE_SEGMENTS)]
+
+
+def grasp_colours(
+    flat: np.ndarray, success: np.ndarray, spec: BinSpec, by: ColourBy = "bin"
+) -> np.ndarray:
+    """RGB ``(k, 3)`` in [0, 1] of grasps with flat bins ``flat (k,)`` and ``success (k,)``:
+    the bin's colour, or green / red by success."""
+    if by == "bin":
+        return bin_colors(spec)[np.asarray(flat, dtype=np.int64)]
+    if by == "success":
+        return np.where(np.asarray(success, dtype=bool)[:, None], GOOD_RGB, BAD_RGB)
+    raise ValueError(f"colour by must be bin or success, got {by!r}")
+
+
+def depth_colours(points: np.ndarray) -> np.ndarray:
+    """Grey RGB ``(N, 3)`` in [0, 1] by camera depth z: near dark, far light (never white)."""
+    z = np.asarray(points, dtype=np.float64)[:, 2] if len(points) else np.zeros(0)
+    if len(z) == 0:
+        return np.zeros((0, 3))
+    t = (z - z.min()) / max(float(np.ptp(z)), 1e-9)
+    return np.repeat((0.15 + 0.55 * t)[:, None], 3, axis=1)
+
+
+def bin_grid(spec: BinSpec, counts: np.ndarray) -> np.ndarray:
+    """``counts (n_bins,)`` as the pitch x yaw grid ``(np, ny)`` (row = pitch bin)."""
+    return np.asarray(counts).reshape(spec.np, spec.ny)
+
+
+def bin_name(spec: BinSpec, flat: int) -> str:
+    """``"pitch 1 [45-90°), yaw 3 [135-180°)"`` of a flat bin index."""
+    iv = np.degrees(spec.intervals(int(flat)))
+    cp, cy = divmod(int(flat), spec.ny)
+    return f"pitch {cp} [{iv[0, 0]:.0f}-{iv[0, 1]:.0f}°), yaw {cy} [{iv[1, 0]:.0f}-{iv[1, 1]:.0f}°)"
+
+
+# --- an `acbins sample` output ------------------------------------------------------------------
+@dataclass(frozen=True)
+class SampleSet:
+    """An ``acbins sample`` .npz: camera-frame ``poses (M, 4, 4)``, ``asked (M,)`` flat bins,
+    ``reached (M, 2)`` ``[c_pitch, c_yaw]``, ``in_bin (M,)``, ``scores (M,)`` (NaN without an
+    evaluator), all of ``spec``."""
+
+    path: Path
+    spec: BinSpec
+    poses: np.ndarray
+    asked: np.ndarray
+    reached: np.ndarray
+    in_bin: np.ndarray
+    scores: np.ndarray
+
+
+SAMPLE_KEYS = ("spec", "poses", "asked", "bin", "in_bin", "scores")
+
+
+def load_sample(path: str | Path) -> SampleSet:
+    """Read an ``acbins sample`` output; :class:`SourceError` naming the file when it is not
+    one (unreadable, keys missing, shapes that disagree)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in SAMPLE_KEYS if k not in z]
+            if missing:
+                raise SourceError(path, f"not an acbins sample output: no {', '.join(missing)}")
+            d = {k: z[k] for k in SAMPLE_KEYS}
+    except (OSError, ValueError) as e:
+        if isinstance(e, SourceError):
+            raise
+        raise SourceError(path, f"cannot read the sample file: {e}") from None
+    try:
+        spec = BinSpec.parse(str(d["spec"]))
+    except ValueError as e:
+        raise SourceError(path, f"bad spec {d['spec']!r}: {e}") from None
+    poses = np.asarray(d["poses"], dtype=np.float64)
+    m = len(poses)
+    if poses.shape != (m, 4, 4) or any(len(d[k]) != m for k in SAMPLE_KEYS[2:]):
+        raise SourceError(path, f"arrays disagree: poses {poses.shape}, asked {d['asked'].shape}")
+    return SampleSet(
+        path,
+        spec,
+        poses,
+        np.asarray(d["asked"], dtype=np.int64),
+        np.asarray(d["bin"], dtype=np.int64),
+        np.asarray(d["in_bin"], dtype=bool),
+        np.asarray(d["scores"], dtype=np.float64),
+    )
+
+
+# --- an `acbins evaluate` report ----------------------------------------------------------------
+@dataclass(frozen=True)
+class Trial:
+    """One trial of an evaluation: a method on one view of one object, with its asked bins and
+    its metrics (the report does not keep the samples themselves)."""
+
+    method: str
+    object_id: str
+    index: int
+    view: int
+    asked: tuple[int, ...]
+    metrics: dict[str, Any]
+
+    def summary(self) -> str:
+        m = self.metrics
+
+        def pct(k: str) -> str:
+            x = m.get(k)
+            return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.0%}"
+
+        return (
+            f"{self.method}: kept {m.get('kept', '?')} of {m.get('samples', '?')} "
+            f"({pct('ratio_kept')}), success {pct('success')}, coverage {pct('coverage')}"
+        )
+
+
+def load_trials(report: str | Path) -> list[Trial]:
+    """The trials of an ``acbins evaluate`` output (its folder or its ``report.json``);
+    :class:`SourceError` naming the file when it holds none."""
+    path = Path(report)
+    if path.is_dir():
+        path = path / "report.json"
+    try:
+        doc = json.loads(path.read_text())
+        rows = doc["trials"]
+        trials = [
+            Trial(
+                str(r["method"]),
+                str(r["object"]),
+                int(r["index"]),
+                int(r["view"]),
+                tuple(int(b) for b in (r.get("asked") or [])),
+                {k: v for k, v in r.items() if k not in ("method", "object", "index", "view")},
+            )
+            for r in rows
+        ]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SourceError(path, f"not an acbins evaluate report: {e!r}") from None
+    if not trials:
+        raise SourceError(path, "the report holds no trials")
+    return trials

@@ -1,0 +1,324 @@
+"""``acbins view``: a local web viewer of a store, served by viser from its installed wheel.
+
+Everything it serves comes from installed packages (viser ships its built client and its HDRI
+files), so it works on a machine without a display and without internet. It binds the host it
+is given (127.0.0.1 by default; reach it from a laptop with ``ssh -L``, see README.md).
+
+The scene is one view in its camera frame (OpenCV: x right, y down, z forward; metres; the
+camera is the small axes at the origin): the view's point cloud, optionally the object mesh
+moved into the camera frame, and the grasps as control-point wireframes coloured by bin or by
+success (:mod:`acbins.viz.scene` builds all of it). A store that cannot be opened (a newer
+format, not a store) or an object without data still serves a page, which says why, and the
+same message goes to ``log``.
+"""
+
+from __future__ import annotations
+
+import html
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+import viser
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.errors import AcbinsError
+from acbins.store.reader import Store, open_store
+from acbins.viz import scene as S
+from acbins.viz.show import bin_colors
+
+MeshLookup = Callable[[int], trimesh.Trimesh | None]
+Log = Callable[[str], None]
+
+POINT_SIZE = 0.0025  # m: visible at 0.7-0.9 m viewing distance, small next to a 5 cm object
+LINE_THICKNESS = 2.0  # screen pixels
+ALL_BINS = "all bins"
+
+
+@dataclass
+class ViewerOptions:
+    """What ``acbins view`` was asked for: the bins, the start object/view and overlays."""
+
+    spec: BinSpec
+    object_index: int | None = None
+    view: int = 0
+    max_count: int = 50
+    sample: S.SampleSet | None = None
+    sample_cloud: np.ndarray | None = None  # the cloud the sample was decoded for, camera frame
+    trials: list[S.Trial] | None = None
+
+
+def _rgb255(c: np.ndarray) -> np.ndarray:
+    return np.clip(np.round(np.asarray(c) * 255), 0, 255).astype(np.uint8)
+
+
+def _grid_html(spec: BinSpec, counts: np.ndarray, selected: int | None, asked=()) -> str:
+    """The pitch x yaw grid of ``counts`` as an HTML table, cells in the bins' colours; the
+    selected bin is outlined, bins asked by an evaluation trial are starred."""
+    cols = _rgb255(bin_colors(spec))
+    grid = S.bin_grid(spec, counts)
+    head = "".join(f"<th>{y}</th>" for y in range(spec.ny))
+    rows = []
+    for p in range(spec.np):
+        cells = []
+        for y in range(spec.ny):
+            f = p * spec.ny + y
+            n = int(grid[p, y])
+            r, g, b = cols[f] if n else (cols[f] // 3 + 170)
+            border = "2px solid #000" if f == selected else "1px solid #ccc"
+            star = "*" if f in asked else ""
+            cells.append(
+                f'<td data-bin="{f}" title="{html.escape(S.bin_name(spec, f))}" '
+                f'style="background:rgb({r},{g},{b});border:{border};text-align:center;'
+                f'padding:1px 2px">{n}{star}</td>'
+            )
+        rows.append(f"<tr><th>{p}</th>{''.join(cells)}</tr>")
+    return (
+        f'<div style="font-size:11px"><b>successful grasps per bin ({spec.name})</b><br>'
+        "rows: pitch bin, columns: yaw bin"
+        f'<table id="acbins-bin-grid" style="border-collapse:collapse;font-size:10px">'
+        f"<tr><th></th>{head}</tr>{''.join(rows)}</table></div>"
+    )
+
+
+class DatasetViewer:
+    """The viser app of one store. ``DatasetViewer(...).url`` is the page; :meth:`close` stops
+    the server. GUI callbacks run on viser's threads; redraws hold one lock."""
+
+    def __init__(
+        self,
+        store_path: str | Path,
+        options: ViewerOptions,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        mesh_lookup: MeshLookup | None = None,
+        log: Log = print,
+    ) -> None:
+        self.path = Path(store_path)
+        self.opt = options
+        self.spec = options.spec
+        self.log = log
+        self.mesh_lookup = mesh_lookup
+        self._lock = threading.RLock()
+        self._mesh_cache: dict[int, trimesh.Trimesh | None] = {}
+        self.error: str | None = None
+        self.scene: S.ViewScene | None = None
+        self.store: Store | None = None
+        self.infos: list[S.ObjectInfo] = []
+        try:
+            self.store = open_store(self.path)
+            self.infos = S.object_infos(self.store)
+        except AcbinsError as e:
+            self.error = str(e)
+        except OSError as e:  # a path that is not a store at all
+            self.error = f"{self.path}: cannot open the store: {e}"
+        self.server = viser.ViserServer(host=host, port=port, label="acbins view", verbose=False)
+        self.server.scene.set_up_direction("-y")  # camera frame: y down
+        self.server.gui.configure_theme(control_width="large", show_logo=False)
+        self.server.gui.add_markdown(f"**acbins view** `{html.escape(str(self.path))}`")
+        self._status = self.server.gui.add_markdown("")
+        if self.error is not None:
+            self._report(self.error)
+            return
+        self._build_gui()
+        self.redraw()
+
+    # -- public ------------------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.server.get_port()}"
+
+    def close(self) -> None:
+        """Stop the server (its threads and sockets)."""
+        self.server.stop()
+
+    # -- GUI -----------------------------------------------------------------------------------
+    def _report(self, message: str | None) -> None:
+        """Show ``message`` in the page (``None`` clears it) and print it to the terminal."""
+        if message is None:
+            self._status.content = ""
+            return
+        self._status.content = f"**error:** {html.escape(message)}"
+        self.log(f"error: {message}")
+
+    def _build_gui(self) -> None:
+        st, gui = self.store, self.server.gui
+        assert st is not None
+        labels = [i.label for i in self.infos]
+        first = self.opt.object_index
+        if first is None:
+            done = [i.index for i in self.infos if i.state == "done"]
+            first = done[0] if done else 0
+        self._by_label = {i.label: i.index for i in self.infos}
+        with gui.add_folder("object and view"):
+            self.g_object = gui.add_dropdown("object", labels, initial_value=labels[first])
+            self.g_view = gui.add_slider(
+                "view", 0, max(st.n_views - 1, 1), 1, min(self.opt.view, st.n_views - 1),
+                disabled=st.n_views < 2,
+            )  # fmt: skip
+            self.g_info = gui.add_markdown("")
+        with gui.add_folder("grasps"):
+            self.g_which = gui.add_dropdown(
+                "grasps", ("success", "failed", "all"), initial_value="success"
+            )
+            self.g_colour = gui.add_dropdown("colour by", ("bin", "success"), initial_value="bin")
+            bins = [ALL_BINS] + [f"{f}: p{f // self.spec.ny} y{f % self.spec.ny}"
+                                 for f in range(self.spec.n_bins)]  # fmt: skip
+            self.g_bin = gui.add_dropdown("bin", bins, initial_value=ALL_BINS)
+            self.g_max = gui.add_number("max count", self.opt.max_count, min=0, step=1)
+            self.g_cloud = gui.add_checkbox("point cloud", True)
+            self.g_mesh = gui.add_checkbox(
+                "mesh", False, disabled=self.mesh_lookup is None,
+                hint="the object mesh, found through the store's source folder",
+            )  # fmt: skip
+        self.g_grid = gui.add_html("")
+        for h in (self.g_object, self.g_view, self.g_which, self.g_colour, self.g_bin,
+                  self.g_max, self.g_cloud, self.g_mesh):  # fmt: skip
+            h.on_update(lambda _e: self.redraw())
+        self.g_sample = None
+        if self.opt.sample is not None:
+            with gui.add_folder("sample overlay"):
+                s = self.opt.sample
+                self.g_sample = gui.add_checkbox("show sample grasps", True)
+                gui.add_markdown(
+                    f"`{html.escape(s.path.name)}`: {len(s.poses)} grasps of {s.spec.name}, "
+                    f"{s.in_bin.mean():.0%} in the asked bin; green kept, red outside it"
+                    + ("" if self.opt.sample_cloud is not None
+                       else "; drawn on the selected view's cloud")
+                )  # fmt: skip
+                self.g_sample.on_update(lambda _e: self.redraw())
+        self._trial_asked: tuple[int, ...] = ()
+        if self.opt.trials:
+            with gui.add_folder("evaluation"):
+                t = self.opt.trials
+                self.g_trial = gui.add_slider("trial", 0, max(len(t) - 1, 1), 1, 0,
+                                              disabled=len(t) < 2)  # fmt: skip
+                self.g_trial_info = gui.add_markdown("")
+                gui.add_markdown(
+                    "The report keeps each trial's metrics and asked bins, not its samples: "
+                    "stepping shows the trial's view, with its asked bins starred in the grid."
+                )
+                self.g_trial.on_update(lambda _e: self._goto_trial())
+
+    def _goto_trial(self) -> None:
+        assert self.opt.trials is not None
+        tr = self.opt.trials[int(self.g_trial.value)]
+        self.g_trial_info.content = html.escape(f"{tr.object_id}, view {tr.view}: {tr.summary()}")
+        self._trial_asked = tr.asked
+        if 0 <= tr.index < len(self.infos) and self.infos[tr.index].id == tr.object_id:
+            with self.server.atomic():
+                self.g_object.value = self.infos[tr.index].label
+                self.g_view.value = tr.view
+            self.redraw()
+        else:
+            self._report(f"{self.path}: the evaluation's object {tr.object_id} is not here")
+
+    # -- drawing -------------------------------------------------------------------------------
+    def _selected_bin(self) -> int | None:
+        v = self.g_bin.value
+        return None if v == ALL_BINS else int(v.split(":", 1)[0])
+
+    def _mesh(self, index: int) -> trimesh.Trimesh | None:
+        if index not in self._mesh_cache and self.mesh_lookup is not None:
+            self._mesh_cache[index] = self.mesh_lookup(index)
+        return self._mesh_cache.get(index)
+
+    def redraw(self) -> None:
+        """Redraw the scene and the panels from the GUI's current values."""
+        with self._lock, self.server.atomic():
+            self._redraw()
+
+    def _redraw(self) -> None:
+        assert self.store is not None
+        index = self._by_label[self.g_object.value]
+        info = self.infos[index]
+        self.g_info.content = (
+            f"id `{html.escape(info.id)}`  \ncategory **{html.escape(info.category)}**, "
+            f"split **{info.split}**, {info.state}"
+            + (f"  \nfailure: {html.escape(info.failure)}" if info.failure else "")
+        )
+        try:
+            sc = S.view_scene(self.store, index, int(self.g_view.value), self.spec)
+        except S.SceneError as e:
+            self.scene = None
+            for name in ("/cloud", "/grasps", "/mesh", "/sample"):
+                self.server.scene.remove_by_name(name)
+            self.g_grid.content = ""
+            self._report(str(e))
+            return
+        self._report(None)
+        self.scene = sc
+        sel = self._selected_bin()
+        idx = S.select_grasps(
+            sc.flat, sc.success, bin=sel, which=self.g_which.value,
+            max_count=int(self.g_max.value), seed=sc.info.index * 1000 + sc.view,
+        )  # fmt: skip
+        sc_ = self.server.scene
+        if self.g_cloud.value and len(sc.points):
+            sc_.add_point_cloud(
+                "/cloud", sc.points, _rgb255(S.depth_colours(sc.points)),
+                point_size=POINT_SIZE, point_shape="circle", precision="float32",
+            )  # fmt: skip
+        else:
+            sc_.remove_by_name("/cloud")
+        self._draw_grasps("/grasps", sc.poses[idx],
+                          S.grasp_colours(sc.flat[idx], sc.success[idx], self.spec,
+                                          self.g_colour.value))  # fmt: skip
+        mesh = self._mesh(index) if self.g_mesh.value else None
+        if mesh is not None:
+            v = se3.transform_points(se3.inverse(sc.camera_pose), np.asarray(mesh.vertices))
+            sc_.add_mesh_simple("/mesh", v.astype(np.float32), np.asarray(mesh.faces),
+                                color=(180, 180, 200), opacity=0.45)  # fmt: skip
+        else:
+            sc_.remove_by_name("/mesh")
+            if self.g_mesh.value:
+                self._report(f"{self.path}: no mesh for {info.id} (source folder unreachable)")
+        self._draw_sample(sc)
+        sc_.add_frame("/camera", axes_length=0.05, axes_radius=0.002)
+        self.g_grid.content = _grid_html(self.spec, sc.counts("success"), sel, self._trial_asked)
+        n_ok = int(sc.success.sum())
+        self.g_info.content += (
+            f"  \nview {sc.view} of {sc.n_views}: {len(sc.points)} points, "
+            f"{n_ok} of {len(sc.success)} grasps succeed; drawn {len(idx)} "
+            f"({sc.label_source} {self.spec.name} labels)"
+        )
+        if len(sc.points):
+            # start (and "reset view") at the store's camera, with its field of view
+            centre = sc.points.mean(axis=0).astype(np.float64)
+            cam = self.server.initial_camera
+            cam.look_at = tuple(centre)
+            cam.position = (0.0, 0.0, 0.0)
+            cam.up = (0.0, -1.0, 0.0)
+            intr = self.store.attrs.intrinsics
+            cam.fov = 2 * float(np.arctan(intr.height / (2 * intr.fy)))
+
+    def _draw_grasps(self, name: str, poses: np.ndarray, colours: np.ndarray) -> None:
+        if len(poses) == 0:
+            self.server.scene.remove_by_name(name)
+            return
+        seg = S.gripper_wireframes(poses).reshape(-1, 2, 3).astype(np.float32)
+        col = np.repeat(_rgb255(colours), len(S.WIRE_SEGMENTS), axis=0)
+        self.server.scene.add_line_segments(
+            name, seg, np.repeat(col[:, None], 2, axis=1),
+            thickness=LINE_THICKNESS, thickness_units="screen",
+        )  # fmt: skip
+
+    def _draw_sample(self, sc: S.ViewScene) -> None:
+        s = self.opt.sample
+        if s is None or self.g_sample is None or not self.g_sample.value:
+            self.server.scene.remove_by_name("/sample")
+            return
+        col = np.where(s.in_bin[:, None], S.GOOD_RGB, S.BAD_RGB)
+        self._draw_grasps("/sample/grasps", s.poses, col)
+        if self.opt.sample_cloud is not None:
+            pts = np.asarray(self.opt.sample_cloud, dtype=np.float32)
+            self.server.scene.add_point_cloud(
+                "/sample/cloud", pts, (40, 90, 200), point_size=POINT_SIZE,
+                point_shape="circle", precision="float32",
+            )  # fmt: skip

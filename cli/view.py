@@ -1,0 +1,90 @@
+"""`acbins view STORE [--port 8080] [--ny 8 --np 4]`: the interactive viewer in the browser.
+The work is :mod:`acbins.viz.viewer`'s; this parses, prints the URL and waits for Ctrl-C."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+
+
+def view(
+    store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
+    port: int = typer.Option(8080, "--port", min=1, max=65535, help="Port to serve on."),
+    host: str = typer.Option(
+        "127.0.0.1", "--host", help="Address to bind (127.0.0.1: this machine only; use ssh -L)."
+    ),
+    ny: int = typer.Option(8, "--ny", help="Yaw bins to colour and filter the grasps by."),
+    np_: int = typer.Option(4, "--np", help="Pitch bins to colour and filter the grasps by."),
+    object_: str | None = typer.Option(
+        None, "--object", help="Object id (objects/id) or index to open first."
+    ),
+    view_: int = typer.Option(0, "--view", min=0, help="View to open first."),
+    max_count: int = typer.Option(50, "--max-count", min=0, help="Grippers drawn at most."),
+    sample: Path | None = typer.Option(
+        None, "--sample", help="An `acbins sample` output (.npz) to overlay."
+    ),
+    cloud: Path | None = typer.Option(
+        None, "--cloud", help="The cloud that sample was decoded for (else the selected view's)."
+    ),
+    evaluation: Path | None = typer.Option(
+        None, "--evaluation", help="An `acbins evaluate` output folder (or report.json) to step."
+    ),
+) -> None:
+    """Serve a local web viewer of STORE: pick an object and a view, see its cloud, mesh and
+    grasps (by bin or success), filter by bin, success and count, see the bin grid."""
+    from acbins.cli.console import bin_spec_option, console
+    from acbins.errors import AcbinsError
+    from acbins.viz import scene as S
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    spec = bin_spec_option(ny, np_)
+    opts = ViewerOptions(spec=spec, view=view_, max_count=max_count)
+    try:
+        if sample is not None:
+            opts.sample = S.load_sample(sample)
+            if cloud is not None:
+                from acbins.sample import load_cloud
+
+                opts.sample_cloud = load_cloud(cloud)
+        if evaluation is not None:
+            opts.trials = S.load_trials(evaluation)
+    except AcbinsError as e:
+        console.print(f"[red]error:[/red] {e}", highlight=False)
+        raise typer.Exit(2) from None
+
+    def log(msg: str) -> None:
+        console.print(msg, highlight=False, markup=False)
+
+    def mesh_lookup(i: int):
+        from acbins.model.negatives import find_mesh
+
+        return find_mesh(viewer.store, i)
+
+    if object_ is not None:
+        try:
+            from acbins.store import open_store
+            from acbins.viz.show import resolve_object
+
+            opts.object_index = resolve_object(open_store(store), object_)
+        except AcbinsError as e:
+            log(f"error: {e}")  # the page says it too; the viewer opens the first object
+    try:
+        viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log)
+    except OSError as e:  # the port is taken
+        console.print(f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False)
+        raise typer.Exit(2) from None
+    typer.echo(f"acbins view: open {viewer.url}", err=False)
+    if host in ("127.0.0.1", "localhost"):
+        typer.echo(
+            f"from another machine: ssh -N -L {port}:127.0.0.1:{port} THIS_HOST, "
+            f"then open http://localhost:{port}"
+        )
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.close()
