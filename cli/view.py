@@ -55,7 +55,7 @@ def view(
         raise typer.Exit(2) from None
 
     def log(msg: str) -> None:
-        console.print(msg, highlight=False, markup=False)
+        console.print(msg, highlight=False, markup=False, soft_wrap=True)
 
     def mesh_lookup(i: int):
         from acbins.model.negatives import find_mesh

@@ -1,0 +1,265 @@
+"""`acbins view` and `acbins show --html` in a real browser: Debian's chromium, headless, driven
+by Playwright (which cannot download its own browser here, so it is given the system one).
+
+Each test starts what it looks at and always stops it (fixtures with finally): `acbins view` as
+a subprocess bound to 127.0.0.1 on a free port, chromium through Playwright. Where chromium or
+Playwright is not installed (`make setup` installs both when it runs as root), these tests
+skip with that reason.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+import typer
+from store_factory import make_store
+from typer.testing import CliRunner
+
+from acbins.cli.show import show as show_command
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+# software WebGL in a headless browser without a GPU (viser's three.js needs WebGL)
+CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+VIEWPORT = {"width": 1280, "height": 800}
+SCENE_CLIP = {"x": 0, "y": 160, "width": 860, "height": 640}  # left of viser's panel
+
+
+def _playwright():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("playwright is not installed (make setup installs it)")
+    if not Path(CHROMIUM).is_file():
+        pytest.skip("no chromium at /usr/bin/chromium (make setup installs it as root)")
+    return sync_playwright
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless chromium for the module, closed at the end whatever happens."""
+    sync_playwright = _playwright()
+    pw = sync_playwright().start()
+    try:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+        try:
+            yield b
+        finally:
+            b.close()
+    finally:
+        pw.stop()
+
+
+@contextlib.contextmanager
+def page_of(browser):
+    """A fresh page that records console errors and uncaught exceptions in ``page.errors``."""
+    ctx = browser.new_context(viewport=VIEWPORT)
+    page = ctx.new_page()
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(f"uncaught: {e}"))
+    page.errors = errors
+    try:
+        yield page
+    finally:
+        ctx.close()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def acbins_view(*args: str):
+    """Run ``acbins view ARGS --port P`` (127.0.0.1); yields ``(url, proc)`` once the page
+    answers; stops it with Ctrl-C (then kill) at the end. ``proc.output`` holds what it
+    printed, after the block."""
+    port = free_port()
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "acbins.cli", "view", *args, "--port", str(port)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )  # fmt: skip
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            if proc.poll() is not None:
+                raise AssertionError(f"acbins view exited {proc.returncode}: {proc.stdout.read()}")
+            try:
+                urllib.request.urlopen(url, timeout=1).close()
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        yield url, proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
+        proc.output = proc.stdout.read()
+        proc.stdout.close()
+
+
+def pixels(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int16)
+
+
+def drawn_fraction(img: np.ndarray) -> float:
+    """Share of pixels that differ from the background (the most common colour)."""
+    flat = img.reshape(-1, 3)
+    colours, counts = np.unique(flat, axis=0, return_counts=True)
+    bg = colours[np.argmax(counts)]
+    return float((np.abs(flat - bg).sum(axis=1) > 30).mean())
+
+
+def changed(a: np.ndarray, b: np.ndarray) -> float:
+    return float((np.abs(a - b).sum(axis=-1) > 30).mean())
+
+
+def settled_shot(page, clip, tries: int = 20) -> np.ndarray:
+    """A screenshot of ``clip`` taken once two in a row agree (the renderer has finished)."""
+    last = pixels(page.screenshot(clip=clip))
+    for _ in range(tries):
+        time.sleep(0.25)
+        now = pixels(page.screenshot(clip=clip))
+        if changed(now, last) == 0:
+            return now
+        last = now
+    return last
+
+
+def busiest_bin(fs, index: int, view: int) -> tuple[int, int]:
+    """The y8p4 bin with the most successful grasps in that view, and their number."""
+    counts = stored_counts(fs, index, view)
+    return int(np.argmax(counts)), int(counts.max())
+
+
+@pytest.fixture(scope="module")
+def small_store(tmp_path_factory):
+    p = tmp_path_factory.mktemp("viewer") / "s.zarr"
+    return make_store(p, n_objects=3, n_views=4, n_grasps=60, n_points=512, failed=(2,))
+
+
+def grid_counts(page) -> np.ndarray:
+    return np.array(
+        [int(c) for c in page.locator("#acbins-bin-grid td[data-bin]").all_inner_texts()]
+    )
+
+
+def stored_counts(fs, index: int, view: int) -> np.ndarray:
+    from acbins.bins import BinSpec
+
+    flat = BinSpec(8, 4).flat(fs.labels["y8p4"][index][view])
+    return np.bincount(flat[fs.open().grasps(index).success], minlength=32)
+
+
+# --- acbins view --------------------------------------------------------------------------------
+@pytest.mark.slow  # about 10 s: a viser server, a WebGL page and three redraws
+def test_view_draws_and_follows_view_and_bin(browser, small_store, tmp_path):
+    with acbins_view(str(small_store.path)) as (url, proc), page_of(browser) as page:
+        page.goto(url)
+        page.wait_for_selector("#acbins-bin-grid", timeout=30_000)
+        page.get_by_text("view 0 of 4: 512 points").wait_for(timeout=10_000)
+        first = settled_shot(page, SCENE_CLIP)
+        assert drawn_fraction(first) > 0.01, "the scene is blank"
+        assert np.array_equal(grid_counts(page), stored_counts(small_store, 0, 0))
+
+        # another view: the first number input is the view slider's
+        box = page.locator("input.mantine-NumberInput-input").first
+        box.fill("2")
+        box.press("Enter")
+        page.get_by_text("view 2 of 4: 498 points").wait_for(timeout=10_000)
+        second = settled_shot(page, SCENE_CLIP)
+        assert changed(first, second) > 0.002, "another view drew the same picture"
+        assert np.array_equal(grid_counts(page), stored_counts(small_store, 0, 2))
+
+        # one bin: only its grasps
+        b, n = busiest_bin(small_store, 0, 2)
+        page.locator('input[role=combobox][value="all bins"]').click()
+        page.get_by_role("option", name=f"{b}: p{b // 8} y{b % 8}", exact=True).click()
+        page.get_by_text(f"drawn {n} ").wait_for(timeout=10_000)
+        third = settled_shot(page, SCENE_CLIP)
+        assert changed(second, third) > 0.001, "picking a bin changed nothing"
+        page.screenshot(path=tmp_path / "viewer.png")
+        assert page.errors == [], page.errors
+    assert "http://127.0.0.1:" in proc.output and "ssh -N -L" in proc.output
+
+
+def test_view_of_a_newer_store_says_so_in_page_and_terminal(browser, tmp_path):
+    fs = make_store(tmp_path / "new.zarr", n_objects=1, n_views=2, n_grasps=8, n_points=32)
+    doc = json.loads((fs.path / "zarr.json").read_text())
+    doc["attributes"]["format_version"] = "9.0.0"
+    (fs.path / "zarr.json").write_text(json.dumps(doc))
+    with acbins_view(str(fs.path)) as (url, proc), page_of(browser) as page:
+        page.goto(url)
+        page.get_by_text("format 9.0.0 is newer").wait_for(timeout=30_000)
+        assert page.errors == [], page.errors
+    assert "format 9.0.0 is newer" in proc.output
+
+
+def test_view_of_a_failed_object_shows_its_failure(browser, small_store):
+    with acbins_view(str(small_store.path), "--object", "2") as (url, proc), page_of(browser) as p:
+        p.goto(url)
+        p.get_by_text("synthetic failure of object 2").first.wait_for(timeout=30_000)
+        assert p.locator("#acbins-bin-grid").count() == 0
+        assert p.errors == [], p.errors
+    assert "synthetic failure of object 2" in proc.output
+
+
+# --- show --html --------------------------------------------------------------------------------
+def write_html(store: Path, out: Path, *args: str) -> Path:
+    app = typer.Typer()
+    app.command()(show_command)
+    r = CliRunner().invoke(app, [str(store), "--object", "0", "--html", str(out), *args])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+HTML_CLIP = {"x": 0, "y": 0, "width": 900, "height": 780}  # the canvas, left of the panel
+
+
+def test_html_file_draws_offline_and_follows_view_and_bin(browser, small_store, tmp_path):
+    f = write_html(small_store.path, tmp_path / "v.html", "--max-grasps", "60")
+    with page_of(browser) as page:
+        requests: list[str] = []
+        page.on("request", lambda r: requests.append(r.url))
+        page.goto(f.as_uri())
+        page.wait_for_selector("body[data-ready='1']", timeout=10_000)
+        first = settled_shot(page, HTML_CLIP)
+        assert drawn_fraction(first) > 0.01, "the scene is blank"
+        assert page.evaluate("window.acbinsDrawn") == {"view": 0, "points": 512, "grasps": 40}
+
+        page.select_option("#sv", "2")
+        second = settled_shot(page, HTML_CLIP)
+        assert page.evaluate("window.acbinsDrawn")["points"] == 498
+        assert changed(first, second) > 0.002
+
+        b, n = busiest_bin(small_store, 0, 2)
+        page.click(f"#grid td[data-bin='{b}']")
+        third = settled_shot(page, HTML_CLIP)
+        assert page.evaluate("window.acbinsDrawn")["grasps"] == n
+        assert changed(second, third) > 0.001
+        assert page.errors == [], page.errors
+        assert requests == [f.as_uri()], f"the file fetched more than itself: {requests}"
