@@ -211,9 +211,10 @@ class DatasetViewer:
         tr = self.opt.trials[int(self.g_trial.value)]
         self.g_trial_info.content = html.escape(f"{tr.object_id}, view {tr.view}: {tr.summary()}")
         self._trial_asked = tr.asked
-        if 0 <= tr.index < len(self.infos) and self.infos[tr.index].id == tr.object_id:
+        by_id = {i.id: i for i in self.infos}
+        if tr.object_id in by_id:  # by id: the report may come from another store of the objects
             with self.server.atomic():
-                self.g_object.value = self.infos[tr.index].label
+                self.g_object.value = by_id[tr.object_id].label
                 self.g_view.value = tr.view
             self.redraw()
         else:

@@ -1,0 +1,275 @@
+"""The viewer's scene (acbins.viz.scene), the HTML document and the viser app without a browser."""
+
+from __future__ import annotations
+
+import base64
+import json
+import socket
+
+import numpy as np
+import pytest
+from model_helpers import TINY
+from store_factory import make_store
+
+from acbins import se3
+from acbins.bins import BinSpec
+from acbins.conventions import CONTROL_POINTS
+from acbins.errors import SourceError
+from acbins.evaluate.report import jsonable
+from acbins.evaluate.run import trial_metrics
+from acbins.viz import scene as S
+from acbins.viz.html import scene_document, write_html
+from acbins.viz.show import bin_colors
+
+SPEC = BinSpec(8, 4)
+
+
+@pytest.fixture(scope="module")
+def fs(tmp_path_factory):
+    p = tmp_path_factory.mktemp("scene") / "s.zarr"
+    return make_store(p, n_objects=4, n_views=3, n_grasps=40, n_points=128, failed=(2,),
+                      pending=(3,))  # fmt: skip
+
+
+def test_object_infos_states_and_failure(fs):
+    infos = S.object_infos(fs.open())
+    assert [i.state for i in infos] == ["done", "done", "failed", "pending"]
+    assert infos[2].failure == "render: RuntimeError: synthetic failure of object 2"
+    assert infos[1].id == fs.objects[1].id and infos[1].split == fs.objects[1].split
+    assert "[failed]" in infos[2].label and "[" not in infos[0].label
+    assert S.object_infos_one(fs.open(), 2) == infos[2]
+
+
+def test_view_scene_is_the_store_view(fs):
+    sc = S.view_scene(fs.open(), 1, 2, SPEC)
+    d = fs.data[1]
+    n = int(d["n_points"][2])
+    assert sc.points.shape == (n, 3)
+    np.testing.assert_allclose(sc.points, d["points"][2, :n], atol=1e-6)
+    # the stored 7-vectors back to poses: inv(camera_pose) @ G_obj
+    want = se3.inverse(d["camera_pose"][2]) @ d["pose"]
+    np.testing.assert_allclose(sc.poses, want, atol=1e-5)
+    assert np.array_equal(sc.labels, fs.labels["y8p4"][1][2]) and sc.label_source == "stored"
+    assert np.array_equal(sc.success, d["success"])
+    counts = sc.counts("success")
+    assert counts.sum() == d["success"].sum()
+    assert np.array_equal(counts + sc.counts("failed"), sc.counts("all"))
+    assert S.view_scene(fs.open(), 1, 2, BinSpec(16, 8)).label_source == "computed"
+
+
+@pytest.mark.parametrize(
+    ("index", "view", "match"),
+    [(2, 0, "failed .*synthetic failure"), (3, 0, "no data yet"), (0, 3, "view 3 out of range"),
+     (9, 0, "object 9 out of range")],
+)  # fmt: skip
+def test_view_scene_errors_name_the_store_and_why(fs, index, view, match):
+    with pytest.raises(S.SceneError, match=match) as e:
+        S.view_scene(fs.open(), index, view, SPEC)
+    assert str(fs.path) in str(e.value)
+
+
+def test_select_grasps_filters_and_caps():
+    flat = np.array([0, 1, 1, 2, 1, 1, 0])
+    ok = np.array([1, 1, 0, 1, 1, 1, 0], dtype=bool)
+    assert S.select_grasps(flat, ok).tolist() == [0, 1, 3, 4, 5]
+    assert S.select_grasps(flat, ok, bin=1).tolist() == [1, 4, 5]
+    assert S.select_grasps(flat, ok, bin=1, which="failed").tolist() == [2]
+    assert S.select_grasps(flat, ok, which="all", bin=0).tolist() == [0, 6]
+    a = S.select_grasps(flat, ok, max_count=2, seed=3)
+    assert len(a) == 2 and set(a) <= {0, 1, 3, 4, 5} and (np.diff(a) > 0).all()
+    assert np.array_equal(a, S.select_grasps(flat, ok, max_count=2, seed=3))
+    with pytest.raises(ValueError, match="success filter"):
+        S.select_grasps(flat, ok, which="good")
+
+
+def test_wireframe_is_the_control_point_gripper():
+    w = S.gripper_wireframes(np.eye(4)[None])[0]  # (4, 2, 3) grasp frame
+    assert w.shape == (4, 2, 3)
+    np.testing.assert_allclose(w[0, 0], 0.0)  # base
+    np.testing.assert_allclose(w[0, 1], [0, 0, CONTROL_POINTS[2, 2]], atol=1e-12)  # mid
+    np.testing.assert_allclose(w[1], CONTROL_POINTS[[2, 3]])  # across the finger bases
+    np.testing.assert_allclose(w[2:, 1], CONTROL_POINTS[[4, 5]])  # the fingertips
+    rng = np.random.default_rng(0)
+    T = np.tile(np.eye(4), (5, 1, 1))
+    T[:, :3, :3] = se3.random_rotations(rng, 5)
+    T[:, :3, 3] = rng.normal(size=(5, 3))
+    got = S.gripper_wireframes(T)
+    np.testing.assert_allclose(
+        got, se3.transform_points(T[:, None, None], w[None])[:, 0], atol=1e-12
+    )
+
+
+def test_colours_by_bin_and_success():
+    c = S.grasp_colours(np.array([0, 5, 31]), np.array([True, False, True]), SPEC, "bin")
+    np.testing.assert_allclose(c, bin_colors(SPEC)[[0, 5, 31]])
+    c = S.grasp_colours(np.array([0, 5]), np.array([True, False]), SPEC, "success")
+    np.testing.assert_allclose(c, [S.GOOD_RGB, S.BAD_RGB])
+    d = S.depth_colours(np.array([[0, 0, 0.7], [0, 0, 0.9], [0, 0, 0.8]]))
+    assert d[0, 0] < d[2, 0] < d[1, 0] and d.max() < 1
+
+
+def test_bin_name_and_grid():
+    assert S.bin_name(SPEC, 11) == "pitch 1 [45-90°), yaw 3 [135-180°)"
+    g = S.bin_grid(SPEC, np.arange(32))
+    assert g.shape == (4, 8) and g[1, 3] == 11
+
+
+# --- an `acbins sample` output and an `acbins evaluate` report ----------------------------------
+@pytest.fixture(scope="module")
+def sample_file(fs, tmp_path_factory):
+    """A real ``acbins sample`` output: a 2-step GoNet, sampled the way the CLI does."""
+    import torch
+
+    from acbins.model.cvae import ModelConfig
+    from acbins.model.train import TrainConfig, Trainer
+    from acbins.sample import load_run, sample_grasps
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("run")
+    train = make_store(root / "t.zarr", n_objects=3, n_grasps=20)  # objects 0, 1 train; 2 test
+    cfg = TrainConfig(store=str(train.path), model="gonet", out=str(root / "g"), batch_size=2,
+                      grasps=8, device="cpu", hard_negatives=0)  # fmt: skip
+    Trainer(cfg, model_config=ModelConfig("gonet", 8, 4, backbone=TINY), log=lambda s: 0).fit(
+        max_steps=2
+    )
+    run = load_run(root / "g")
+    pts = fs.data[0]["points"][0][: fs.data[0]["n_points"][0]]
+    res = sample_grasps(run, pts, np.full(12, 5), seed=0)
+    out = root / "g.npz"
+    np.savez(out, spec=run.spec.name, **res)  # exactly as cli/sample.py writes it
+    return out, res
+
+
+def test_load_sample_reads_the_sample_command_output(sample_file):
+    path, res = sample_file
+    s = S.load_sample(path)
+    assert s.spec == SPEC and s.poses.shape == (12, 4, 4)
+    np.testing.assert_allclose(s.poses, res["poses"])
+    assert np.array_equal(s.in_bin, res["in_bin"]) and (s.asked == 5).all()
+
+
+def test_load_sample_refuses_other_files(tmp_path):
+    np.savez(tmp_path / "x.npz", points=np.zeros((3, 3)))
+    with pytest.raises(SourceError, match=r"x\.npz: not an acbins sample output: no spec"):
+        S.load_sample(tmp_path / "x.npz")
+    (tmp_path / "y.npz").write_text("not a zip")
+    with pytest.raises(SourceError, match=r"y\.npz: cannot read"):
+        S.load_sample(tmp_path / "y.npz")
+
+
+def write_report_json(path, ids=("a", "b", "c")):
+    """A report.json whose trials are rows as the evaluator makes them (trial_metrics, then
+    method/object/index/view/asked), NaNs as null as write_report does."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for k, oid in enumerate(ids):
+        T = np.tile(np.eye(4), (6, 1, 1))
+        T[:, :3, 3] = rng.normal(scale=0.01, size=(6, 3))
+        kept = np.array([1, 1, 0, 1, 0, 1], dtype=bool)
+        row, _ = trial_metrics(T[:2], T, kept, kept, rng.uniform(size=6), np.arange(6), 2)
+        row.update(method="gonet[y8p4]/pca", object=oid, index=k, view=k % 2, asked=[5, 9])
+        rows.append(row)
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "report.json").write_text(json.dumps(jsonable({"trials": rows}), allow_nan=False))
+    return rows
+
+
+def test_load_trials(tmp_path):
+    rows = write_report_json(tmp_path / "rep")
+    t = S.load_trials(tmp_path / "rep")
+    assert [x.index for x in t] == [0, 1, 2] and t[1].view == 1 and t[0].asked == (5, 9)
+    assert t[0].metrics["kept"] == rows[0]["kept"] == 4
+    assert "kept 4 of 6 (67%)" in t[0].summary()
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(SourceError, match=r"bad\.json: not an acbins evaluate report"):
+        S.load_trials(tmp_path / "bad.json")
+
+
+# --- the HTML document ---------------------------------------------------------------------------
+def _dec(b64: str, dtype: str) -> np.ndarray:
+    return np.frombuffer(base64.b64decode(b64), dtype=np.dtype(dtype).newbyteorder("<"))
+
+
+def test_html_document_holds_every_view(fs, tmp_path):
+    st = fs.open()
+    doc = scene_document(st, 1, SPEC, view=2, max_grasps=7)
+    assert len(doc["views"]) == 3 and doc["start"] == {"view": 2, "max": 7, "which": "success"}
+    assert doc["object"]["id"] == fs.objects[1].id and doc["spec"]["ny"] == 8
+    v = doc["views"][2]
+    sc = S.view_scene(st, 1, 2, SPEC)
+    np.testing.assert_array_equal(_dec(v["points"], "f4").reshape(-1, 3), sc.points)
+    rows = _dec(v["poses"], "f4").reshape(-1, 3, 4)
+    flat = _dec(v["flat"], "u1")
+    ok = _dec(v["success"], "u1").astype(bool)
+    # the same grasps in another (seeded) order: match them by pose
+    order = np.random.default_rng([0, 1, 2]).permutation(40)
+    np.testing.assert_allclose(rows, sc.poses[order, :3], atol=1e-6)
+    assert np.array_equal(flat, sc.flat[order]) and np.array_equal(ok, sc.success[order])
+    assert doc["yfov_deg"] == pytest.approx(30.0, abs=1e-6)
+    out = write_html(st, 1, SPEC, tmp_path / "a.html")
+    text = out.read_text()
+    assert "http://" not in text and "https://" not in text and "<script src" not in text
+    with pytest.raises(S.SceneError, match="failed"):
+        scene_document(st, 2, SPEC)
+
+
+# --- the viser app, in process -------------------------------------------------------------------
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_viewer_filters_overlay_and_trials(fs, sample_file, tmp_path):
+    from acbins.viz.viewer import ALL_BINS, DatasetViewer, ViewerOptions
+
+    write_report_json(tmp_path / "rep", ids=[fs.objects[0].id, fs.objects[1].id, "elsewhere"])
+    opts = ViewerOptions(SPEC, max_count=100, sample=S.load_sample(sample_file[0]),
+                         trials=S.load_trials(tmp_path / "rep"))  # fmt: skip
+    logged: list[str] = []
+    v = DatasetViewer(fs.path, opts, port=_port(), log=logged.append)
+    try:
+        assert v.url.startswith("http://127.0.0.1:")
+        sc = v.scene
+        assert sc is not None and sc.info.index == 0 and sc.view == 0
+        n_ok = int(sc.success.sum())
+        assert f"drawn {n_ok} " in v.g_info.content
+        b = int(np.argmax(sc.counts()))
+        v.g_bin.value = f"{b}: p{b // 8} y{b % 8}"
+        v.redraw()
+        assert f"drawn {sc.counts()[b]} " in v.g_info.content
+        assert f'data-bin="{b}"' in v.g_grid.content and "2px solid" in v.g_grid.content
+        v.g_which.value = "failed"
+        v.g_bin.value = ALL_BINS
+        v.g_max.value = 3
+        v.redraw()
+        assert "drawn 3 " in v.g_info.content
+        # the evaluation's second trial: object 1, view 1, asked bins starred
+        v.g_trial.value = 1
+        v._goto_trial()
+        assert v.scene.info.index == 1 and v.scene.view == 1
+        assert f"{fs.objects[1].id}, view 1: gonet[y8p4]/pca" in v.g_trial_info.content
+        assert ">0*<" in v.g_grid.content or ">1*<" in v.g_grid.content  # bins 5, 9 starred
+        assert v.g_grid.content.count("*<") == 2
+        v.g_trial.value = 2
+        v._goto_trial()
+        assert "object elsewhere is not here" in logged[-1]
+        # a failed object: no scene, the reason in the page and in the log
+        v.g_object.value = v.infos[2].label
+        v.redraw()
+        assert v.scene is None and "synthetic failure" in logged[-1]
+        assert "synthetic failure" in v._status.content
+    finally:
+        v.close()
+
+
+def test_viewer_of_a_missing_store_serves_the_reason(tmp_path):
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    logged: list[str] = []
+    v = DatasetViewer(tmp_path / "nope.zarr", ViewerOptions(SPEC), port=_port(), log=logged.append)
+    try:
+        assert v.store is None and str(tmp_path / "nope.zarr") in v.error
+        assert logged and logged[0].startswith("error: ") and "nope.zarr" in v._status.content
+    finally:
+        v.close()
