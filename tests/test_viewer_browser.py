@@ -202,6 +202,7 @@ def test_view_draws_and_follows_view_and_bin(browser, small_store, tmp_path):
         page.get_by_text(f"drawn {n} ").wait_for(timeout=10_000)
         third = settled_shot(page, SCENE_CLIP)
         assert changed(second, third) > 0.001, "picking a bin changed nothing"
+        assert np.array_equal(grid_counts(page), stored_counts(small_store, 0, 2))
         page.screenshot(path=tmp_path / "viewer.png")
         assert page.errors == [], page.errors
     assert "http://127.0.0.1:" in proc.output and "ssh -N -L" in proc.output

@@ -73,6 +73,7 @@ def test_select_grasps_filters_and_caps():
     ok = np.array([1, 1, 0, 1, 1, 1, 0], dtype=bool)
     assert S.select_grasps(flat, ok).tolist() == [0, 1, 3, 4, 5]
     assert S.select_grasps(flat, ok, bin=1).tolist() == [1, 4, 5]
+    assert ok.sum() == 5, "selecting must not change the caller's success array"
     assert S.select_grasps(flat, ok, bin=1, which="failed").tolist() == [2]
     assert S.select_grasps(flat, ok, which="all", bin=0).tolist() == [0, 6]
     a = S.select_grasps(flat, ok, max_count=2, seed=3)
@@ -238,6 +239,8 @@ def test_viewer_filters_overlay_and_trials(fs, sample_file, tmp_path):
         v.g_bin.value = f"{b}: p{b // 8} y{b % 8}"
         v.redraw()
         assert f"drawn {sc.counts()[b]} " in v.g_info.content
+        assert f"{n_ok} of 40 grasps succeed" in v.g_info.content  # the filter left them alone
+        assert v.scene.counts().sum() == n_ok
         assert f'data-bin="{b}"' in v.g_grid.content and "2px solid" in v.g_grid.content
         v.g_which.value = "failed"
         v.g_bin.value = ALL_BINS

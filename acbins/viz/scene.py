@@ -109,8 +109,9 @@ class ViewScene:
 
 
 def _mask(success: np.ndarray, which: SuccessFilter) -> np.ndarray:
+    """A new bool mask (callers combine it in place; never the caller's array itself)."""
     if which == "success":
-        return np.asarray(success, dtype=bool)
+        return np.array(success, dtype=bool)
     if which == "failed":
         return ~np.asarray(success, dtype=bool)
     if which == "all":

@@ -34,7 +34,7 @@ from acbins.viz.show import bin_colors
 MeshLookup = Callable[[int], trimesh.Trimesh | None]
 Log = Callable[[str], None]
 
-POINT_SIZE = 0.0025  # m: visible at 0.7-0.9 m viewing distance, small next to a 5 cm object
+POINT_SIZE = 0.002  # m: visible at 0.7-0.9 m viewing distance, small next to a 5 cm object
 LINE_THICKNESS = 2.0  # screen pixels
 ALL_BINS = "all bins"
 
@@ -275,7 +275,7 @@ class DatasetViewer:
         if mesh is not None:
             v = se3.transform_points(se3.inverse(sc.camera_pose), np.asarray(mesh.vertices))
             sc_.add_mesh_simple("/mesh", v.astype(np.float32), np.asarray(mesh.faces),
-                                color=(180, 180, 200), opacity=0.45)  # fmt: skip
+                                color=(140, 170, 230), opacity=0.5)  # fmt: skip
         else:
             sc_.remove_by_name("/mesh")
             if self.g_mesh.value:
