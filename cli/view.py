@@ -62,6 +62,7 @@ def view(
 
         return find_mesh(viewer.store, i)
 
+    notice = None
     if object_ is not None:
         try:
             from acbins.store import open_store
@@ -69,13 +70,15 @@ def view(
 
             opts.object_index = resolve_object(open_store(store), object_)
         except AcbinsError as e:
-            log(f"error: {e}")  # the page says it too; the viewer opens the first object
+            notice = f"{e}; showing the first object instead"
     try:
         viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log)
     except OSError as e:  # the port is taken
         console.print(f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False)
         raise typer.Exit(2) from None
-    typer.echo(f"acbins view: open {viewer.url}", err=False)
+    if notice is not None and viewer.error is None:
+        viewer.report(notice)  # in the page and in the terminal
+    typer.echo(f"acbins view: open {viewer.url}")
     if host in ("127.0.0.1", "localhost"):
         typer.echo(
             f"from another machine: ssh -N -L {port}:127.0.0.1:{port} THIS_HOST, "

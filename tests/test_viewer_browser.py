@@ -220,12 +220,21 @@ def test_view_of_a_newer_store_says_so_in_page_and_terminal(browser, tmp_path):
     assert "format 9.0.0 is newer" in proc.output
 
 
-def test_view_of_a_failed_object_shows_its_failure(browser, small_store):
-    with acbins_view(str(small_store.path), "--object", "2") as (url, proc), page_of(browser) as p:
+def test_view_of_a_missing_then_a_failed_object_says_why(browser, small_store):
+    with (
+        acbins_view(str(small_store.path), "--object", "nope") as (url, proc),
+        page_of(browser) as p,
+    ):
         p.goto(url)
-        p.get_by_text("synthetic failure of object 2").first.wait_for(timeout=30_000)
-        assert p.locator("#acbins-bin-grid").count() == 0
+        p.get_by_text("no object with id 'nope'; showing the first object").wait_for(timeout=30_000)
+        p.get_by_text("view 0 of 4: 512 points").wait_for(timeout=10_000)  # the first object
+        # pick the failed object in the page's object list
+        p.locator('input[role=combobox][value^="0: "]').click()
+        p.get_by_role("option", name=f"2: {small_store.objects[2].id}", exact=False).click()
+        p.get_by_text("synthetic failure of object 2").first.wait_for(timeout=10_000)
+        p.wait_for_function("!document.querySelector('#acbins-bin-grid')", timeout=10_000)
         assert p.errors == [], p.errors
+    assert "no object with id 'nope'" in proc.output
     assert "synthetic failure of object 2" in proc.output
 
 

@@ -123,7 +123,7 @@ class DatasetViewer:
         self.server.gui.add_markdown(f"**acbins view** `{html.escape(str(self.path))}`")
         self._status = self.server.gui.add_markdown("")
         if self.error is not None:
-            self._report(self.error)
+            self.report(self.error)
             return
         self._build_gui()
         self.redraw()
@@ -139,7 +139,7 @@ class DatasetViewer:
         self.server.stop()
 
     # -- GUI -----------------------------------------------------------------------------------
-    def _report(self, message: str | None) -> None:
+    def report(self, message: str | None) -> None:
         """Show ``message`` in the page (``None`` clears it) and print it to the terminal."""
         if message is None:
             self._status.content = ""
@@ -218,7 +218,7 @@ class DatasetViewer:
                 self.g_view.value = tr.view
             self.redraw()
         else:
-            self._report(f"{self.path}: the evaluation's object {tr.object_id} is not here")
+            self.report(f"{self.path}: the evaluation's object {tr.object_id} is not here")
 
     # -- drawing -------------------------------------------------------------------------------
     def _selected_bin(self) -> int | None:
@@ -251,9 +251,9 @@ class DatasetViewer:
             for name in ("/cloud", "/grasps", "/mesh", "/sample"):
                 self.server.scene.remove_by_name(name)
             self.g_grid.content = ""
-            self._report(str(e))
+            self.report(str(e))
             return
-        self._report(None)
+        self.report(None)
         self.scene = sc
         sel = self._selected_bin()
         idx = S.select_grasps(
@@ -279,7 +279,7 @@ class DatasetViewer:
         else:
             sc_.remove_by_name("/mesh")
             if self.g_mesh.value:
-                self._report(f"{self.path}: no mesh for {info.id} (source folder unreachable)")
+                self.report(f"{self.path}: no mesh for {info.id} (source folder unreachable)")
         self._draw_sample(sc)
         sc_.add_frame("/camera", axes_length=0.05, axes_radius=0.002)
         self.g_grid.content = _grid_html(self.spec, sc.counts("success"), sel, self._trial_asked)
