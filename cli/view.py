@@ -51,7 +51,7 @@ def view(
         if evaluation is not None:
             opts.trials = S.load_trials(evaluation)
     except AcbinsError as e:
-        console.print(f"[red]error:[/red] {e}", highlight=False)
+        console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
 
     def log(msg: str) -> None:
@@ -74,7 +74,9 @@ def view(
     try:
         viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log)
     except OSError as e:  # the port is taken
-        console.print(f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False)
+        console.print(
+            f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False, soft_wrap=True
+        )
         raise typer.Exit(2) from None
     if notice is not None and viewer.error is None:
         viewer.report(notice)  # in the page and in the terminal

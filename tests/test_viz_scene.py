@@ -276,3 +276,25 @@ def test_viewer_of_a_missing_store_serves_the_reason(tmp_path):
         assert logged and logged[0].startswith("error: ") and "nope.zarr" in v._status.content
     finally:
         v.close()
+
+
+# --- the CLI's refusals ---------------------------------------------------------------------------
+def test_cli_refusals(fs, tmp_path):
+    import typer
+    from typer.testing import CliRunner
+
+    from acbins.cli.show import show
+    from acbins.cli.view import view
+
+    app = typer.Typer()
+    app.command("show")(show)
+    app.command("view")(view)
+    r = CliRunner().invoke(app, ["show", str(fs.path), "--object", "0"])
+    assert r.exit_code == 2 and "--out FILE.png, --html FILE.html or both" in r.output
+    r = CliRunner().invoke(app, ["show", str(fs.path), "--object", "2", "--html", "x.html"])
+    assert r.exit_code == 2 and "synthetic failure of object 2" in r.output
+    np.savez(tmp_path / "x.npz", points=np.zeros((3, 3)))
+    r = CliRunner().invoke(app, ["view", str(fs.path), "--sample", str(tmp_path / "x.npz")])
+    assert r.exit_code == 2 and "not an acbins sample output" in r.output
+    r = CliRunner().invoke(app, ["view", str(fs.path), "--evaluation", str(tmp_path)])
+    assert r.exit_code == 2 and "report.json" in r.output
