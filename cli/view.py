@@ -73,18 +73,21 @@ def view(
             notice = f"{e}; showing the first object instead"
     try:
         viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log)
-    except OSError as e:  # the port is taken
+    except OSError as e:  # the address cannot be bound at all
         console.print(
             f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False, soft_wrap=True
         )
         raise typer.Exit(2) from None
     if notice is not None and viewer.error is None:
         viewer.report(notice)  # in the page and in the terminal
+    bound = viewer.server.get_port()  # viser moves on to the next free port when one is taken
+    if bound != port:
+        typer.echo(f"port {port} is in use; serving on {bound}")
     typer.echo(f"acbins view: open {viewer.url}")
     if host in ("127.0.0.1", "localhost"):
         typer.echo(
-            f"from another machine: ssh -N -L {port}:127.0.0.1:{port} THIS_HOST, "
-            f"then open http://localhost:{port}"
+            f"from another machine: ssh -N -L {bound}:127.0.0.1:{bound} THIS_HOST, "
+            f"then open http://localhost:{bound}"
         )
     try:
         while True:
