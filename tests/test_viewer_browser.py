@@ -4,7 +4,9 @@ by Playwright (which cannot download its own browser here, so it is given the sy
 Each test starts what it looks at and always stops it (fixtures with finally): `acbins view` as
 a subprocess bound to 127.0.0.1 on a free port, chromium through Playwright. Where chromium or
 Playwright is not installed (`make setup` installs both when it runs as root), these tests
-skip with that reason.
+skip with that reason. The `acbins view` tests start a server and a WebGL page each (5-15 s on
+a busy 2-core machine) and are marked slow; the HTML file's test is in the default suite. The
+viewer's logic without a browser is tested in test_viz_scene.py.
 """
 
 from __future__ import annotations
@@ -176,7 +178,7 @@ def stored_counts(fs, index: int, view: int) -> np.ndarray:
 
 
 # --- acbins view --------------------------------------------------------------------------------
-@pytest.mark.slow  # about 10 s: a viser server, a WebGL page and three redraws
+@pytest.mark.slow  # 10-17 s: starts `acbins view`, a WebGL page and three redraws
 def test_view_draws_and_follows_view_and_bin(browser, small_store, tmp_path):
     with acbins_view(str(small_store.path)) as (url, proc), page_of(browser) as page:
         page.goto(url)
@@ -208,6 +210,7 @@ def test_view_draws_and_follows_view_and_bin(browser, small_store, tmp_path):
     assert "http://127.0.0.1:" in proc.output and "ssh -N -L" in proc.output
 
 
+@pytest.mark.slow  # 4-8 s: starts `acbins view` and a WebGL page
 def test_view_of_a_newer_store_says_so_in_page_and_terminal(browser, tmp_path):
     fs = make_store(tmp_path / "new.zarr", n_objects=1, n_views=2, n_grasps=8, n_points=32)
     doc = json.loads((fs.path / "zarr.json").read_text())
@@ -220,6 +223,7 @@ def test_view_of_a_newer_store_says_so_in_page_and_terminal(browser, tmp_path):
     assert "format 9.0.0 is newer" in proc.output
 
 
+@pytest.mark.slow  # 4-10 s: starts `acbins view` and a WebGL page
 def test_view_of_a_missing_then_a_failed_object_says_why(browser, small_store):
     with (
         acbins_view(str(small_store.path), "--object", "nope") as (url, proc),
