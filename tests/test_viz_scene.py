@@ -235,6 +235,15 @@ def test_viewer_filters_overlay_and_trials(fs, sample_file, tmp_path):
         assert sc is not None and sc.info.index == 0 and sc.view == 0
         n_ok = int(sc.success.sum())
         assert f"drawn {n_ok} " in v.g_info.content
+        assert v.drawn == {"cloud": len(sc.points), "grasps": n_ok, "mesh": 0, "sample": 12}
+        v.g_cloud.value = False
+        v.g_sample.value = False
+        v.redraw()
+        assert v.drawn["cloud"] == 0 and v.drawn["sample"] == 0
+        v.g_mesh.value = True  # no mesh lookup: the page says why
+        v.redraw()
+        assert v.drawn["mesh"] == 0 and "no mesh for" in logged[-1]
+        v.g_mesh.value = False
         b = int(np.argmax(sc.counts()))
         v.g_bin.value = f"{b}: p{b // 8} y{b % 8}"
         v.redraw()
@@ -262,6 +271,37 @@ def test_viewer_filters_overlay_and_trials(fs, sample_file, tmp_path):
         v.redraw()
         assert v.scene is None and "synthetic failure" in logged[-1]
         assert "synthetic failure" in v._status.content
+    finally:
+        v.close()
+
+
+def test_mesh_in_camera_meets_the_cloud(fs):
+    from store_factory import RADIUS
+
+    sc = S.view_scene(fs.open(), 1, 1, SPEC)
+    centre_obj = np.array([[0.01, -0.02, 0.05]])  # the factory's object 1 sphere centre
+    c = S.mesh_in_camera(centre_obj, sc.camera_pose)[0]
+    np.testing.assert_allclose(np.linalg.norm(sc.points - c, axis=1), RADIUS, atol=1e-6)
+
+
+def test_viewer_looks_the_mesh_up_once(fs):
+    import trimesh
+
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    asked = []
+
+    def lookup(i):
+        asked.append(i)
+        return trimesh.creation.icosphere(subdivisions=1, radius=0.05)
+
+    v = DatasetViewer(fs.path, ViewerOptions(SPEC), port=_port(), mesh_lookup=lookup, log=print)
+    try:
+        assert v.drawn["mesh"] == 0 and asked == []  # off until asked for
+        v.g_mesh.value = True
+        v.redraw()
+        v.redraw()
+        assert v.drawn["mesh"] == 80 and asked == [0]  # looked up once, then cached
     finally:
         v.close()
 

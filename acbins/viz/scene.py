@@ -206,6 +206,13 @@ def grasp_colours(
     raise ValueError(f"colour by must be bin or success, got {by!r}")
 
 
+def mesh_in_camera(vertices: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+    """Object-frame mesh vertices ``(V, 3)`` in the camera frame of ``camera_pose`` (the camera
+    in the object frame): ``inv(camera_pose) @ p``, metres."""
+    return se3.transform_points(se3.inverse(np.asarray(camera_pose, dtype=np.float64)),
+                                np.asarray(vertices, dtype=np.float64))  # fmt: skip
+
+
 def depth_colours(points: np.ndarray) -> np.ndarray:
     """Grey RGB ``(N, 3)`` in [0, 1] by camera depth z: near dark, far light (never white)."""
     z = np.asarray(points, dtype=np.float64)[:, 2] if len(points) else np.zeros(0)

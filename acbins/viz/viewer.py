@@ -24,7 +24,6 @@ import numpy as np
 import trimesh
 import viser
 
-from acbins import se3
 from acbins.bins import BinSpec
 from acbins.errors import AcbinsError
 from acbins.store.reader import Store, open_store
@@ -110,6 +109,8 @@ class DatasetViewer:
         self.scene: S.ViewScene | None = None
         self.store: Store | None = None
         self.infos: list[S.ObjectInfo] = []
+        # what the scene holds now: points, grippers, mesh faces, sample grippers (for tests)
+        self.drawn: dict[str, int] = {"cloud": 0, "grasps": 0, "mesh": 0, "sample": 0}
         try:
             self.store = open_store(self.path)
             self.infos = S.object_infos(self.store)
@@ -250,6 +251,7 @@ class DatasetViewer:
             self.scene = None
             for name in ("/cloud", "/grasps", "/mesh", "/sample"):
                 self.server.scene.remove_by_name(name)
+            self.drawn = dict.fromkeys(self.drawn, 0)
             self.g_grid.content = ""
             self.report(str(e))
             return
@@ -261,19 +263,23 @@ class DatasetViewer:
             max_count=int(self.g_max.value), seed=sc.info.index * 1000 + sc.view,
         )  # fmt: skip
         sc_ = self.server.scene
+        self.drawn = dict.fromkeys(self.drawn, 0)
         if self.g_cloud.value and len(sc.points):
+            self.drawn["cloud"] = len(sc.points)
             sc_.add_point_cloud(
                 "/cloud", sc.points, _rgb255(S.depth_colours(sc.points)),
                 point_size=POINT_SIZE, point_shape="circle", precision="float32",
             )  # fmt: skip
         else:
             sc_.remove_by_name("/cloud")
+        self.drawn["grasps"] = len(idx)
         self._draw_grasps("/grasps", sc.poses[idx],
                           S.grasp_colours(sc.flat[idx], sc.success[idx], self.spec,
                                           self.g_colour.value))  # fmt: skip
         mesh = self._mesh(index) if self.g_mesh.value else None
         if mesh is not None:
-            v = se3.transform_points(se3.inverse(sc.camera_pose), np.asarray(mesh.vertices))
+            self.drawn["mesh"] = len(mesh.faces)
+            v = S.mesh_in_camera(mesh.vertices, sc.camera_pose)
             sc_.add_mesh_simple("/mesh", v.astype(np.float32), np.asarray(mesh.faces),
                                 color=(140, 170, 230), opacity=0.5)  # fmt: skip
         else:
@@ -316,6 +322,7 @@ class DatasetViewer:
             self.server.scene.remove_by_name("/sample")
             return
         col = np.where(s.in_bin[:, None], S.GOOD_RGB, S.BAD_RGB)
+        self.drawn["sample"] = len(s.poses)
         self._draw_grasps("/sample/grasps", s.poses, col)
         if self.opt.sample_cloud is not None:
             pts = np.asarray(self.opt.sample_cloud, dtype=np.float32)
