@@ -64,20 +64,24 @@ class ObjectInfo:
         return f"{self.index}: {self.id} ({self.split}){tail}"
 
 
+def _info(store: Store, i: int, done: bool, failure) -> ObjectInfo:
+    ob = store.objects
+    state = "done" if done else ("failed" if failure is not None else "pending")
+    reason = (
+        None if failure is None else f"{failure.stage}: {failure.error_type}: {failure.message}"
+    )
+    return ObjectInfo(i, str(ob.id[i]), str(ob.category[i]), str(ob.split[i]), state, reason)
+
+
 def object_infos(store: Store) -> list[ObjectInfo]:
     """Every object of ``store`` in store order, with its state and failure reason."""
-    done = store.done
-    fails = store.failures
-    ob = store.objects
-    out = []
-    for i in range(store.n_objects):
-        f = fails.get(i)
-        state = "done" if done[i] else ("failed" if f is not None else "pending")
-        reason = None if f is None else f"{f.stage}: {f.error_type}: {f.message}"
-        out.append(
-            ObjectInfo(i, str(ob.id[i]), str(ob.category[i]), str(ob.split[i]), state, reason)
-        )
-    return out
+    done, fails = store.done, store.failures
+    return [_info(store, i, bool(done[i]), fails.get(i)) for i in range(store.n_objects)]
+
+
+def object_infos_one(store: Store, index: int) -> ObjectInfo:
+    """:func:`object_infos` of one object."""
+    return _info(store, index, bool(store.done[index]), store.failures.get(index))
 
 
 # --- one view -----------------------------------------------------------------------------------
@@ -149,18 +153,6 @@ def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
         labels=np.asarray(labels, dtype=np.int64),
         label_source=source,
         camera_pose=np.asarray(v.camera_pose, dtype=np.float64),
-    )
-
-
-def object_infos_one(store: Store, index: int) -> ObjectInfo:
-    """:func:`object_infos` of one object (reads only its own records)."""
-    ob = store.objects
-    f = store.failures.get(index)
-    done = bool(store.done[index])
-    state = "done" if done else ("failed" if f is not None else "pending")
-    reason = None if f is None else f"{f.stage}: {f.error_type}: {f.message}"
-    return ObjectInfo(
-        index, str(ob.id[index]), str(ob.category[index]), str(ob.split[index]), state, reason
     )
 
 
