@@ -11,7 +11,7 @@ metres), built by :mod:`acbins.viz.scene`.
 Grasps are stored as their 3x4 pose rows in a seeded random order per view, so "at most N" is
 the first N that pass the filters, a random subset; the gripper wireframe's grasp-frame
 points come from :func:`acbins.viz.scene.gripper_wireframes` of the identity. Size: about
-``V * (12 N + 49 G)`` bytes before base64 (4/3): 8 MB for 100 views of 1024 points and 1000
+``V * (12 N + 50 G)`` bytes before base64 (4/3): 8.3 MB for 100 views of 1024 points and 1000
 grasps.
 """
 
