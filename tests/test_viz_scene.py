@@ -181,6 +181,9 @@ def test_load_trials(tmp_path):
     assert [x.index for x in t] == [0, 1, 2] and t[1].view == 1 and t[0].asked == (5, 9)
     assert t[0].metrics["kept"] == rows[0]["kept"] == 4
     assert "kept 4 of 6 (67%)" in t[0].summary()
+    assert t[0].spec_name == "y8p4"
+    assert S.Trial("gonet[y16p8#2]/pca", "x", 0, 0, (), {}).spec_name == "y16p8"
+    assert S.Trial("graspnet", "x", 0, 0, (), {}).spec_name is None
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(SourceError, match=r"bad\.json: not an acbins evaluate report"):
         S.load_trials(tmp_path / "bad.json")
@@ -266,6 +269,12 @@ def test_viewer_filters_overlay_and_trials(fs, sample_file, tmp_path):
         v.g_trial.value = 2
         v._goto_trial()
         assert "object elsewhere is not here" in logged[-1]
+        # asked bins of another resolution are named, not starred on this grid
+        v.opt.trials[1] = S.Trial("gonet[y16p8]/pca", fs.objects[1].id, 1, 1, (70,), {})
+        v.g_trial.value = 1
+        v._goto_trial()
+        assert "asked bins [70] of y16p8" in v.g_trial_info.content
+        assert v.g_grid.content.count("*<") == 0
         # a failed object: no scene, the reason in the page and in the log
         v.g_object.value = v.infos[2].label
         v.redraw()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -290,6 +291,13 @@ class Trial:
     view: int
     asked: tuple[int, ...]
     metrics: dict[str, Any]
+
+    @property
+    def spec_name(self) -> str | None:
+        """The resolution its bins are asked in (``"y8p4"`` of ``gonet[y8p4#2]/pca``), or None
+        (plain ``graspnet`` asks no bin)."""
+        m = re.search(r"\[(y\d+p\d+)(?:#\d+)?\]", self.method)
+        return None if m is None else m.group(1)
 
     def summary(self) -> str:
         m = self.metrics

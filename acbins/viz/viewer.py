@@ -210,8 +210,16 @@ class DatasetViewer:
     def _goto_trial(self) -> None:
         assert self.opt.trials is not None
         tr = self.opt.trials[int(self.g_trial.value)]
-        self.g_trial_info.content = html.escape(f"{tr.object_id}, view {tr.view}: {tr.summary()}")
-        self._trial_asked = tr.asked
+        text = f"{tr.object_id}, view {tr.view}: {tr.summary()}"
+        # star the asked bins only where they are bins of the grid's resolution
+        same = tr.spec_name == self.spec.name
+        self._trial_asked = tr.asked if same else ()
+        if tr.asked and not same:
+            text += (
+                f"; asked bins {list(tr.asked)} of {tr.spec_name} (the grid shows "
+                f"{self.spec.name}: start with --ny/--np of {tr.spec_name} to see them there)"
+            )
+        self.g_trial_info.content = html.escape(text)
         by_id = {i.id: i for i in self.infos}
         if tr.object_id in by_id:  # by id: the report may come from another store of the objects
             with self.server.atomic():
