@@ -40,6 +40,8 @@ def view(
     from acbins.viz.viewer import DatasetViewer, ViewerOptions
 
     spec = bin_spec_option(ny, np_)
+    if cloud is not None and sample is None:
+        raise typer.BadParameter("--cloud is the cloud of a --sample file; give --sample too")
     opts = ViewerOptions(spec=spec, view=view_, max_count=max_count)
     try:
         if sample is not None:

@@ -347,3 +347,5 @@ def test_cli_refusals(fs, tmp_path):
     assert r.exit_code == 2 and "not an acbins sample output" in r.output
     r = CliRunner().invoke(app, ["view", str(fs.path), "--evaluation", str(tmp_path)])
     assert r.exit_code == 2 and "report.json" in r.output
+    r = CliRunner().invoke(app, ["view", str(fs.path), "--cloud", str(tmp_path / "x.npz")])
+    assert r.exit_code == 2 and "give --sample too" in r.output
