@@ -45,7 +45,7 @@ def _playwright():
     except ImportError:
         pytest.skip("playwright is not installed (make setup installs it)")
     if not Path(CHROMIUM).is_file():
-        pytest.skip("no chromium at /usr/bin/chromium (make setup installs it as root)")
+        pytest.skip(f"no chromium at {CHROMIUM} (make setup installs it when run as root)")
     return sync_playwright
 
 
