@@ -1,0 +1,144 @@
+"""The physics judge: is a Panda grasp on a mesh a good grasp, by Acronym's shake test in MuJoCo?
+
+:func:`judge_grasps` is the one entry point (for ``check-labels``, ``relabel``, ``synth`` and
+``evaluate``): a mesh in the object frame (metres) and grasps ``(N, 4, 4)`` in the same frame
+give a success flag and a reason per grasp, and Acronym's four motion measures. The steps:
+
+1. poses that are not finite rigid transforms get ``INVALID_POSE`` (never simulated);
+2. the mesh is cut into convex pieces (:mod:`acbins.sim.decompose`, cached); a mesh that cannot
+   be cut gives every grasp ``NO_MESH``;
+3. the scene (:mod:`acbins.sim.model`) and the shake test (:mod:`acbins.sim.protocol`) run;
+   a hand starting inside the object gives ``PENETRATION``, a simulation that blows up
+   ``UNSTABLE``.
+
+Only grasps with reason ``OK`` can succeed: nothing that was not simulated is ever labelled a
+success.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from acbins import se3
+from acbins.sim.decompose import DEFAULT_MAX_PIECES, DEFAULT_THRESHOLD, convex_pieces
+from acbins.sim.model import SceneParams, build_scene, mass_properties
+from acbins.sim.protocol import REASON_TEXT, ShakeParams, SimReason, shake_test
+
+RIGID_ATOL = 1e-4  # as acbins.sources.acronym: Acronym's own poses are rigid to ~1e-10
+
+
+@dataclass(frozen=True)
+class JudgeResult:
+    """Per grasp ``(N,)``: ``success`` bool, ``reason`` :class:`SimReason` codes, the four
+    motion measures (``qualities``); and what it cost."""
+
+    success: np.ndarray
+    reason: np.ndarray
+    qualities: dict[str, np.ndarray]
+    steps_per_grasp: int
+    decompose_seconds: float  # what cutting this mesh cost (when it was computed, not read)
+    decompose_cached: bool
+    n_pieces: int
+    sim_seconds: float  # wall time of the simulation of all grasps here
+    error: str | None = None  # why the whole object could not be simulated, if it could not
+    info: dict = field(default_factory=dict)
+
+    @property
+    def reasons(self) -> list[str]:
+        """A text per grasp: ``"ok"`` or why it was not simulated."""
+        return [REASON_TEXT[SimReason(int(r))] for r in self.reason]
+
+    @property
+    def simulated(self) -> np.ndarray:
+        return self.reason == SimReason.OK
+
+
+def _mesh_mass_inputs(mesh: trimesh.Trimesh):
+    if mesh.is_watertight and mesh.volume > 0:
+        return mesh.volume, mesh.center_mass, mesh.moment_inertia / mesh.density
+    hull = mesh.convex_hull  # an open mesh: its hull's mass properties, stated as such
+    return hull.volume, hull.center_mass, hull.moment_inertia / hull.density
+
+
+def judge_grasps(
+    mesh: trimesh.Trimesh,
+    poses: np.ndarray,
+    *,
+    object_info: dict | None = None,
+    scene: SceneParams | None = None,
+    shake: ShakeParams | None = None,
+    cache_dir: str | Path | None = None,
+    threshold: float = DEFAULT_THRESHOLD,
+    max_pieces: int = DEFAULT_MAX_PIECES,
+) -> JudgeResult:
+    """Shake-test grasps ``poses (N, 4, 4)`` (object frame, metres) on ``mesh`` (object frame,
+    metres: an Acronym mesh after ``object/scale``).
+
+    ``object_info`` is an Acronym file's ``object/`` group (``mass``, ``com``, ``inertia``,
+    ``density``, ``friction``); where it gives them they are used, else density 150 kg/m^3 and
+    friction 1.0 (Acronym's values). Returns success (bool), reason codes and the motion
+    measures per grasp; never raises for a bad mesh or pose (the reason says what was wrong).
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise ValueError(f"poses must be (N, 4, 4), got {poses.shape}")
+    N = poses.shape[0]
+    info = dict(object_info or {})
+    params = scene or SceneParams()
+    overrides = {}
+    for key in ("friction", "density"):
+        v = info.get(key)
+        if v is not None and np.size(v) == 1 and np.isfinite(float(v)) and float(v) > 0:
+            overrides[key] = float(v)
+    if overrides:
+        params = SceneParams(**{**params.__dict__, **overrides})
+    shake = shake or ShakeParams()
+    valid = se3.rigidity_error(poses) <= RIGID_ATOL
+
+    def failed_all(code: SimReason, error: str) -> JudgeResult:
+        reason = np.where(valid, code, SimReason.INVALID_POSE).astype(np.uint8)
+        nan = np.full(N, np.nan)
+        return JudgeResult(
+            np.zeros(N, bool), reason,
+            {"object_in_gripper": np.zeros(N, np.int8),
+             **{k: nan.copy() for k in _MOTION}},
+            0, 0.0, False, 0, 0.0, error,
+        )
+
+    from acbins.sim.decompose import DecompositionError
+
+    try:
+        dec = convex_pieces(mesh, threshold=threshold, max_pieces=max_pieces,
+                            cache_dir=cache_dir)
+        volume, com, inertia_unit = _mesh_mass_inputs(mesh)
+        mp = mass_properties(volume, com, inertia_unit, params.density, info)
+        sc = build_scene(dec.pieces, mp, params)
+    except (DecompositionError, ValueError) as exc:
+        return failed_all(SimReason.NO_MESH, f"{type(exc).__name__}: {exc}")
+    t0 = time.perf_counter()
+    res = shake_test(sc, poses, shake, valid=valid)
+    sim_s = time.perf_counter() - t0
+    return JudgeResult(
+        success=res.success & (res.reason == SimReason.OK),
+        reason=res.reason,
+        qualities=res.qualities(),
+        steps_per_grasp=res.steps,
+        decompose_seconds=dec.seconds,
+        decompose_cached=dec.cached,
+        n_pieces=dec.n_pieces,
+        sim_seconds=sim_s,
+        info={"mass": mp.mass, "friction": params.friction, "density": params.density},
+    )
+
+
+_MOTION = (
+    "object_motion_during_closing_linear",
+    "object_motion_during_closing_angular",
+    "object_motion_during_shaking_linear",
+    "object_motion_during_shaking_angular",
+)

@@ -1,0 +1,343 @@
+"""The shake test: Acronym's grasp protocol re-done in MuJoCo, for a batch of grasps of one
+object.
+
+What Acronym did (Eppner, Mousavian, Fox, "ACRONYM: A Large-Scale Grasp Dataset Based on
+Simulation", ICRA 2021, Sec. III, as summarised in the project's REFERENCES.md): in NVIDIA
+FleX, a free-floating Panda hand (no arm) is put at the grasp pose with open fingers, the
+object is free (density 150 kg/m^3, friction 1.0), the fingers close, then the hand performs
+a shaking motion; the grasp succeeds when the object is still in the gripper
+(``object_in_gripper``), and the object's motion during closing and during shaking is recorded
+(``object_motion_during_{closing,shaking}_{linear,angular}``). The amplitudes, frequencies and
+durations of FleX's shaking are not stated in what this project could consult (the paper text
+was not reachable from the reference search); the motion below is therefore this module's own,
+fixed before any comparison with FleX's labels and stated here in full:
+
+1. ``close`` (0.2 s): no gravity; both fingers close (coupled, 0.2 m/s free speed, 70 N each
+   once they touch). The object moves only where the fingers push it (Acronym lets it slide
+   into the gripper the same way).
+2. ``settle`` (0.05 s): the object's weight (mass x 9.81 m/s^2 along the object frame's -z,
+   the mesh's up being +z) is switched on; the hand holds still.
+3. ``shake, linear`` (2 cycles at 5 Hz, 0.4 s): the hand translates along the object frame's z
+   (up and down, along gravity), amplitude 1 cm: peak acceleration 1 g, so the grip carries
+   between 0 and 2 times the object's weight.
+4. ``shake, angular`` (2 cycles at 5 Hz, 0.4 s): the hand turns about its own y axis (normal to
+   the closing and approach directions) through the point between the fingertips, amplitude
+   0.25 rad (14 degrees): the object is swung along the pads.
+
+Total 1.05 s, 525 steps of 2 ms. Success: after the shake the object touches both fingers
+(a contact within 1 mm of each finger box). Motion measures (the names of Acronym's four
+fields): the object's displacement (metres, of its centre of mass) and rotation (radians)
+relative to the hand between the start and end of ``close`` and between the end of ``close``
+and the end of the shake.
+
+Everything here is deterministic: MuJoCo's CPU pipeline gives the same trajectory for the same
+model and initial state, and nothing is drawn at random.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from acbins import se3
+from acbins.conventions import FINGERTIP_OFFSET
+from acbins.sim.model import Scene
+
+GRAVITY = 9.81
+
+
+class SimReason(IntEnum):
+    """The outcome of one simulated grasp (OK also for a grasp that simply dropped the object:
+    ``success`` says which; the others are why a grasp could not be judged)."""
+
+    OK = 0
+    INVALID_POSE = 1  # not a finite rigid transform
+    PENETRATION = 2  # the open hand starts inside the object
+    UNSTABLE = 3  # NaN or exploding state during the simulation
+    NO_MESH = 4  # the object could not be decomposed / loaded (set by the judge)
+
+
+REASON_TEXT = {
+    SimReason.OK: "ok",
+    SimReason.INVALID_POSE: "grasp pose is not a finite rigid transform",
+    SimReason.PENETRATION: "the open hand starts in penetration with the object",
+    SimReason.UNSTABLE: "the simulation became unstable (NaN or exploding velocities)",
+    SimReason.NO_MESH: "the object mesh could not be decomposed into convex pieces",
+}
+
+
+@dataclass(frozen=True)
+class ShakeParams:
+    """The motion of the module docstring (SI units)."""
+
+    close_s: float = 0.2
+    settle_s: float = 0.05
+    linear_amplitude: float = 0.01
+    linear_hz: float = 5.0
+    linear_cycles: int = 2
+    angular_amplitude: float = 0.25
+    angular_hz: float = 5.0
+    angular_cycles: int = 2
+    start_penetration: float = 0.002  # m: deeper contacts at the start refuse the grasp
+    contact_tol: float = 0.001  # m: a finger "touches" the object within this distance
+    max_speed: float = 50.0  # m/s: a faster object means the simulation blew up
+    max_spin: float = 2000.0  # rad/s: likewise (a knocked 13 g mug spins at ~100 rad/s)
+    batch: int = 64  # grasps per rollout call (memory: batch x steps x state floats)
+
+
+@dataclass(frozen=True)
+class ShakeResult:
+    """Per grasp ``(G,)``: ``success`` bool, ``reason`` SimReason codes, and the four motion
+    measures (metres, radians; NaN where the grasp was not simulated)."""
+
+    success: np.ndarray
+    reason: np.ndarray
+    closing_linear: np.ndarray
+    closing_angular: np.ndarray
+    shaking_linear: np.ndarray
+    shaking_angular: np.ndarray
+    steps: int = 0
+    extra: dict = field(default_factory=dict)
+
+    def qualities(self) -> dict[str, np.ndarray]:
+        """Acronym's quality names -> arrays (``object_in_gripper`` as int8 0/1)."""
+        return {
+            "object_in_gripper": self.success.astype(np.int8),
+            "object_motion_during_closing_linear": self.closing_linear,
+            "object_motion_during_closing_angular": self.closing_angular,
+            "object_motion_during_shaking_linear": self.shaking_linear,
+            "object_motion_during_shaking_angular": self.shaking_angular,
+        }
+
+
+def _steps(seconds: float, dt: float) -> int:
+    return round(seconds / dt)
+
+
+def phase_steps(params: ShakeParams, dt: float) -> tuple[int, int, int, int]:
+    """Steps of close, settle, linear shake and angular shake."""
+    return (
+        _steps(params.close_s, dt),
+        _steps(params.settle_s, dt),
+        _steps(params.linear_cycles / params.linear_hz, dt),
+        _steps(params.angular_cycles / params.angular_hz, dt),
+    )
+
+
+def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """Angle (rad) of ``Ra^T Rb``, batched."""
+    c = (np.einsum("...ji,...ji->...", Ra, Rb) - 1.0) / 2.0
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def hand_trajectory(poses: np.ndarray, params: ShakeParams, dt: float):
+    """Commanded hand poses of the whole protocol for grasps ``poses (G, 4, 4)`` (object
+    frame): positions ``(G, S, 3)`` and quaternions ``(G, S, 4)`` (w, x, y, z), one per step."""
+    n_close, n_settle, n_lin, n_ang = phase_steps(params, dt)
+    S = n_close + n_settle + n_lin + n_ang
+    t_lin = (np.arange(n_lin) + 1) * dt
+    t_ang = (np.arange(n_ang) + 1) * dt
+    dz = params.linear_amplitude * np.sin(2 * np.pi * params.linear_hz * t_lin)
+    theta = params.angular_amplitude * np.sin(2 * np.pi * params.angular_hz * t_ang)
+
+    R0 = poses[:, :3, :3]
+    p0 = poses[:, :3, 3]
+    q0 = se3.quat_from_matrix(R0)  # (G, 4)
+    pos = np.repeat(p0[:, None, :], S, axis=1)
+    quat = np.repeat(q0[:, None, :], S, axis=1)
+    a = n_close + n_settle
+    pos[:, a:a + n_lin, 2] += dz[None, :]
+    # rotation about the hand's own y through the fingertip centre c: H = T @ Trans(c) Ry Trans(-c)
+    b = a + n_lin
+    c = np.array([0.0, 0.0, FINGERTIP_OFFSET])
+    ry = np.zeros((n_ang, 3, 3))
+    ry[:, 0, 0] = ry[:, 2, 2] = np.cos(theta)
+    ry[:, 0, 2] = np.sin(theta)
+    ry[:, 2, 0] = -np.sin(theta)
+    ry[:, 1, 1] = 1.0
+    local_t = c - ry @ c  # (n_ang, 3): translation of Trans(c) Ry Trans(-c)
+    pos[:, b:, :] = p0[:, None, :] + np.einsum("gij,sj->gsi", R0, local_t)
+    qy = np.stack([np.cos(theta / 2), np.zeros_like(theta), np.sin(theta / 2),
+                   np.zeros_like(theta)], axis=-1)  # (n_ang, 4)
+    quat[:, b:, :] = se3.quat_multiply(q0[:, None, :], qy[None, :, :])
+    return pos, quat
+
+
+class _Layout:
+    """Offsets of the pieces of MuJoCo's state and control vectors for a scene."""
+
+    STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    CONTROL = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
+               | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
+
+    def __init__(self, model: mujoco.MjModel):
+        def offsets(spec: int, parts):
+            out, off = {}, 0
+            for bit in parts:
+                if spec & bit:
+                    n = mujoco.mj_stateSize(model, bit)
+                    out[bit] = (off, off + n)
+                    off += n
+            return out, off
+
+        order = [mujoco.mjtState(1 << i) for i in range(int(mujoco.mjtState.mjNSTATE))]
+        self.state, self.nstate = offsets(self.STATE, order)
+        self.control, self.ncontrol = offsets(self.CONTROL, order)
+        assert self.nstate == mujoco.mj_stateSize(model, self.STATE)
+        assert self.ncontrol == mujoco.mj_stateSize(model, self.CONTROL)
+
+    def s(self, bit) -> slice:
+        a, b = self.state[bit]
+        return slice(a, b)
+
+    def c(self, bit) -> slice:
+        a, b = self.control[bit]
+        return slice(a, b)
+
+
+def _initial_states(scene: Scene, data: mujoco.MjData, poses: np.ndarray, layout: _Layout):
+    """Initial full-physics states ``(G, nstate)``: hand at each grasp pose, fingers open,
+    object at rest at the origin of the object frame (the mocap target is not part of this
+    state: the rollout's controls set it before every step)."""
+    m = scene.model
+    mujoco.mj_resetData(m, data)
+    base = np.empty(layout.nstate)
+    mujoco.mj_getState(m, data, base, layout.STATE)
+    G = poses.shape[0]
+    states = np.repeat(base[None], G, axis=0)
+    q = se3.quat_from_matrix(poses[:, :3, :3])
+    qpos = states[:, layout.s(mujoco.mjtState.mjSTATE_QPOS)]
+    h = scene.hand_qpos
+    qpos[:, h:h + 3] = poses[:, :3, 3]
+    qpos[:, h + 3:h + 7] = q
+    o = scene.object_qpos
+    qpos[:, o:o + 3] = 0.0
+    qpos[:, o + 3:o + 7] = [1.0, 0.0, 0.0, 0.0]
+    for j in scene.finger_qpos:
+        qpos[:, j] = 0.0
+    states[:, layout.s(mujoco.mjtState.mjSTATE_QPOS)] = qpos
+    return states
+
+
+def _contacts(scene: Scene, data: mujoco.MjData, state: np.ndarray, layout: _Layout,
+              tol: float = 0.0):
+    """``(deepest hand-object penetration (m, >= 0), touches finger -x, touches finger +x)``
+    at ``state``, a finger touching when a contact lies within ``tol`` metres of it."""
+    m = scene.model
+    geoms = list(scene.hand_geoms)
+    saved = m.geom_margin[geoms].copy()
+    m.geom_margin[geoms] = tol  # report contacts up to tol apart; restored below
+    try:
+        mujoco.mj_setState(m, data, state, layout.STATE)
+        mujoco.mj_forward(m, data)
+    finally:
+        m.geom_margin[geoms] = saved
+    n = data.ncon
+    if n == 0:
+        return 0.0, False, False
+    geom = data.contact.geom[:n]
+    dist = data.contact.dist[:n]
+    _, fneg, fpos = scene.hand_geoms
+    near = dist <= tol
+    touch_neg = bool(np.any(near & ((geom[:, 0] == fneg) | (geom[:, 1] == fneg))))
+    touch_pos = bool(np.any(near & ((geom[:, 0] == fpos) | (geom[:, 1] == fpos))))
+    return float(max(0.0, -dist.min())), touch_neg, touch_pos
+
+
+def shake_test(
+    scene: Scene,
+    poses: np.ndarray,
+    params: ShakeParams = ShakeParams(),
+    valid: np.ndarray | None = None,
+) -> ShakeResult:
+    """Run the protocol of the module docstring for grasps ``poses (G, 4, 4)`` (object frame,
+    metres, rigid) in ``scene``. ``valid (G,)`` marks grasps to simulate (others get
+    ``INVALID_POSE``). Returns per-grasp success, reason and the four motion measures."""
+    m = scene.model
+    dt = float(m.opt.timestep)
+    poses = np.asarray(poses, np.float64)
+    G = poses.shape[0]
+    valid = np.ones(G, bool) if valid is None else np.asarray(valid, bool)
+    layout = _Layout(m)
+    data = mujoco.MjData(m)
+
+    success = np.zeros(G, bool)
+    reason = np.full(G, SimReason.INVALID_POSE, np.uint8)
+    motion = np.full((4, G), np.nan)
+    n_close, n_settle, n_lin, n_ang = phase_steps(params, dt)
+    S = n_close + n_settle + n_lin + n_ang
+
+    # 1. refuse grasps whose open hand starts in penetration
+    idx = np.flatnonzero(valid)
+    states0 = _initial_states(scene, data, poses[idx], layout) if idx.size else None
+    run = []
+    for k, g in enumerate(idx):
+        deepest, _, _ = _contacts(scene, data, states0[k], layout)
+        if deepest > params.start_penetration:
+            reason[g] = SimReason.PENETRATION
+        else:
+            run.append(k)
+    run = np.asarray(run, int)
+
+    weight = scene.mass.mass * GRAVITY
+    xf = layout.c(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+    ob = scene.object_body
+    tol = params.contact_tol
+    for start in range(0, run.size, params.batch):
+        ks = run[start:start + params.batch]
+        gs = idx[ks]
+        B = ks.size
+        pos, quat = hand_trajectory(poses[gs], params, dt)
+        control = np.zeros((B, S, layout.ncontrol))
+        control[:, :, layout.c(mujoco.mjtState.mjSTATE_CTRL)] = 1.0
+        control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_POS)] = pos
+        control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_QUAT)] = quat
+        control[:, n_close:, xf.start + 6 * ob + 2] = -weight
+        state, _ = rollout.rollout(m, data, states0[ks], control,
+                                   control_spec=layout.CONTROL)
+        qpos = state[:, :, layout.s(mujoco.mjtState.mjSTATE_QPOS)]
+        qvel = state[:, :, layout.s(mujoco.mjtState.mjSTATE_QVEL)]
+        ov = scene.object_qvel
+        finite = np.isfinite(state).all(axis=(1, 2))
+        with np.errstate(invalid="ignore"):
+            fast = (np.linalg.norm(qvel[:, :, ov:ov + 3], axis=2).max(axis=1) > params.max_speed)
+            fast |= np.linalg.norm(qvel[:, :, ov + 3:ov + 6], axis=2).max(axis=1) > params.max_spin
+        ok = finite & ~fast
+        reason[gs[~ok]] = SimReason.UNSTABLE
+        reason[gs[ok]] = SimReason.OK
+        with np.errstate(invalid="ignore"):
+            p0, R0 = _rest_relative(scene, poses[gs])
+            p1, R1 = _object_in_hand(scene, qpos[:, n_close - 1])
+            p2, R2 = _object_in_hand(scene, qpos[:, S - 1])
+            lin_c = np.linalg.norm(p1 - p0, axis=1)
+            ang_c = _rotation_angle(R0, R1)
+            lin_s = np.linalg.norm(p2 - p1, axis=1)
+            ang_s = _rotation_angle(R1, R2)
+        for j in np.flatnonzero(ok):
+            g = gs[j]
+            _, tn, tp = _contacts(scene, data, state[j, -1], layout, tol)
+            success[g] = tn and tp
+            motion[:, g] = lin_c[j], ang_c[j], lin_s[j], ang_s[j]
+    return ShakeResult(success, reason, *motion, steps=S)
+
+
+def _object_in_hand(scene: Scene, qpos: np.ndarray):
+    """The object's centre of mass ``(B, 3)`` and rotation ``(B, 3, 3)`` in the hand frame, at
+    configurations ``qpos (B, nq)``."""
+    o, h = scene.object_qpos, scene.hand_qpos
+    Rh = se3.matrix_from_quat(qpos[:, h + 3:h + 7])
+    Ro = se3.matrix_from_quat(qpos[:, o + 3:o + 7])
+    com = qpos[:, o:o + 3] + np.einsum("bij,j->bi", Ro, scene.mass.com)
+    p = np.einsum("bji,bj->bi", Rh, com - qpos[:, h:h + 3])
+    return p, np.einsum("bji,bjk->bik", Rh, Ro)
+
+
+def _rest_relative(scene: Scene, poses: np.ndarray):
+    """The object's centre of mass and rotation in the hand frame before anything moves."""
+    Rh = poses[:, :3, :3]
+    p = np.einsum("bji,bj->bi", Rh, scene.mass.com[None, :] - poses[:, :3, 3])
+    return p, np.transpose(Rh, (0, 2, 1))
