@@ -1,4 +1,4 @@
-"""`acbins check-labels SOURCE [--json]`."""
+"""`acbins check-labels SOURCE [--judge oracle|physics] [--json]`."""
 
 from __future__ import annotations
 
@@ -19,41 +19,72 @@ def check_labels(
         1.0, help="Friction coefficient of the oracle's cone (Acronym's FleX used 1.0)."
     ),
     limit: int | None = typer.Option(None, help="Check only the first K objects."),
+    judge: str = typer.Option(
+        "oracle", help="oracle (geometric checks, fast) or physics (MuJoCo shake test)."
+    ),
+    max_grasps: int | None = typer.Option(None, help="Check only each file's first K grasps."),
 ) -> None:
-    """Relabel a folder's grasps with the oracle and print its agreement with the file labels:
-    confusion matrix, accuracy, precision and recall, per object and overall.
+    """Relabel a folder's grasps with a judge and print its agreement with the file labels:
+    confusion matrix, accuracy, balanced accuracy, Cohen's kappa, precision and recall, per
+    object and overall; for the physics judge also how its motion measures rank against the
+    file's FleX measures (Spearman).
 
     Exit code 1 when some object could not be checked (each is listed with the reason)."""
     from rich.table import Table
 
-    from acbins.grasps.check import check_source
+    from acbins.grasps.check import JUDGES, check_source
 
+    if judge not in JUDGES:
+        typer.echo(f"error: --judge must be one of {', '.join(JUDGES)}, got {judge!r}", err=True)
+        raise typer.Exit(2)
     n_files = _count(source) if limit is None else min(_count(source), limit)
     with progress_bar(disable=json_) as bar:
         task = bar.add_task("check-labels", total=n_files)
         report = check_source(
-            source, friction=friction, limit=limit,
+            source, friction=friction, limit=limit, judge=judge, max_grasps=max_grasps,
             on_object=lambda oid, ok: bar.advance(task),
         )
     if json_:
         typer.echo(json.dumps(report.as_dict(), indent=2))
     else:
-        table = Table(title=f"oracle vs file labels (friction {friction:g})")
+        title = (f"oracle vs file labels (friction {friction:g})" if judge == "oracle"
+                 else "physics (MuJoCo shake test) vs file labels")
+        table = Table(title=title)
         table.add_column("object", overflow="fold")
-        for col in ("tp", "fp", "fn", "tn", "accuracy", "precision", "recall"):
+        for col in ("tp", "fp", "fn", "tn", "accuracy", "balanced", "kappa", "precision",
+                    "recall"):
             table.add_column(col, justify="right")
         rows = list(report.agreement.per_object.items())
         rows.append(("overall", report.agreement.overall))
         for name, c in rows:
             table.add_row(
                 name, str(c.tp), str(c.fp), str(c.fn), str(c.tn),
-                fmt_rate(c.accuracy), fmt_rate(c.precision), fmt_rate(c.recall),
+                fmt_rate(c.accuracy), fmt_rate(c.balanced_accuracy), _num(c.kappa),
+                fmt_rate(c.precision), fmt_rate(c.recall),
             )
         console.print(table)
+        if report.motion:
+            motion = Table(title="motion measures vs FleX's (Spearman rank correlation)")
+            for col in ("measure", "spearman", "n", "ours median", "flex median"):
+                motion.add_column(col, justify="right" if col != "measure" else "left")
+            for name, m in report.motion.items():
+                motion.add_row(name, _num(m["spearman"]), str(m["n"]),
+                               _num(m["ours_median"]), _num(m["flex_median"]))
+            console.print(motion)
+        if report.cost:
+            c = report.cost
+            console.print(f"{c['grasps']} grasps simulated, {c['steps_per_grasp']} steps each, "
+                          f"{c.get('ms_per_grasp', float('nan')):.1f} ms a grasp; reasons "
+                          f"{report.reasons}")
         for oid, reason in report.failures.items():
             console.print(f"[red]failed[/red] {oid}: {reason}")
     if report.failures:
         raise typer.Exit(1)
+
+
+def _num(x: float | None) -> str:
+    """A number with 3 decimals, or '-' when undefined."""
+    return "-" if x is None or x != x else f"{x:.3f}"
 
 
 def _count(source: Path) -> int:

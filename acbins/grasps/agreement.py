@@ -67,6 +67,29 @@ class Confusion:
     def predicted_positive_rate(self) -> float:
         return _ratio(self.tp + self.fp, self.n)
 
+    @property
+    def specificity(self) -> float:
+        """tn / (tn + fp): recall on the reference's failures; NaN when there are none."""
+        return _ratio(self.tn, self.tn + self.fp)
+
+    @property
+    def balanced_accuracy(self) -> float:
+        """Mean of the recalls on reference successes and failures (0.5 for any constant
+        guess); NaN unless the reference has both."""
+        return (self.recall + self.specificity) / 2
+
+    @property
+    def kappa(self) -> float:
+        """Cohen's kappa: agreement beyond what the two label rates give by chance,
+        ``(p_o - p_e) / (1 - p_e)``; NaN when empty or when chance agreement is 1."""
+        n = self.n
+        if n == 0:
+            return math.nan
+        p_o = (self.tp + self.tn) / n
+        p_e = ((self.tp + self.fp) * (self.tp + self.fn)
+               + (self.fn + self.tn) * (self.fp + self.tn)) / n**2
+        return _ratio(p_o - p_e, 1 - p_e) if p_e != 1 else math.nan
+
     def as_dict(self) -> dict:
         """Counts and rates, JSON-serialisable (``None`` for an undefined rate)."""
         return {
@@ -80,6 +103,9 @@ class Confusion:
             "recall": _jsonable(self.recall),
             "reference_positive_rate": _jsonable(self.reference_positive_rate),
             "predicted_positive_rate": _jsonable(self.predicted_positive_rate),
+            "specificity": _jsonable(self.specificity),
+            "balanced_accuracy": _jsonable(self.balanced_accuracy),
+            "kappa": _jsonable(self.kappa),
         }
 
 

@@ -1,11 +1,16 @@
-"""Relabel an Acronym-style folder with the oracle and compare with the folder's own labels
-(`acbins check-labels`): how a user learns what the oracle is worth on their data."""
+"""Relabel an Acronym-style folder with a judge (the geometric oracle or the MuJoCo physics
+judge) and compare with the folder's own labels (`acbins check-labels`): how a user learns what
+a judge is worth on their data. For the physics judge, its four motion measures are also
+compared with the file's FleX measures of the same name (Spearman rank correlation: FleX's
+scale and ours need not match, their order should)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from acbins.errors import SourceError
 from acbins.grasps.agreement import Agreement, confusion
@@ -21,13 +26,26 @@ class CheckReport:
     agreement: Agreement
     failures: dict[str, str] = field(default_factory=dict)  # object id -> "path: reason"
     friction: float = 1.0
+    judge: str = "oracle"
+    # physics only: measure name -> {"spearman": rho, "n": grasps, "ours_median", "flex_median"}
+    motion: dict[str, dict] = field(default_factory=dict)
+    # physics only: grasps per reason, seconds, steps per grasp
+    cost: dict[str, float] = field(default_factory=dict)
+    reasons: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {
+        out = {
+            "judge": self.judge,
             "friction": self.friction,
             **self.agreement.as_dict(),
             "failures": dict(self.failures),
         }
+        if self.judge == "physics":
+            out.update(motion=self.motion, cost=self.cost, reasons=self.reasons)
+        return out
+
+
+JUDGES = ("oracle", "physics")
 
 
 def check_source(
@@ -36,27 +54,90 @@ def check_source(
     friction: float = 1.0,
     limit: int | None = None,
     on_object: Callable[[str, bool], None] | None = None,
+    judge: str = "oracle",
+    max_grasps: int | None = None,
 ) -> CheckReport:
-    """Label every grasp of every file under ``root/grasps`` with :class:`GraspOracle` (on the
-    scaled mesh, object frame) and compare with the file's own success labels.
+    """Label every grasp of every file under ``root/grasps`` with ``judge`` (``"oracle"``:
+    :class:`GraspOracle`; ``"physics"``: :func:`acbins.sim.judge.judge_grasps`, with the
+    file's own density and friction), on the scaled mesh in the object frame, and compare with
+    the file's own success labels. ``max_grasps`` checks only each file's first K grasps.
 
-    A file or mesh that cannot be read is recorded in ``failures`` and the others go on.
-    ``on_object(id, ok)`` is called after each object (for progress bars).
+    A file or mesh that cannot be read is recorded in ``failures`` and the others go on; for
+    the physics judge, grasps it could not simulate count as predicted failures and are
+    counted per reason in ``reasons``. ``on_object(id, ok)`` is called after each object.
     """
+    if judge not in JUDGES:
+        raise ValueError(f"judge must be one of {JUDGES}, got {judge!r}")
     files = list_grasp_files(root)[:limit]
     per_object = {}
     failures: dict[str, str] = {}
+    ours: dict[str, list[np.ndarray]] = {}
+    flex: dict[str, list[np.ndarray]] = {}
+    reasons: dict[str, int] = {}
+    cost = {"sim_seconds": 0.0, "decompose_seconds": 0.0, "grasps": 0, "steps_per_grasp": 0}
     for path in files:
         oid = object_id(path)
         try:
             source = read_grasp_file(path, root=root)
             mesh = load_mesh(source)
-            predicted = GraspOracle(mesh, friction=friction).label(source.transforms)
-            per_object[oid] = confusion(predicted, source.success)
+            transforms = source.transforms[:max_grasps]
+            reference = source.success[:max_grasps]
+            if judge == "oracle":
+                predicted = GraspOracle(mesh, friction=friction).label(transforms)
+            else:
+                predicted = _physics(mesh, source, transforms, ours, flex, reasons, cost)
+            per_object[oid] = confusion(predicted, reference)
         except SourceError as err:
             failures[oid] = str(err)
         except Exception as err:  # one bad object must not stop the others
             failures[oid] = f"{path}: {type(err).__name__}: {err}"
         if on_object is not None:
             on_object(oid, oid not in failures)
-    return CheckReport(Agreement(per_object), failures, friction)
+    motion = _motion_agreement(ours, flex) if judge == "physics" else {}
+    if cost["grasps"]:
+        cost["ms_per_grasp"] = 1000 * cost["sim_seconds"] / cost["grasps"]
+    return CheckReport(Agreement(per_object), failures, friction, judge, motion,
+                       cost if judge == "physics" else {}, reasons)
+
+
+def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
+    from acbins.sim.judge import judge_grasps
+
+    result = judge_grasps(mesh, transforms, object_info=source.object_info)
+    if result.error:
+        raise ValueError(f"{source.mesh_path}: {result.error}")
+    for text, n in zip(*np.unique(result.reasons, return_counts=True), strict=True):
+        reasons[str(text)] = reasons.get(str(text), 0) + int(n)
+    cost["sim_seconds"] += result.sim_seconds
+    cost["decompose_seconds"] += result.decompose_seconds
+    cost["grasps"] += len(transforms)
+    cost["steps_per_grasp"] = result.steps_per_grasp
+    G = len(transforms)
+    for name, values in result.qualities.items():
+        ref = source.qualities.get(name)
+        if name == "object_in_gripper" or ref is None or np.shape(ref)[:1] != (len(
+                source.transforms),):
+            continue
+        ours.setdefault(name, []).append(np.asarray(values, float))
+        flex.setdefault(name, []).append(np.asarray(ref, float)[:G])
+    return result.success
+
+
+def _motion_agreement(ours: dict, flex: dict) -> dict[str, dict]:
+    """Spearman's rank correlation of each motion measure with FleX's, over all grasps that
+    both simulated (finite in both)."""
+    from scipy.stats import spearmanr
+
+    out = {}
+    for name in ours:
+        a = np.concatenate(ours[name])
+        b = np.concatenate(flex[name])
+        ok = np.isfinite(a) & np.isfinite(b)
+        rho = float(spearmanr(a[ok], b[ok]).statistic) if ok.sum() >= 3 else None
+        out[name] = {
+            "spearman": None if rho is None or not np.isfinite(rho) else rho,
+            "n": int(ok.sum()),
+            "ours_median": float(np.median(a[ok])) if ok.any() else None,
+            "flex_median": float(np.median(b[ok])) if ok.any() else None,
+        }
+    return out

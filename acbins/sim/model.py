@@ -44,6 +44,10 @@ from acbins.conventions import MAX_OPENING
 from acbins.gripper import PAD_WIDTH, gripper_boxes
 
 HAND_GROUP, OBJECT_GROUP = 1, 2  # contype/conaffinity bits: the hand meets only the object
+# Constraint impedance 0.99 -> 0.999 within 1 mm: with the time constant at two steps, a light
+# object between 70 N fingers then sinks ~0.1 mm into them rather than millimetres (MuJoCo's
+# steady-state penetration scales with (1 - d) / d).
+SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 
 
 @dataclass(frozen=True)
@@ -104,7 +108,7 @@ def _contact(g, params: SceneParams, contype: int, conaffinity: int) -> None:
     g.condim = params.condim
     g.friction = [params.friction, params.friction * PAD_WIDTH / 2, 0.0]
     g.solref = [params.solref_timeconst, 1.0]
-    g.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+    g.solimp = list(SOLIMP)
 
 
 def build_scene(
@@ -139,6 +143,7 @@ def build_scene(
     weld.name1, weld.name2 = "hand", "target"
     weld.data = _eq_data([0.0] * 6 + [1.0, 0.0, 0.0, 0.0, 1.0])  # anchor, relpos, quat, scale
     weld.solref = [params.solref_timeconst, 1.0]
+    weld.solimp = list(SOLIMP)
     palm, fneg, fpos = gripper_boxes(MAX_OPENING)
     _box_geom(hand, palm, params, "palm")
     travel = MAX_OPENING / 2
@@ -158,6 +163,8 @@ def build_scene(
         j.range = [0.0, travel]
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         j.damping = [damping, 0.0, 0.0]  # MuJoCo 4: a vector, its first entry linear
+        j.solref_limit = [params.solref_timeconst, 1.0]
+        j.solimp_limit = list(SOLIMP)
         _box_geom(f, box, params, f"{name}_geom")
         a = spec.add_actuator()
         a.name = f"{name}_motor"
@@ -173,6 +180,7 @@ def build_scene(
     eq.name1, eq.name2 = fingers
     eq.data = _eq_data([0.0, 1.0])  # polynomial q1 = 0 + 1 * q2
     eq.solref = [params.solref_timeconst, 1.0]
+    eq.solimp = list(SOLIMP)
 
     obj = spec.worldbody.add_body()
     obj.name = "object"

@@ -1,0 +1,148 @@
+"""The physics judge (acbins.sim) on small cases whose answer is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from acbins.conventions import FINGERTIP_OFFSET
+from acbins.sim.decompose import DecompositionError, convex_pieces
+from acbins.sim.judge import judge_grasps
+from acbins.sim.protocol import SimReason
+
+
+def top_down(centre, x_axis=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """A grasp approaching along -z (object frame) whose fingertip centre is at ``centre`` and
+    whose fingers close along ``x_axis`` (horizontal)."""
+    x = np.asarray(x_axis, float)
+    x /= np.linalg.norm(x)
+    z = np.array([0.0, 0.0, -1.0])
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, y, z], axis=1)
+    T[:3, 3] = np.asarray(centre, float) - FINGERTIP_OFFSET * z
+    return T
+
+
+@pytest.fixture
+def cache(tmp_path):
+    return tmp_path / "coacd"
+
+
+def test_box_between_fingers_is_held(cache):
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    poses = np.stack([top_down((0, 0, 0.0)), top_down((0.01, 0, 0.005))])
+    r = judge_grasps(box, poses, cache_dir=cache)
+    assert r.reason.tolist() == [SimReason.OK, SimReason.OK]
+    assert r.success.all()
+    q = r.qualities
+    # the centred grasp barely moves the box; the off-centre one is pushed ~1 cm to the middle
+    assert q["object_motion_during_closing_linear"][0] < 1e-3
+    assert 0.007 < q["object_motion_during_closing_linear"][1] < 0.013
+    assert (q["object_motion_during_shaking_linear"] < 5e-3).all()
+    assert r.steps_per_grasp > 0 and r.n_pieces == 1
+
+
+def test_grasp_in_empty_air_drops(cache):
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    r = judge_grasps(box, top_down((0, 0, 0.2))[None], cache_dir=cache)
+    assert r.reason[0] == SimReason.OK  # simulated, and failed
+    assert not r.success[0]
+    assert r.qualities["object_in_gripper"][0] == 0
+
+
+def test_hand_starting_inside_the_object_is_refused(cache):
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    # fingertip centre 3.5 cm off centre: the -x finger starts 1.5 cm deep in the box
+    r = judge_grasps(box, top_down((0.035, 0, 0))[None], cache_dir=cache)
+    assert r.reason[0] == SimReason.PENETRATION
+    assert not r.success[0]
+    assert "penetration" in r.reasons[0]
+    assert np.isnan(r.qualities["object_motion_during_shaking_linear"][0])
+
+
+def test_thin_wall_is_held(cache):
+    plate = trimesh.creation.box((0.003, 0.06, 0.06))  # a 3 mm wall, gripped at its top edge
+    r = judge_grasps(plate, top_down((0, 0, 0.022))[None], cache_dir=cache)
+    assert r.reason[0] == SimReason.OK
+    assert r.success[0]
+    assert r.qualities["object_motion_during_shaking_linear"][0] < 0.01
+
+
+def test_wall_wider_than_the_opening_is_refused(cache):
+    slab = trimesh.creation.box((0.09, 0.06, 0.06))  # wider than the 8 cm opening
+    r = judge_grasps(slab, top_down((0, 0, 0.02))[None], cache_dir=cache)
+    assert r.reason[0] == SimReason.PENETRATION and not r.success[0]
+
+
+def test_bad_poses_are_recorded_not_simulated(cache):
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    good = top_down((0, 0, 0))
+    scaled = good.copy()
+    scaled[:3, :3] *= 1.1
+    nan = good.copy()
+    nan[0, 3] = np.nan
+    reflect = good.copy()
+    reflect[:3, 0] *= -1
+    r = judge_grasps(box, np.stack([scaled, nan, reflect, good]), cache_dir=cache)
+    assert r.reason[:3].tolist() == [SimReason.INVALID_POSE] * 3
+    assert not r.success[:3].any()
+    assert r.success[3]
+
+
+def test_judge_is_deterministic(cache):
+    box = trimesh.creation.box((0.03, 0.05, 0.04))
+    rng = np.random.default_rng(0)
+    poses = np.stack([top_down((rng.uniform(-0.01, 0.01), 0, rng.uniform(-0.01, 0.02)),
+                               (np.cos(a), np.sin(a), 0)) for a in rng.uniform(0, np.pi, 4)])
+    a = judge_grasps(box, poses, cache_dir=cache)
+    b = judge_grasps(box, poses, cache_dir=cache)
+    np.testing.assert_array_equal(a.success, b.success)
+    for k in a.qualities:
+        np.testing.assert_array_equal(a.qualities[k], b.qualities[k])
+
+
+def test_mesh_that_cannot_be_decomposed_fails_every_grasp(cache):
+    flat = trimesh.Trimesh(vertices=[[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0], [0.05, 0.05, 0]],
+                           faces=[[0, 1, 2], [1, 3, 2]], process=False)
+    poses = np.stack([top_down((0, 0, 0)), np.full((4, 4), np.nan)])
+    r = judge_grasps(flat, poses, cache_dir=cache)
+    assert r.reason.tolist() == [SimReason.NO_MESH, SimReason.INVALID_POSE]
+    assert not r.success.any()
+    assert r.error and "flat" in r.error
+    with pytest.raises(DecompositionError):
+        convex_pieces(flat, cache_dir=cache)
+
+
+def test_object_info_sets_friction_and_mass(cache):
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    info = {"friction": 0.5, "mass": 0.2, "com": np.zeros(3), "inertia": np.eye(3) * 1e-4}
+    r = judge_grasps(box, top_down((0, 0, 0))[None], object_info=info, cache_dir=cache)
+    assert r.info["friction"] == 0.5 and r.info["mass"] == 0.2
+
+
+def test_decomposition_is_cached_by_mesh_and_parameters(cache):
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    a = convex_pieces(box, cache_dir=cache)
+    b = convex_pieces(box, cache_dir=cache)
+    assert not a.cached and b.cached and a.key == b.key
+    c = convex_pieces(box, cache_dir=cache, threshold=0.1)
+    assert c.key != a.key and not c.cached
+    moved = box.copy()
+    moved.apply_translation((0.001, 0, 0))
+    assert convex_pieces(moved, cache_dir=cache).key != a.key
+
+
+@pytest.mark.slow
+def test_concave_mesh_goes_through_coacd(cache):
+    # an L of two boxes: concave, so CoACD cuts it; a grasp on either arm holds
+    a = trimesh.creation.box((0.02, 0.06, 0.02), trimesh.transformations.translation_matrix(
+        (0, 0.0, 0)))
+    b = trimesh.creation.box((0.06, 0.02, 0.02), trimesh.transformations.translation_matrix(
+        (0.02, 0.02, 0)))
+    L = trimesh.boolean.union([a, b])
+    dec = convex_pieces(L, cache_dir=cache, threshold=0.02)
+    assert dec.n_pieces >= 2 and not dec.cached
+    r = judge_grasps(L, top_down((0, -0.015, 0))[None], cache_dir=cache, threshold=0.02)
+    assert r.reason[0] == SimReason.OK and r.success[0]
