@@ -13,6 +13,7 @@ from acbins.cli.check_labels import check_labels
 from acbins.cli.console import console
 from acbins.cli.evaluate import evaluate
 from acbins.cli.label import label
+from acbins.cli.relabel import relabel
 from acbins.cli.render import render
 from acbins.cli.sample import sample
 from acbins.cli.show import show
@@ -56,6 +57,7 @@ app.command("sample")(sample)
 app.command("evaluate")(evaluate)
 app.command("render")(render)
 app.command("label")(label)
+app.command("relabel")(relabel)
 
 
 def main() -> None:
