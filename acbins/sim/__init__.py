@@ -1,0 +1,23 @@
+"""The physics judge: Acronym's shake test in MuJoCo (see :mod:`acbins.sim.protocol`).
+
+``judge_grasps(mesh, poses)`` (object frame, metres) is the entry point; the modules are
+:mod:`~acbins.sim.decompose` (CoACD convex pieces, cached), :mod:`~acbins.sim.model` (the MuJoCo
+scene), :mod:`~acbins.sim.protocol` (close, then shake) and :mod:`~acbins.sim.judge`. Importing
+this package imports MuJoCo lazily (only :func:`judge_grasps` does)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from acbins.sim.judge import JudgeResult
+
+
+def judge_grasps(mesh, poses, **kwargs) -> JudgeResult:
+    """See :func:`acbins.sim.judge.judge_grasps`."""
+    from acbins.sim.judge import judge_grasps as _judge
+
+    return _judge(mesh, poses, **kwargs)
+
+
+__all__ = ["judge_grasps"]

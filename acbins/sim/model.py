@@ -28,9 +28,9 @@ with each other only (the hand's own boxes never collide among themselves).
 
 Contacts: friction ``friction`` (Acronym's 1.0) on every geom, elliptic cones, ``condim`` 4
 (sliding plus torsional friction: a finger pad is a patch, not a point; the torsional
-coefficient is ``friction`` x the pad's half width). Contacts are made stiff (``solref``
-time constant two time steps, ``solimp`` up to 0.99) because a 13 g object squeezed with 70 N
-sinks centimetres into the default soft contact.
+coefficient is ``friction`` x the pad's half width). The contact time constant is two
+time steps (``solref`` 0.004 s; MuJoCo's default 0.02 s lets a 13 g object squeezed with 70 N
+sink centimetres into the fingers); the impedance is MuJoCo's default (see ``CONTACT_SOLIMP``).
 """
 
 from __future__ import annotations
@@ -44,9 +44,13 @@ from acbins.conventions import MAX_OPENING
 from acbins.gripper import PAD_WIDTH, gripper_boxes
 
 HAND_GROUP, OBJECT_GROUP = 1, 2  # contype/conaffinity bits: the hand meets only the object
-# Constraint impedance 0.99 -> 0.999 within 1 mm: with the time constant at two steps, a light
-# object between 70 N fingers then sinks ~0.1 mm into them rather than millimetres (MuJoCo's
-# steady-state penetration scales with (1 - d) / d).
+# Contact impedance: MuJoCo's default (0.9 -> 0.95 within 1 mm). Its time constant is lowered
+# to two steps (SceneParams.solref_timeconst; MuJoCo's default 0.02 s lets 70 N fingers sink
+# centimetres into a 13 g object). The impedance was chosen on the Acronym mug between this and
+# two stiffer settings (0.95 -> 0.99, 0.99 -> 0.999), which held fewer grasps (see README).
+CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+# The hand's own constraints (weld to the target, finger coupling, finger limits): stiff, so
+# that the hand follows its commanded motion and the fingers stop at their range.
 SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 
 
@@ -108,7 +112,7 @@ def _contact(g, params: SceneParams, contype: int, conaffinity: int) -> None:
     g.condim = params.condim
     g.friction = [params.friction, params.friction * PAD_WIDTH / 2, 0.0]
     g.solref = [params.solref_timeconst, 1.0]
-    g.solimp = list(SOLIMP)
+    g.solimp = list(CONTACT_SOLIMP)
 
 
 def build_scene(

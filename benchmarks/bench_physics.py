@@ -1,0 +1,95 @@
+"""The physics judge (acbins.sim): cost per grasp and per object, and agreement with FleX on the
+real Acronym mug (`acbins check-labels ../shared/fixtures/acronym --judge physics`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.bench_oracle import SAMPLE
+from benchmarks.common import repeat
+
+ACRONYM_GRASPS = 17_700_000
+ACRONYM_OBJECTS = 8_872
+N_TIMED = 200  # grasps per timed run
+CLUSTER_CORES = 1000
+
+
+def _mug():
+    from acbins.sources.acronym import load_mesh, read_grasp_file
+
+    files = sorted((SAMPLE / "grasps").glob("*.h5"))
+    if not files:
+        return None
+    src = read_grasp_file(files[0])
+    return src, load_mesh(src)
+
+
+def run() -> list[str]:
+    from acbins.grasps.check import check_source
+    from acbins.sim.decompose import default_cache_dir
+    from acbins.sim.judge import judge_grasps
+
+    head = ["## Physics judge (MuJoCo shake test)", ""]
+    found = _mug()
+    if found is None:
+        return [*head, f"(skipped: the sample is absent at {SAMPLE})", ""]
+    src, mesh = found
+    poses = src.transforms[np.random.default_rng(0).permutation(src.n_grasps)[:N_TIMED]]
+    first = judge_grasps(mesh, poses[:4], object_info=src.object_info)  # decomposes or reads
+    t = repeat(lambda: judge_grasps(mesh, poses, object_info=src.object_info), repeats=3,
+               warmup=0)
+    # the simulation alone, without the per-call scene build
+    sim = [judge_grasps(mesh, poses, object_info=src.object_info).sim_seconds for _ in range(3)]
+    ms = 1000 * float(np.median(sim)) / N_TIMED
+    rate = 1000 / ms
+    core_h = ACRONYM_GRASPS * ms / 1000 / 3600
+    coacd_h = ACRONYM_OBJECTS * first.decompose_seconds / 3600
+    lines = [
+        *head,
+        f"One core, the real Acronym mug ({len(mesh.faces)} faces, {first.n_pieces} CoACD "
+        f"pieces), {N_TIMED} of its grasps; medians of 3 runs.",
+        "",
+        "| measure | value |",
+        "|---|---:|",
+        f"| MuJoCo steps per grasp (2 ms each) | {first.steps_per_grasp} |",
+        f"| simulation per grasp | {ms:.1f} ms |",
+        f"| simulated grasps per second per core | {rate:.0f} |",
+        f"| judge_grasps call ({N_TIMED} grasps, scene build included) | {t.median:.2f} s |",
+        f"| CoACD decomposition of this mesh (once, then cached in {default_cache_dir()}) | "
+        f"{first.decompose_seconds:.0f} s |",
+        f"| Acronym's 17.7 M grasps, simulation, one core | {core_h:.0f} core-hours |",
+        f"| the same on this machine's 2 cores | {core_h / 2:.0f} h |",
+        f"| the same on a {CLUSTER_CORES}-core cluster | {core_h / CLUSTER_CORES * 60:.0f} min |",
+        f"| CoACD for 8,872 objects at this mesh's cost, one core | {coacd_h:.0f} core-hours |",
+        "",
+    ]
+    report = check_source(SAMPLE, judge="physics")
+    oracle = check_source(SAMPLE).agreement.overall
+    c = report.agreement.overall
+    lines += [
+        "Agreement with FleX's labels, all 2000 grasps of the mug "
+        "(`acbins check-labels ../shared/fixtures/acronym --judge physics|oracle`):",
+        "",
+        "| judge | tp | fp | fn | tn | accuracy | balanced accuracy | kappa | recall on FleX "
+        "successes | recall on FleX failures |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, k in (("physics", c), ("oracle", oracle)):
+        lines.append(
+            f"| {name} | {k.tp} | {k.fp} | {k.fn} | {k.tn} | {k.accuracy:.3f} | "
+            f"{k.balanced_accuracy:.3f} | {k.kappa:.3f} | {k.recall:.3f} | {k.specificity:.3f} |"
+        )
+    lines += [
+        "",
+        "Motion measures against FleX's fields of the same name (Spearman rank correlation over "
+        "the grasps both simulated; the units are metres and radians, but the protocols differ, "
+        "so only the order is compared):",
+        "",
+        "| measure | Spearman | ours (median) | FleX (median) |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, m in report.motion.items():
+        rho = "-" if m["spearman"] is None else f"{m['spearman']:.3f}"
+        lines.append(f"| {name} | {rho} | {m['ours_median']:.4f} | {m['flex_median']:.4f} |")
+    lines += ["", f"Grasps per reason: {report.reasons}.", ""]
+    return lines
