@@ -38,9 +38,11 @@ def run() -> list[str]:
     first = judge_grasps(mesh, poses[:4], object_info=src.object_info)  # decomposes or reads
     t = repeat(lambda: judge_grasps(mesh, poses, object_info=src.object_info), repeats=3,
                warmup=0)
-    # the simulation alone, without the per-call scene build
-    sim = [judge_grasps(mesh, poses, object_info=src.object_info).sim_seconds for _ in range(3)]
-    ms = 1000 * float(np.median(sim)) / N_TIMED
+    # the simulation alone, without the per-call scene build; CPU time of this process (the
+    # machine is shared: wall time also counts the other users' work), and wall time beside it
+    runs = [judge_grasps(mesh, poses, object_info=src.object_info) for _ in range(3)]
+    ms = 1000 * float(np.median([r.sim_cpu_seconds for r in runs])) / N_TIMED
+    ms_wall = 1000 * float(np.median([r.sim_seconds for r in runs])) / N_TIMED
     rate = 1000 / ms
     core_h = ACRONYM_GRASPS * ms / 1000 / 3600
     coacd_h = ACRONYM_OBJECTS * first.decompose_seconds / 3600
@@ -52,8 +54,8 @@ def run() -> list[str]:
         "| measure | value |",
         "|---|---:|",
         f"| MuJoCo steps per grasp (2 ms each) | {first.steps_per_grasp} |",
-        f"| simulation per grasp | {ms:.1f} ms |",
-        f"| simulated grasps per second per core | {rate:.0f} |",
+        f"| simulation per grasp, CPU time (wall time) | {ms:.1f} ms ({ms_wall:.1f} ms) |",
+        f"| simulated grasps per second per core (aim: 50) | {rate:.0f} |",
         f"| judge_grasps call ({N_TIMED} grasps, scene build included) | {t.median:.2f} s |",
         f"| CoACD decomposition of this mesh (once, then cached in {default_cache_dir()}) | "
         f"{first.decompose_seconds:.0f} s |",

@@ -45,6 +45,8 @@ class JudgeResult:
     decompose_cached: bool
     n_pieces: int
     sim_seconds: float  # wall time of the simulation of all grasps here
+    sim_cpu_seconds: float = 0.0  # this process's CPU time for the same (a busy machine
+    # inflates wall time, not this)
     error: str | None = None  # why the whole object could not be simulated, if it could not
     info: dict = field(default_factory=dict)
 
@@ -107,7 +109,7 @@ def judge_grasps(
             np.zeros(N, bool), reason,
             {"object_in_gripper": np.zeros(N, np.int8),
              **{k: nan.copy() for k in _MOTION}},
-            0, 0.0, False, 0, 0.0, error,
+            0, 0.0, False, 0, 0.0, 0.0, error,
         )
 
     from acbins.sim.decompose import DecompositionError
@@ -120,9 +122,9 @@ def judge_grasps(
         sc = build_scene(dec.pieces, mp, params)
     except (DecompositionError, ValueError) as exc:
         return failed_all(SimReason.NO_MESH, f"{type(exc).__name__}: {exc}")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = shake_test(sc, poses, shake, valid=valid)
-    sim_s = time.perf_counter() - t0
+    sim_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     return JudgeResult(
         success=res.success & (res.reason == SimReason.OK),
         reason=res.reason,
@@ -132,6 +134,7 @@ def judge_grasps(
         decompose_cached=dec.cached,
         n_pieces=dec.n_pieces,
         sim_seconds=sim_s,
+        sim_cpu_seconds=cpu_s,
         info={"mass": mp.mass, "friction": params.friction, "density": params.density},
     )
 

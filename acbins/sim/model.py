@@ -68,6 +68,7 @@ class SceneParams:
     density: float = 150.0  # kg/m^3, Acronym's object/density (used when no mass is given)
     solref_timeconst: float = 0.004  # s: 2 time steps, MuJoCo's stiffest stable setting
     condim: int = 4
+    max_hull_vertices: int = 0  # 0: every hull vertex (MuJoCo may cap a hull at fewer)
 
 
 @dataclass(frozen=True)
@@ -200,6 +201,8 @@ def build_scene(
         m.userface = np.asarray(f, np.int32).ravel()
         # inertia is given explicitly above; "shell" never fails on a thin or flat piece
         m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        if params.max_hull_vertices:
+            m.maxhullvert = params.max_hull_vertices
         g = obj.add_geom()
         g.name = f"piece{k}"
         g.type = mujoco.mjtGeom.mjGEOM_MESH
