@@ -94,4 +94,37 @@ def run() -> list[str]:
         rho = "-" if m["spearman"] is None else f"{m['spearman']:.3f}"
         lines.append(f"| {name} | {rho} | {m['ours_median']:.4f} | {m['flex_median']:.4f} |")
     lines += ["", f"Grasps per reason: {report.reasons}.", ""]
+    lines += _sensitivity(src, mesh)
     return lines
+
+
+def _sensitivity(src, mesh) -> list[str]:
+    """Balanced accuracy on the whole mug when one parameter changes: the contact impedance
+    (the one parameter chosen by looking at this mug) and the finger force (datasheet: 70 N
+    continuous, 140 N maximum)."""
+    from acbins.grasps.agreement import confusion
+    from acbins.sim.judge import judge_grasps
+    from acbins.sim.model import SceneParams
+
+    rows = [
+        ("default: solimp 0.9-0.95 (MuJoCo's), 70 N", SceneParams()),
+        ("solimp 0.95-0.99", SceneParams(contact_solimp=(0.95, 0.99, 0.001, 0.5, 2.0))),
+        ("solimp 0.99-0.999", SceneParams(contact_solimp=(0.99, 0.999, 0.001, 0.5, 2.0))),
+        ("finger force 140 N (the hand's maximum)", SceneParams(finger_force=140.0)),
+        ("contact time constant 0.02 s (MuJoCo's)", SceneParams(solref_timeconst=0.02)),
+    ]
+    lines = [
+        "Sensitivity (all 2000 grasps of the mug, one change at a time). The contact impedance "
+        "was chosen among the first three rows by this table; nothing else was set by looking "
+        "at the mug's labels:",
+        "",
+        "| scene | balanced accuracy | kappa | predicted success rate (FleX: "
+        f"{src.success.mean():.3f}) |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, params in rows:
+        r = judge_grasps(mesh, src.transforms, object_info=src.object_info, scene=params)
+        c = confusion(r.success, src.success)
+        lines.append(f"| {name} | {c.balanced_accuracy:.3f} | {c.kappa:.3f} | "
+                     f"{c.predicted_positive_rate:.3f} |")
+    return [*lines, ""]

@@ -17,6 +17,7 @@ success.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,7 +99,7 @@ def judge_grasps(
         if v is not None and np.size(v) == 1 and np.isfinite(float(v)) and float(v) > 0:
             overrides[key] = float(v)
     if overrides:
-        params = SceneParams(**{**params.__dict__, **overrides})
+        params = dataclasses.replace(params, **overrides)
     shake = shake or ShakeParams()
     valid = se3.rigidity_error(poses) <= RIGID_ATOL
 

@@ -68,6 +68,7 @@ class SceneParams:
     density: float = 150.0  # kg/m^3, Acronym's object/density (used when no mass is given)
     solref_timeconst: float = 0.004  # s: 2 time steps, MuJoCo's stiffest stable setting
     condim: int = 4
+    contact_solimp: tuple[float, float, float, float, float] = CONTACT_SOLIMP
     max_hull_vertices: int = 0  # 0: every hull vertex (MuJoCo may cap a hull at fewer)
 
 
@@ -113,7 +114,7 @@ def _contact(g, params: SceneParams, contype: int, conaffinity: int) -> None:
     g.condim = params.condim
     g.friction = [params.friction, params.friction * PAD_WIDTH / 2, 0.0]
     g.solref = [params.solref_timeconst, 1.0]
-    g.solimp = list(CONTACT_SOLIMP)
+    g.solimp = list(params.contact_solimp)
 
 
 def build_scene(
