@@ -62,6 +62,11 @@ def synth(
             help="Grasps per object (Acronym has 2000), each labelled by the oracle.",
         ),
     ] = 2000,
+    judge: Annotated[
+        str,
+        typer.Option(help="Who labels the grasps: oracle (geometric, fast) or physics (MuJoCo "
+                     "shake test; concave meshes are decomposed once, minutes each)."),
+    ] = "oracle",
     overwrite: Annotated[
         bool,
         typer.Option(
@@ -93,7 +98,7 @@ def synth(
         try:
             report = synth_folder(
                 out, objects=objects, seed=seed, meshes=meshes, scale=scale, grasps=grasps,
-                overwrite=overwrite, progress=advance,
+                overwrite=overwrite, progress=advance, judge=judge,
             )
         except (FileExistsError, SourceError, ValueError) as exc:
             console.print(f"[red]error:[/red] {exc}", highlight=False)

@@ -20,6 +20,10 @@ shuffled so that no prefix of a file is biased toward one kind of candidate. The
 random generator comes from ``(seed, mesh hash)``: a file does not depend on which other
 objects were built or in which order.
 
+``judge="physics"`` labels the same candidates with the MuJoCo shake test instead
+(:func:`acbins.sim.judge_grasps`; the candidates are still screened by the oracle's collision
+check); the label is written where Acronym's is, as for the oracle.
+
 A failure of one object (unreadable mesh, no faces, ...) is recorded with its error and the
 others go on.
 """
@@ -124,6 +128,7 @@ def synth_folder(
     overwrite: bool = False,
     mix: CandidateMix | None = None,
     progress: Progress | None = None,
+    judge: str = "oracle",
 ) -> SynthReport:
     """Write ``out/grasps/*.h5`` and ``out/meshes/<Category>/<hash>.obj`` (see the module
     docstring) and return the report.
@@ -136,6 +141,8 @@ def synth_folder(
     (only those) are replaced. Raises :class:`SourceError` when ``meshes`` holds no mesh file.
     """
     out = Path(out)
+    if judge not in ("oracle", "physics"):
+        raise ValueError(f"judge must be 'oracle' or 'physics', got {judge!r}")
     if grasps < 1:
         raise ValueError(f"grasps must be >= 1, got {grasps}")
     if seed < 0:
@@ -155,7 +162,8 @@ def synth_folder(
     for done, job in enumerate(jobs, start=1):
         item: ObjectReport | Failure
         try:
-            item = _synth_object(out, job, seed=seed, grasps=grasps, mix=mix, taken=written)
+            item = _synth_object(out, job, seed=seed, grasps=grasps, mix=mix, taken=written,
+                                 judge=judge)
             report.objects.append(item)
             written[item.id] = job.name
         except Exception as exc:  # one bad object must not stop the others
@@ -174,6 +182,7 @@ def _synth_object(
     grasps: int,
     mix: CandidateMix | None = None,
     taken: dict[str, str] | None = None,
+    judge: str = "oracle",
 ) -> ObjectReport:
     """Build one object: write its mesh and its grasp file under ``out``; see the module
     docstring."""
@@ -202,7 +211,16 @@ def _synth_object(
     cand = sample_candidates(obj_mesh, grasps, rng, mix, screen=collision_free)
     order = rng.permutation(len(cand))
     poses, kind = cand.poses[order], cand.source[order]
-    success = oracle.label(poses)
+    info = object_info(obj_mesh, friction=oracle.friction)
+    if judge == "physics":
+        from acbins.sim import judge_grasps
+
+        judged = judge_grasps(obj_mesh, poses, object_info=info)
+        if judged.error:
+            raise ValueError(f"physics judge: {judged.error}")
+        success = judged.success
+    else:
+        success = oracle.label(poses)
 
     write_grasp_file(
         out / GRASP_DIR / f"{oid}.h5",
@@ -210,7 +228,7 @@ def _synth_object(
         success,
         mesh_file,
         scale,
-        object_info=object_info(obj_mesh, friction=oracle.friction),
+        object_info=info,
     )
     by_kind = {
         name: float(success[kind == k].mean())
