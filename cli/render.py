@@ -80,6 +80,11 @@ def render(
     split_test: Annotated[
         float, typer.Option(help="Fraction of objects held out as the test split.")
     ] = 0.1,
+    quality: Annotated[
+        str,
+        typer.Option(help="Which grasp quality becomes grasps/success: flex (Acronym's labels) "
+                     "or one that `acbins relabel` added, e.g. mujoco. Recorded in the store."),
+    ] = "flex",
     overwrite: Annotated[
         bool,
         typer.Option(help="Replace a store made with other settings instead of refusing it."),
@@ -109,7 +114,7 @@ def render(
     settings = dict(
         views=views, grasps=grasps, points=points, width=width, height=height,
         yfov_deg=yfov, distance=distance, seed=seed, backend=backend.value,
-        split_test=split_test,
+        split_test=split_test, quality=quality,
     )
     try:
         summary = run_render(

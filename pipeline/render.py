@@ -41,7 +41,7 @@ from acbins.pipeline.stages import (
 )
 from acbins.pipeline.summary import RunSummary
 from acbins.render.backends import BACKENDS
-from acbins.sources.acronym import load_mesh, read_grasp_file
+from acbins.sources.acronym import load_mesh, read_grasp_file, read_quality
 from acbins.sources.folder import list_grasp_files
 from acbins.store import (
     RenderSettings,
@@ -155,13 +155,14 @@ def render_task(task: RenderTask) -> TaskResult:
 
     try:
         gf = read_grasp_file(task.grasp_path)
+        labels = read_quality(gf, s.quality)  # which labels become grasps/success
         mesh = load_mesh(gf)
         lap("load")
         renderer = engine.worker_renderer(s.backend, s.width, s.height)
         views = render_object(mesh, s, task.seed, renderer)
         lap("render")
         stage = STAGE_TRANSFORM
-        grasps = transform_grasps(gf.transforms, gf.success, views.camera_pose, s.grasps, task.seed)
+        grasps = transform_grasps(gf.transforms, labels, views.camera_pose, s.grasps, task.seed)
         lap("transform")
         stage = STAGE_WRITE
         write_object(

@@ -344,6 +344,32 @@ def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
     )
 
 
+def read_quality(grasp_file: GraspFile, name: str) -> np.ndarray:
+    """Success labels ``(G,)`` bool of quality ``name``: ``grasps/qualities/<name>/
+    object_in_gripper`` of the grasp file (``flex``: the validated ``grasp_file.success``).
+    Raises :class:`SourceError` naming the file when that quality is absent or not 0/1 labels,
+    one per grasp."""
+    if name == "flex":
+        return grasp_file.success
+    key = f"grasps/qualities/{name}/{SUCCESS_NAME}"
+    if grasp_file.path.suffix.lower() == ".json":
+        raise SourceError(grasp_file.path, f"JSON grasp files hold only FleX labels, not {key}")
+    try:
+        with _open_h5(grasp_file.path) as f:
+            if key not in f:
+                raise SourceError(grasp_file.path, f"no quality {name!r} ({key} is missing)")
+            labels = np.asarray(f[key][()])
+    except SourceError:
+        raise
+    except Exception as exc:
+        raise SourceError(grasp_file.path, f"cannot read {key} ({type(exc).__name__}: {exc})"
+                          ) from exc
+    if labels.shape != (grasp_file.n_grasps,) or not np.isin(labels, (0, 1)).all():
+        raise SourceError(grasp_file.path, f"{key} must hold one 0/1 label per grasp "
+                          f"({grasp_file.n_grasps}), got shape {labels.shape}")
+    return labels == 1
+
+
 def _load_trimesh(mesh_path: Path) -> Any:
     """``trimesh.load`` as one mesh, never re-centred (``process=True`` only merges duplicate
     vertices). Text meshes of any encoding decode through charset-normalizer (a dependency)."""

@@ -66,6 +66,11 @@ class RenderSettings(_Model):
     split_test: float = Field(
         0.1, ge=0.0, le=1.0, description="fraction of objects held out as the test split"
     )
+    quality: str = Field(
+        "flex", min_length=1,
+        description="the source's grasp quality whose object_in_gripper became grasps/success "
+        "(flex: Acronym's FleX labels; mujoco: acbins relabel's physics judge)",
+    )
 
     @field_validator("distance")
     @classmethod
