@@ -26,10 +26,27 @@ def show(
 
     spec = bin_spec_option(ny, np_)
     try:
+        out = picture_path(out, store)
         st = open_store(store)
         index = resolve_object(st, object_)
         show_view(st, index, view, spec, out, max_grasps=max_grasps, failed=failed, seed=seed)
     except AcbinsError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
+    except OSError as e:  # a read-only or full folder: one sentence, not a traceback
+        typer.echo(f"error: {out}: cannot write the picture ({e.strerror or e})", err=True)
+        raise typer.Exit(2) from None
     typer.echo(f"wrote {out}")
+
+
+def picture_path(out: Path, store: Path) -> Path:
+    """The file ``show`` writes for ``--out``: a name without a suffix gets ``.png`` (as
+    matplotlib would add), an existing folder or a path inside the store is refused."""
+    from acbins.outputs import OutputError, refuse_overlap
+
+    if out.is_dir():
+        raise OutputError(out, "is a folder; give the picture's file name, e.g. view.png")
+    if not out.suffix:
+        out = out.with_name(out.name + ".png")
+    refuse_overlap(out, [store], what="picture")
+    return out

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from acbins.outputs import refuse_overlap
 from acbins.pipeline import engine
 from acbins.pipeline.plan import plan_source
 from acbins.pipeline.stages import (
@@ -54,6 +55,7 @@ from acbins.store import (
     write_object,
 )
 from acbins.store.errors import is_store_write_error, stopped
+from acbins.store.writer import check_output_store
 
 TIMED_STAGES = ("load", "render", "transform", "write")
 
@@ -246,7 +248,9 @@ def run_render(
         raise ValueError(f"limit must be >= 0, got {limit}")
     t_start = time.perf_counter()
     out = Path(out).absolute()
+    refuse_overlap(out, [source], what="store")  # before anything is read, made or deleted
     list_grasp_files(source)  # an unusable source is refused before any cluster starts
+    check_output_store(out, overwrite=overwrite)  # a user's folder is refused before any work
     if not overwrite:
         check_settings(out, settings)
     summary = RenderSummary(store=out, objects=0)

@@ -49,6 +49,7 @@ from acbins.model.losses import KL_WEIGHT, cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.negatives import HardNegatives, MeshLookup
 from acbins.model.pointnet2 import PointNet2Config
+from acbins.model.run_guard import check_run_folder
 from acbins.store.reader import Store, open_store
 
 CHECKPOINT_FORMAT = 1
@@ -217,6 +218,7 @@ class Trainer:
     ) -> None:
         self.cfg, self.log = cfg, log
         self.out = Path(cfg.out)
+        check_run_folder(self.out, cfg.store)  # a user's folder, or the store: refused now
         self.store = open_store(cfg.store)
         check_store(self.store, cfg)
         self.device = resolve_device(cfg.device)

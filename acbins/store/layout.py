@@ -187,6 +187,10 @@ def expected_shapes(n_views: int, n_grasps: int, n_points: int) -> dict[str, tup
 DONE = "done"
 FAILURES = "failures"
 
+# The entries an acbins store owns directly under its root: what `--overwrite` may remove
+# (acbins.outputs.remove_owned), and nothing else in the folder.
+STORE_ENTRIES = ("zarr.json", "objects", "grasps", "views", "labels", DONE, FAILURES)
+
 
 def record_key(kind: str, index: int, spec: str | None = None) -> str:
     """Group path of object ``index``'s done (``kind="done"``) or failure record."""

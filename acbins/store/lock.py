@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
+from acbins.outputs import resolved
 from acbins.store.errors import StoreLocked
 
 # A lock file still empty after this long was left by a process that died between creating and
@@ -57,8 +58,10 @@ class LockHolder:
 
 
 def lock_path(store: str | Path) -> Path:
-    """The lock file of ``store``: ``<store>.lock`` beside it."""
-    p = Path(store).absolute()
+    """The lock file of ``store``: ``<store>.lock`` beside it, named after the *resolved* path
+    (symlinks followed), so two runs that reach one store through different aliases take the
+    same lock."""
+    p = resolved(store)
     return p.with_name(p.name + ".lock")
 
 

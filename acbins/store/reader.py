@@ -73,6 +73,23 @@ def load_attrs(path: str | Path) -> RootAttrs:
         raise StoreError(path, f"invalid root attributes: {e}") from None
 
 
+def is_acbins_store(path: str | Path) -> bool:
+    """Whether ``path`` is recognisably an acbins store: its root ``zarr.json`` is a zarr v3
+    group whose attributes carry acbins' ``format_version`` and ``conventions`` (any version,
+    also one this code cannot read). A bare zarr group, or a stray ``zarr.json``, is not."""
+    try:
+        doc = json.loads((Path(path) / "zarr.json").read_bytes())
+    except (OSError, ValueError):
+        return False
+    attrs = doc.get("attributes") if isinstance(doc, dict) else None
+    return (
+        isinstance(attrs, dict)
+        and doc.get("node_type") == "group"
+        and isinstance(attrs.get("format_version"), str)
+        and isinstance(attrs.get("conventions"), dict)
+    )
+
+
 def _code_version() -> str:
     import acbins
 

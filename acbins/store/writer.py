@@ -26,9 +26,10 @@ import zarr
 from zarr.storage import LocalStore
 
 import acbins
+from acbins.outputs import foreign_entries, is_empty_dir, remove_owned, resolved
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreMismatch
-from acbins.store.reader import Store, load_attrs
+from acbins.store.reader import Store, is_acbins_store, load_attrs
 from acbins.store.schema import (
     Counts,
     DoneRecord,
@@ -141,6 +142,39 @@ def _compare(path: Path, stored: RootAttrs, asked: RootAttrs, objects: list[Obje
             raise StoreMismatch(path, *d)
 
 
+def check_output_store(path: str | Path, *, overwrite: bool = False) -> bool:
+    """Refuse (:class:`StoreError`) a store output at ``path`` that would touch a user's files:
+    something that is not a folder, a non-empty folder that is not an acbins store
+    (:func:`is_acbins_store`; with or without ``overwrite``), and with ``overwrite`` an acbins
+    store whose folder also holds entries that are not the store's own
+    (:data:`layout.STORE_ENTRIES`: overwrite removes only those). Returns whether ``path`` is an
+    existing acbins store (to resume, or to replace with ``overwrite``). Deletes nothing; a
+    command calls it before any work, :func:`create_store` again before it removes anything."""
+    path = Path(path)
+    if not (path.exists() or path.is_symlink()):
+        return False
+    if not path.is_dir():
+        raise StoreError(path, "exists and is not a folder; refusing to touch it")
+    if is_empty_dir(path):
+        return False
+    if not is_acbins_store(path):
+        raise StoreError(
+            path,
+            "holds files but is not an acbins store (not a zarr store whose root attributes "
+            "carry an acbins format_version); refusing to touch it, with or without overwrite",
+        )
+    if overwrite:
+        foreign = foreign_entries(path, layout.STORE_ENTRIES)
+        if foreign:
+            more = " ..." if len(foreign) > 5 else ""
+            raise StoreError(
+                path,
+                "overwrite removes only the store's own entries, but the folder also holds "
+                f"{', '.join(foreign[:5])}{more}: move them out first",
+            )
+    return True
+
+
 def create_store(
     path: str | Path,
     *,
@@ -154,7 +188,10 @@ def create_store(
     ``objects`` are ``(id, category, mesh_sha256, split, scale)`` in store order (index = row).
     An existing store made with the same settings, source and objects is opened as is (resume);
     one made otherwise raises :class:`StoreMismatch` naming the first differing setting, unless
-    ``overwrite``. A non-empty directory that is not a zarr store is never removed.
+    ``overwrite``; with ``overwrite`` only an acbins store (:func:`is_acbins_store`) is replaced,
+    and only its own entries (:data:`layout.STORE_ENTRIES`) are removed: a folder that also
+    holds other files is refused. A non-empty folder that is not an acbins store is never
+    touched.
     Returns the read-only :class:`Store`.
     """
     path = Path(path).absolute()
@@ -174,20 +211,19 @@ def create_store(
         ),
         created=_now(),
     )
-    if path.exists():
-        is_store = (path / "zarr.json").is_file()
-        if not path.is_dir() or (not is_store and any(path.iterdir())):
-            raise StoreError(path, "exists and is not a zarr store; refusing to touch it")
-        if is_store and not overwrite:
+    if check_output_store(path, overwrite=overwrite):
+        if not overwrite:
             _compare(path, load_attrs(path), attrs, table)
             return Store(path)
-        shutil.rmtree(path)
-    # Built beside its final place and renamed into it, so a crash never leaves a half-made
-    # store that a later run would take for one to resume.
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.creating")
+        remove_owned(path, layout.STORE_ENTRIES)
+    # Built beside its final place (the resolved one: the path may be a symlink) and renamed
+    # into it, so a crash never leaves a half-made store that a later run would take for one
+    # to resume.
+    real = resolved(path)
+    tmp = real.with_name(f".{real.name}.{uuid.uuid4().hex}.creating")
     try:
         _build(tmp, attrs, table)
-        os.rename(tmp, path)  # onto nothing, or an empty directory
+        os.rename(tmp, real)  # onto nothing, or an empty directory
     except OSError as e:
         raise StoreError(path, f"could not create the store: {e}") from None
     finally:

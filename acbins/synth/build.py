@@ -40,6 +40,7 @@ import trimesh
 from acbins.errors import SourceError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
 from acbins.grasps.oracle import GraspOracle, Reason
+from acbins.outputs import refuse_overlap
 from acbins.sources.acronym import write_grasp_file
 from acbins.sources.folder import GRASP_DIR, MESH_DIR
 from acbins.synth.shapes import builtin_object
@@ -147,6 +148,8 @@ def synth_folder(
             raise ValueError(f"objects must be >= 1, got {objects}")
         jobs = [_builtin_job(i, seed) for i in range(objects)]
     else:
+        # the two folders written (and, with overwrite, emptied) must not hold the meshes read
+        refuse_overlap([out / GRASP_DIR, out / MESH_DIR], [meshes], what="synth output")
         jobs = [_mesh_job(p, Path(meshes), scale) for p in find_meshes(meshes)]
     _prepare(out, overwrite)
 
