@@ -140,6 +140,11 @@ def _print(summary) -> None:
         f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
     )
     console.print(table)
+    for r in s.redone:
+        console.print(
+            f"[yellow]redone[/yellow] {r.index} {r.id}: was done but broken ({r.error})",
+            highlight=False, soft_wrap=True,
+        )
     if s.failed:
         failed = Table(title=f"{len(s.failed)} failed", title_style="red")
         failed.add_column("index", justify="right")

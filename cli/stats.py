@@ -49,6 +49,19 @@ def _print(s: dict[str, Any]) -> None:
             markup=True,
             highlight=False,
         )
+    for b in s.get("broken", []):
+        # done, but its data are not what its record says: stats leaves it out of the numbers
+        con.print(
+            "[yellow]warning[/yellow] "
+            + escape(
+                f"object {b['index']} {b['id']} is done but broken: {b['problem']}; its data "
+                "are left out of these numbers (`acbins validate` checks it, a re-run of "
+                "`acbins render` redoes it)"
+            ),
+            soft_wrap=True,
+            markup=True,
+            highlight=False,
+        )
     p = v["points"]
     frac = v["empty_fraction"]
     con.print(

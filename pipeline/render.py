@@ -46,10 +46,14 @@ from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files
 from acbins.store import (
     RenderSettings,
+    StoreError,
     StoreMismatch,
     create_store,
     done_indices,
+    integrity,
+    layout,
     load_attrs,
+    records,
     store_lock,
     write_failure,
     write_object,
@@ -58,6 +62,9 @@ from acbins.store.errors import is_store_write_error, stopped
 from acbins.store.writer import check_output_store
 
 TIMED_STAGES = ("load", "render", "transform", "write")
+# done-records, newest first, whose files a resume checks byte for byte (crc32c), beyond the
+# size check every record gets: the writes a power cut can have lost are the last ones
+VERIFY_NEWEST = 16
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +117,9 @@ class RenderSummary(RunSummary):
     sampling, transform and write, all workers together); ``timings`` holds the driver's phases
     (``cluster``, ``plan``, ``create``, ``compute``) and the workers' summed per-stage seconds
     (``load``, ``render``, ``transform``, ``write``). ``warnings`` name workers of an existing
-    cluster whose environment works against the run (:func:`engine.check_workers`)."""
+    cluster whose environment works against the run (:func:`engine.check_workers`).
+    ``redone``: objects whose done-record's files were broken (stage ``"resume"``, the problem
+    as error), rendered again in this run."""
 
     store: Path
     objects: int
@@ -125,6 +134,7 @@ class RenderSummary(RunSummary):
     timings: dict[str, float] = field(default_factory=dict)
     peak_rss_mb: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    redone: list[FailedObject] = field(default_factory=list)  # done, but broken: rendered again
 
 
 def check_settings(out: Path, settings: RenderSettings) -> None:
@@ -138,6 +148,20 @@ def check_settings(out: Path, settings: RenderSettings) -> None:
     for name in RenderSettings.model_fields:
         if stored.get(name) != asked.get(name):
             raise StoreMismatch(out, f"settings.{name}", stored.get(name), asked.get(name))
+
+
+def check_arrays(out: Path) -> None:
+    """Refuse to resume a store one of whose arrays lost its ``zarr.json`` (every object's
+    data in it would be unreadable, yet its done-records say done)."""
+    names = [s.name for s in layout.object_arrays(0)] + list(layout.expected_shapes(1, 1, 1))
+    missing = integrity.missing_arrays(out, names)
+    if missing:
+        raise StoreError(
+            out,
+            f"the store is damaged: {', '.join(m + '/zarr.json' for m in missing)} missing, so "
+            "no object's data in it can be read; `acbins validate` lists the defects, "
+            "--overwrite makes the store again",
+        )
 
 
 def render_task(task: RenderTask) -> TaskResult:
@@ -250,9 +274,10 @@ def run_render(
     out = Path(out).absolute()
     refuse_overlap(out, [source], what="store")  # before anything is read, made or deleted
     list_grasp_files(source)  # an unusable source is refused before any cluster starts
-    check_output_store(out, overwrite=overwrite)  # a user's folder is refused before any work
-    if not overwrite:
+    exists = check_output_store(out, overwrite=overwrite)  # a user's folder: refused now
+    if exists and not overwrite:
         check_settings(out, settings)
+        check_arrays(out)
     summary = RenderSummary(store=out, objects=0)
     timings = summary.timings
     token = uuid.uuid4().hex[:8]
@@ -283,6 +308,14 @@ def run_render(
             summary.objects = len(plan)
 
             done = set(done_indices(out))
+            # a done-record is trusted only while its files are what it lists: those that are
+            # not (deleted, truncated, or for the newest records changed) are rendered again
+            ids = {o.index: o.id for o in plan.objects}
+            for i, why in sorted(integrity.verify_done(out, done, newest=VERIFY_NEWEST).items()):
+                records.remove(out, layout.record_key(layout.DONE, i))
+                done.discard(i)
+                summary.redone.append(FailedObject(i, ids.get(i, ""), "resume", why))
+                log.warning("acbins render: object %d is done but broken (%s): redoing it", i, why)
             summary.skipped = len(done)
             for o in plan.failed:
                 try:

@@ -34,7 +34,7 @@ def _meshes(root: Path) -> Path:
     return root
 
 
-# --- the rule itself ---------------------------------------------------------------------------
+# --- the rule itself -----------------------------------------------------------------------------
 def test_overlap_names_how_two_paths_meet_also_through_a_symlink(tmp_path):
     (tmp_path / "a" / "b").mkdir(parents=True)
     os.symlink(tmp_path / "a", tmp_path / "alias")
@@ -58,7 +58,7 @@ def test_a_foreign_folder_is_refused_an_empty_or_own_one_is_not(tmp_path):
     refuse_foreign_folder(tmp_path / "mine", is_ours=lambda p: True, what="acbins run folder")
 
 
-# --- synth --------------------------------------------------------------------------------------
+# --- synth ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("meshes_at", ["DIR/meshes", "DIR", "DIR/meshes/Cube", "alias"])
 def test_synth_never_deletes_the_meshes_it_was_given(tmp_path, capsys, meshes_at):
     out = tmp_path / "DIR"
@@ -204,7 +204,7 @@ def test_show_into_the_store_or_a_read_only_folder_is_one_sentence(shown, tmp_pa
     assert not (ro / "v.png").exists()
 
 
-# --- one store, two names ---------------------------------------------------------------------
+# --- one store, two names ------------------------------------------------------------------------
 def test_the_lock_is_taken_on_the_resolved_path(tmp_path):
     real = tmp_path / "real.zarr"
     real.mkdir()

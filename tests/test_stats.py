@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -87,8 +86,12 @@ def test_unlabelled_resolution_and_no_spec(fs):
 
 def test_reads_neither_points_nor_poses(fs):
     want = compute_stats(fs.open(), "y8p4")
+    # garbage of the same size (deleting them would now be reported as broken objects): any
+    # read of these shards would fail its checksum
     for name in ("views/points", "views/grasps", "views/camera_pose", "grasps/pose"):
-        shutil.rmtree(fs.path / name / "c")
+        for f in (fs.path / name / "c").rglob("*"):
+            if f.is_file():
+                f.write_bytes(bytes(255 - b for b in f.read_bytes()))
     got = compute_stats(fs.open(), "y8p4")
     assert got == want
 

@@ -87,7 +87,7 @@ def test_root_attrs_describe_the_dataset(tmp_path):
     src = {"path": "/data/acronym", "n_files": 3, "content_sha256": "d" * 64}
     st = S.open(make(tmp_path, source=src))
     a = st.attrs
-    assert a.format_version == "1.2.0"
+    assert a.format_version == "1.3.0"
     assert a.settings.seed == 7 and a.settings.views == V
     assert a.source is not None and a.source.n_files == 3
     assert (a.counts.objects, a.counts.views, a.counts.grasps, a.counts.points) == (O, V, G, N)
@@ -261,7 +261,8 @@ def test_newer_major_version_is_refused(tmp_path):
 
 def test_newer_minor_version_with_new_fields_is_read(tmp_path):
     p = make(tmp_path)
-    _set_root_version(p, "1.3.0", {"added_in_1_3": {"x": 1}})
+    major, minor, _ = S.schema.parse_version(S.FORMAT_VERSION)
+    _set_root_version(p, f"{major}.{minor + 1}.0", {"added_in_a_newer_minor": {"x": 1}})
     assert S.open(p).n_views == V
 
 

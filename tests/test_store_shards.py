@@ -22,7 +22,10 @@ def _zarr_array(root, name, shape, dtype, chunks, shards, fill, compressor):
         chunks=chunks,
         shards=shards,
         fill_value=fill,
-        compressors=None if compressor is None else [compressor],
+        compressors=(
+            None if compressor is None
+            else list(compressor) if isinstance(compressor, tuple) else [compressor]
+        ),
     )
 
 
@@ -34,7 +37,14 @@ CASES = [
     ("success", (3, 9), "bool", (1, 9), (1, 9), False, layout.COMPRESSOR),
     ("index", (3, 9), "i4", (1, 3), (1, 9), -1, None),
     ("zstd", (4, 4, 4), "f8", (1, 2, 4), (2, 4, 4), 0.0, BloscCodec(cname="zstd", clevel=1)),
+    # format 1.3: the compressor, then a crc32c on every inner chunk
+    ("labels-crc", (6, 5, 2), "u1", (3, 5, 2), (3, 5, 2), 255,
+     (layout.FAST_COMPRESSOR, layout.CHECKSUM)),
+    ("points-crc", (8, 6, 3), "f4", (2, 6, 3), (4, 6, 3), 0.0,
+     (layout.COMPRESSOR, layout.CHECKSUM)),
+    ("index-crc", (3, 9), "i4", (1, 3), (1, 9), -1, (layout.CHECKSUM,)),
 ]
+CRC_CASES = [c for c in CASES if c[0].endswith("-crc")]
 
 
 def _data(shape, dtype, rng):
@@ -73,17 +83,20 @@ def test_zarr_reads_what_it_wrote(tmp_path, case):
     assert not list((tmp_path / name).rglob("*.tmp")), "temporary files left behind"
 
 
-def test_written_bytes_equal_zarrs(tmp_path):
+@pytest.mark.parametrize("case", [CASES[0], *CRC_CASES], ids=lambda c: c[0])
+def test_written_bytes_equal_zarrs(tmp_path, case):
     # same codecs, same parameters: the shard file is the one zarr writes
-    name, shape, dtype, chunks, shards, fill, comp = CASES[0]
+    name, shape, dtype, chunks, shards, fill, comp = case
     a = _zarr_array(tmp_path / "a", name, shape, dtype, chunks, shards, fill, comp)
     _zarr_array(tmp_path / "b", name, shape, dtype, chunks, shards, fill, comp)
     data = _data(shape, dtype, np.random.default_rng(2))
-    a.with_config({"write_empty_chunks": True})[:3] = data[:3]
-    ShardFile.open(tmp_path / "b", name).write((0, 0, 0), data[:3])
-    assert (tmp_path / "a" / name / "c/0/0/0").read_bytes() == (
-        tmp_path / "b" / name / "c/0/0/0"
-    ).read_bytes()
+    n = shards[0]
+    a.with_config({"write_empty_chunks": True})[:n] = data[:n]
+    sf = ShardFile.open(tmp_path / "b", name)
+    assert sf.checksum == name.endswith("-crc")
+    sf.write((0,) * len(shape), data[:n])
+    key = "c/" + "/".join("0" * len(shape))
+    assert (tmp_path / "a" / name / key).read_bytes() == (tmp_path / "b" / name / key).read_bytes()
 
 
 def test_empty_inner_chunks_read_as_fill(tmp_path):

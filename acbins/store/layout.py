@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from zarr.codecs import BloscCodec
+from zarr.codecs import BloscCodec, Crc32cCodec
 
 # Measured on V=100, G=1000, N=1024 (2-core VM): one view per chunk writes an object in ~180 ms,
 # ten views per chunk in ~60 ms, the whole shard as one chunk also ~60 ms; reading one view costs
@@ -36,6 +36,10 @@ COMPRESSOR = BloscCodec(cname="zstd", clevel=3, shuffle="shuffle")
 # (y8p4; zstd 3: 77 kB) and encodes in 0.1 ms (zstd 3: 2 ms): bitshuffle is what lets lz4 drop
 # the unused high bits of small bin numbers.
 FAST_COMPRESSOR = BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle")
+# Format 1.3: every inner chunk of every array ends in its crc32c (zarr v3's crc32c codec, last
+# in the chain), so a flipped or lost byte in a shard is an error when the chunk is decoded,
+# never data. Costs 4 bytes a chunk, and ~0.1 ms to check a 2.8 MB views/grasps chunk.
+CHECKSUM = Crc32cCodec()
 VIEWS_PER_CHUNK = 10
 LABEL_FILL = 255  # an unwritten label is not a bin
 
@@ -56,6 +60,11 @@ class ArraySpec:
     dimension_names: tuple[str, ...]
     per: str  # "object" (one row per object) or "view" (V rows per object), or "store"
     compressor: Any = COMPRESSOR
+
+    @property
+    def compressors(self) -> tuple[Any, ...]:
+        """The bytes-to-bytes codecs of a chunk (format 1.3): the compressor, then crc32c."""
+        return (self.compressor, CHECKSUM)
 
     def rows(self, index: int, n_views: int) -> slice:
         """The leading-axis rows of object ``index``."""

@@ -21,6 +21,7 @@ from zarr.storage import LocalStore
 
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
+from acbins.store.integrity import read_rows
 from acbins.store.schema import (
     FORMAT_MAJOR,
     FORMAT_VERSION,
@@ -196,7 +197,7 @@ class Store:
             block = sf.read((i,) + (0,) * (len(sf.shape) - 1))
             return block if per_view else block[0]
         arr = self._array(name)
-        return arr[self._rows(i)] if per_view else arr[i]
+        return read_rows(arr, self.path, name, self._rows(i) if per_view else i)
 
     # -- sizes ---------------------------------------------------------------------------------
     @property
@@ -223,8 +224,11 @@ class Store:
     def objects(self) -> ObjectTable:
         """The object table (read once, then cached)."""
         if self._objects is None:
-            cols = {n.split("/")[1]: self._array(n)[:] for n in layout.OBJECT_ARRAYS}
-            self._objects = ObjectTable(scale=self._array("objects/scale")[:], **cols)
+            cols = {
+                n.split("/")[1]: read_rows(self._array(n), self.path, n, slice(None))
+                for n in (*layout.OBJECT_ARRAYS, "objects/scale")
+            }
+            self._objects = ObjectTable(**cols)
         return self._objects
 
     @property
@@ -286,9 +290,8 @@ class Store:
         if not 0 <= int(view) < self.n_views:
             raise StoreError(self.path, f"view {view} out of range [0, {self.n_views})")
         r = i * self.n_views + int(view)
-        return ViewBlock(
-            *(self._array(f"views/{n}")[r] for n in ("camera_pose", "points", "n_points", "grasps"))
-        )
+        names = [f"views/{n}" for n in ("camera_pose", "points", "n_points", "grasps")]
+        return ViewBlock(*(read_rows(self._array(n), self.path, n, r) for n in names))
 
     def grasps(self, index: int, *, require_done: bool = True) -> GraspBlock:
         """Object ``index``'s object-frame grasps: pose (G,4,4), success (G,) bool."""

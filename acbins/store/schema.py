@@ -32,8 +32,13 @@ from acbins import conventions
 # 1.1: grasps/source_index (row of each grasp in its source file).
 # 1.2: views/grasps and labels/* compressed with lz4 + bitshuffle, labels/* one chunk per shard
 # (acbins.store.layout; the arrays' shapes, dtypes and meaning are unchanged).
-FORMAT_VERSION = "1.2.0"
+# 1.3: a crc32c checksum on every array chunk (zarr v3's crc32c codec after the compressor):
+# corruption is an error naming the file, not data. Stores of 1.0-1.2 still read (no check).
+FORMAT_VERSION = "1.3.0"
 FORMAT_MAJOR = 1
+# (major, minor) from which every chunk carries a crc32c; compared through this name, never a
+# literal, so a renumbering at merge changes one line.
+CHECKSUM_SINCE = (1, 3)
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 _SEMVER = r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$"
 SPEC_NAME = re.compile(r"^y([1-9]\d*)p([1-9]\d*)$")
@@ -144,6 +149,11 @@ class DoneRecord(_Model):
     stage: Literal["write", "label"]
     spec: str | None = Field(None, description="label spec name, for stage 'label'")
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="hash of the arrays written")
+    files: dict[str, tuple[int, int]] | None = Field(
+        None,
+        description="format 1.3, stage 'write': per array, its shard file's (bytes, crc32c of "
+        "the file), written and fsynced before this record; resume checks them",
+    )
     finished: datetime
     host: str
     pid: int

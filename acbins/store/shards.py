@@ -6,13 +6,16 @@ hop to its event-loop thread plus a thread-pool hop per codec; for a ``views/gra
 (2.8 MB raw, one chunk) that machinery took ~2 of the ~3 ms a read cost, and ~2 of the ~2.3 ms
 a labels write cost (benchmarks/bench_label.py). :class:`ShardFile` reads and writes the shard
 file itself, with the codecs zarr itself uses (numcodecs' Blosc, google_crc32c), following the
-zarr v3 ``sharding_indexed`` specification: inner chunks encoded one after another, then an
-index of ``(offset, nbytes)`` uint64 pairs per inner chunk in C order (``2**64 - 1`` twice for
-an empty chunk), little-endian, followed by its crc32c.
+zarr v3 ``sharding_indexed`` specification: inner chunks encoded one after another (from format 1.3
+each ending in the crc32c of its encoded bytes, little-endian, as zarr's ``crc32c`` codec
+writes it; a mismatch raises :class:`StoreError` naming the file), then an index of
+``(offset, nbytes)`` uint64 pairs per inner chunk in C order (``2**64 - 1`` twice for an empty
+chunk), little-endian, followed by its crc32c.
 
 Only the codec chains acbins writes are handled (checked against the array's ``zarr.json``): a
 sharding codec over ``bytes`` (little-endian) and at most one ``blosc``, its index ``bytes`` +
-``crc32c`` at the end, the default chunk key encoding. :meth:`ShardFile.open` returns ``None``
+``crc32c`` at the end, an optional ``crc32c`` last in the inner chain, the default chunk key
+encoding. :meth:`ShardFile.open` returns ``None``
 for anything else, and callers fall back to zarr, so a store written by other tools still reads.
 Tests check both directions against zarr: what this writes zarr reads back equal, and what zarr
 writes this reads back equal.
@@ -51,9 +54,12 @@ def _blosc(config: dict[str, Any], itemsize: int) -> Blosc:
     )
 
 
-def _supported(meta: dict[str, Any]) -> tuple[list[int], list[int], dict | None] | None:
-    """(shard shape, inner chunk shape, blosc configuration or None) of an array's metadata
-    when its codec chain is one this module reads and writes, else None."""
+def _supported(
+    meta: dict[str, Any],
+) -> tuple[list[int], list[int], dict | None, bool] | None:
+    """(shard shape, inner chunk shape, blosc configuration or None, whether each chunk ends in
+    a crc32c) of an array's metadata when its codec chain is one this module reads and writes,
+    else None."""
     enc = meta.get("chunk_key_encoding") or {}
     if (
         enc.get("name") != "default"
@@ -78,18 +84,20 @@ def _supported(meta: dict[str, Any]) -> tuple[list[int], list[int], dict | None]
         return None
     if (inner[0].get("configuration") or {}).get("endian", "little") != "little":
         return None
+    crc = inner[-1].get("name") == "crc32c"  # format 1.3: a checksum ends every chunk
+    rest = inner[1:-1] if crc else inner[1:]
     blosc = None
-    if len(inner) == 2 and inner[1].get("name") == "blosc":
-        blosc = dict(inner[1].get("configuration") or {})
+    if len(rest) == 1 and rest[0].get("name") == "blosc":
+        blosc = dict(rest[0].get("configuration") or {})
         if blosc.get("shuffle") not in _SHUFFLE:
             return None
-    elif len(inner) != 1:
+    elif rest:
         return None
     shard = [int(x) for x in meta["chunk_grid"]["configuration"]["chunk_shape"]]
     chunk = [int(x) for x in conf["chunk_shape"]]
     if len(shard) != len(chunk) or any(s % c for s, c in zip(shard, chunk, strict=True)):
         return None
-    return shard, chunk, blosc
+    return shard, chunk, blosc, crc
 
 
 @dataclass(frozen=True)
@@ -106,6 +114,7 @@ class ShardFile:
     chunk_shape: tuple[int, ...]
     fill_value: Any
     codec: Blosc | None
+    checksum: bool = False  # each inner chunk ends in its crc32c (format 1.3)
 
     @classmethod
     def open(cls, root: str | Path, name: str) -> ShardFile | None:
@@ -128,7 +137,7 @@ class ShardFile:
             return None  # strings and other zarr-only data types
         if found is None or dtype.kind not in "biuf":
             return None
-        shard, chunk, blosc = found
+        shard, chunk, blosc, crc = found
         fill = meta.get("fill_value", 0)
         return cls(
             root=root,
@@ -139,6 +148,7 @@ class ShardFile:
             chunk_shape=tuple(chunk),
             fill_value=fill,
             codec=None if blosc is None else _blosc(blosc, dtype.itemsize),
+            checksum=crc,
         )
 
     @property
@@ -207,7 +217,9 @@ class ShardFile:
         raw = memoryview(data)[len(data) - size : len(data) - 4]
         crc = np.uint32(google_crc32c.value(raw)).tobytes()
         if crc != data[-4:]:
-            raise StoreError(self.root, f"{p}: shard index checksum does not match")
+            raise StoreError(
+                self.root, f"{p}: shard index checksum does not match (truncated or corrupt)"
+            )
         index = np.frombuffer(raw, dtype="<u8").reshape(n, 2)
         for off, nb in index:
             if off != _EMPTY and off + nb > len(data) - size:
@@ -217,6 +229,16 @@ class ShardFile:
     def _decode(self, data: bytes, entry: np.ndarray, dest: np.ndarray, p: Path) -> None:
         off, nb = int(entry[0]), int(entry[1])
         chunk = memoryview(data)[off : off + nb]
+        if self.checksum:  # as zarr's crc32c codec: the last 4 bytes, little-endian
+            if nb < 4:
+                raise StoreError(self.root, f"{p}: a chunk of {nb} bytes has no checksum")
+            chunk, stored = chunk[:-4], bytes(chunk[-4:])
+            if np.uint32(google_crc32c.value(chunk)).astype("<u4").tobytes() != stored:
+                raise StoreError(
+                    self.root,
+                    f"{p}: chunk checksum (crc32c) does not match: the file is corrupt",
+                )
+            nb -= 4
         try:
             if self.codec is None:
                 if nb != dest.nbytes:
@@ -241,6 +263,8 @@ class ShardFile:
             )
             chunk = np.ascontiguousarray(a[sel])
             enc = chunk.tobytes() if self.codec is None else bytes(self.codec.encode(chunk))
+            if self.checksum:
+                enc += np.uint32(google_crc32c.value(enc)).astype("<u4").tobytes()
             parts.append(enc)
             index[k] = (offset, len(enc))
             offset += len(enc)

@@ -13,8 +13,13 @@ from typing import Any
 import numpy as np
 
 from acbins.bins import BinSpec
-from acbins.store import layout
+from acbins.store import integrity, layout, records
+from acbins.store.errors import StoreError
 from acbins.store.reader import Store
+from acbins.store.schema import DoneRecord
+
+# the arrays whose metadata stats checks (a deleted zarr.json hides every object's data)
+CHECKED = (*layout.OBJECT_ARRAYS, "objects/scale", *layout.expected_shapes(1, 1, 1))
 
 POINTS_HISTOGRAM_BINS = 20
 
@@ -134,6 +139,46 @@ def _bins_section(
     }
 
 
+def broken_objects(store: Store, done: np.ndarray) -> dict[int, str]:
+    """Done objects whose data are not what their done-record says, by index -> the problem:
+    cheap checks only (an array's metadata missing, a listed shard file missing or of another
+    size: :mod:`acbins.store.integrity`); chunk checksums are checked as the data are read."""
+    missing = integrity.missing_arrays(store.path, CHECKED)
+    idx = [int(i) for i in np.flatnonzero(done)]
+    if missing:
+        why = f"array metadata missing ({', '.join(m + '/zarr.json' for m in missing)})"
+        return dict.fromkeys(idx, why)
+    out = {}
+    for i in idx:
+        rec = records.get(store.path, layout.record_key(layout.DONE, i), DoneRecord)
+        problem = None if rec is None else integrity.check_files(store.path, rec)
+        if problem is not None:
+            out[i] = problem
+    return out
+
+
+def _read_whole(
+    store: Store, name: str, shape: tuple[int, int], fill: Any, broken: dict[int, str]
+) -> np.ndarray:
+    """Array ``name`` reshaped to (O, ...); when a chunk cannot be read, object by object, the
+    unreadable ones (added to ``broken``) left at ``fill``."""
+    try:
+        return store._array(name)[:].reshape(shape)
+    except Exception:
+        pass
+    out = np.full(shape, fill)
+    if name in integrity.missing_arrays(store.path, [name]):
+        return out
+    for i in range(shape[0]):
+        if i in broken:
+            continue
+        try:
+            out[i] = store._object_block(name, i)
+        except StoreError as e:
+            broken[i] = e.reason
+    return out
+
+
 def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, Any]:
     """The store's statistics as a JSON-serialisable dict.
 
@@ -146,17 +191,25 @@ def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, 
     bins = _spec(spec)
     done = store.done
     O, V, G = store.n_objects, store.n_views, store.n_grasps  # noqa: E741 - DESIGN.md's names
-    n_points = store._array("views/n_points")[:].reshape(O, V)
-    success = store._array("grasps/success")[:].reshape(O, G)
+    broken = broken_objects(store, done)
+    n_points = _read_whole(store, "views/n_points", (O, V), 0, broken)
+    success = _read_whole(store, "grasps/success", (O, G), False, broken)
+    bad = np.zeros(O, dtype=bool)
+    bad[list(broken)] = True
+    readable = done & ~bad  # a broken object's numbers are not counted; it is listed instead
     out: dict[str, Any] = {
         "store": str(store.path),
         "format_version": store.attrs.format_version,
         "counts": store.attrs.counts.model_dump(),
         "objects": _objects_section(store, done),
-        "views": _views_section(n_points[done].ravel(), store.n_points),
-        "grasps": _grasps_section(success[done]),
+        "views": _views_section(n_points[readable].ravel(), store.n_points),
+        "grasps": _grasps_section(success[readable]),
         "label_specs": store.label_specs(),
+        "broken": [
+            {"index": i, "id": str(store.objects.id[i]), "problem": why}
+            for i, why in sorted(broken.items())
+        ],
     }
     if bins is not None:
-        out["bins"] = _bins_section(store, bins, done, success, n_points)
+        out["bins"] = _bins_section(store, bins, readable, success, n_points)
     return out

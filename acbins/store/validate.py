@@ -29,6 +29,7 @@ from acbins import conventions, se3
 from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
+from acbins.store.integrity import check_files, read_rows
 from acbins.store.reader import load_attrs
 from acbins.store.schema import (
     DoneRecord,
@@ -268,9 +269,9 @@ def _object_defects(
     n_points_max: int,
     sample: int | None,
     rng: np.random.Generator,
-) -> tuple[list[Defect], np.ndarray]:
+) -> tuple[list[Defect], np.ndarray | None]:
     """Defects of done object ``i``'s data (``label`` is how to name it), and its
-    ``views/grasps`` block (V, G, 7), which the label checks reuse."""
+    ``views/grasps`` block (V, G, 7), which the label checks reuse (None: unreadable)."""
     out: list[Defect] = []
     rows = {n: s.rows(i, n_views) for n, s in specs.items()}
     exists = {n: _shard_exists(path, arrays[n], specs[n], i) for n in specs}
@@ -278,10 +279,16 @@ def _object_defects(
     def where(name: str) -> str:
         return f"{name}, object {label}"
 
+    problem = None if record is None else check_files(path, record, deep=True)
+    if problem is not None:
+        out.append(Defect(where("files"), f"{problem}: changed or lost after the write", i))
     for name in ("grasps/pose", "views/camera_pose", "views/grasps"):
         if not exists[name]:
             out.append(Defect(where(name), "done, but its shard is missing (no data written)", i))
-    d = {n: arrays[n][rows[n]] for n in specs}
+    try:
+        d = {n: read_rows(arrays[n], path, n, rows[n]) for n in specs}
+    except StoreError as e:  # a chunk that fails its checksum, a truncated shard
+        return [*out, Defect(f"data, object {label}", e.reason, i)], None
     d = {n: (v[0] if specs[n].per == "object" else v) for n, v in d.items()}
     n = d["views/n_points"]
     if exists["views/points"] and not exists["views/n_points"]:
@@ -392,7 +399,10 @@ def _labels_defects(
     where = f"{aspec.name}, object {label}"
     if not _shard_exists(path, arr, aspec, i):
         return [Defect(where, "labels done, but their shard is missing (no labels written)", i)]
-    lab = arr[aspec.rows(i, n_views)]
+    try:
+        lab = read_rows(arr, path, aspec.name, aspec.rows(i, n_views))
+    except StoreError as e:
+        return [Defect(where, e.reason, i)]
     out: list[Defect] = []
     if record is not None and _digest([lab]) != record.sha256:
         out.append(Defect(where, "differ from what the labeller recorded (sha256)", i))
@@ -499,7 +509,13 @@ def validate(
         if arr is not None:
             arrays[spec.name] = arr
             specs[spec.name] = spec
-    table = {n: arrays[n][:] for n in (*layout.OBJECT_ARRAYS, "objects/scale") if n in arrays}
+    table = {}
+    for n in (*layout.OBJECT_ARRAYS, "objects/scale"):
+        if n in arrays:
+            try:
+                table[n] = read_rows(arrays[n], path, n, slice(None))
+            except StoreError as e:
+                out.append(Defect(n, e.reason))
     out += _objects_defects(table)
     ids = table.get("objects/id")
 

@@ -27,7 +27,7 @@ from zarr.storage import LocalStore
 
 import acbins
 from acbins.outputs import foreign_entries, is_empty_dir, remove_owned, resolved
-from acbins.store import layout, records
+from acbins.store import integrity, layout, records
 from acbins.store.errors import StoreError, StoreMismatch
 from acbins.store.reader import Store, is_acbins_store, load_attrs
 from acbins.store.schema import (
@@ -73,7 +73,7 @@ def _create(group: zarr.Group, spec: layout.ArraySpec) -> zarr.Array:
         dtype=spec.dtype,
         chunks=spec.chunks,
         shards=spec.shards,
-        compressors=spec.compressor,
+        compressors=spec.compressors,
         fill_value=spec.fill_value,
         dimension_names=spec.dimension_names,
     )
@@ -339,16 +339,26 @@ def write_object(
         raise StoreError(path, f"views/n_points: values must be in [0, {c.points}]")
     if source_index is not None and data["grasps/source_index"].min(initial=0) < 0:
         raise StoreError(path, "grasps/source_index: values must be >= 0")
+    # Any old shard of this object goes first: zarr reads an existing shard before replacing
+    # it, so a corrupt one (the reason an object is redone) would fail the write.
+    shard_paths = integrity.data_shard_paths(path, i, list(specs))
+    for p in shard_paths.values():
+        p.unlink(missing_ok=True)
     # The record is written only after every array: resume trusts the record, nothing else.
     for name, spec in specs.items():
         _open_array(path, name)[spec.rows(i, c.views)] = (
             data[name][None] if spec.per == "object" else data[name]
         )
+    # The shards reach the disk before the record does (a power cut must not leave a record
+    # whose data is lost), and the record lists each file's size and crc32c for resume to
+    # check (acbins.store.integrity; the cost is in BENCHMARKS.md).
+    integrity.fsync_paths(shard_paths.values())
     rec = DoneRecord(
         index=i,
         id=_object_id(path, i),
         stage="write",
         sha256=_digest(data.values()),
+        files=integrity.digest_files(shard_paths),
         finished=_now(),
         host=socket.gethostname(),
         pid=os.getpid(),
