@@ -84,6 +84,14 @@ def render(
         bool,
         typer.Option(help="Replace a store made with other settings instead of refusing it."),
     ] = False,
+    allow_outside_source: Annotated[
+        bool,
+        typer.Option(
+            "--allow-outside-source",
+            help="Read meshes that a grasp file's object/file places outside SOURCE (an "
+            "absolute path, '..', a symlink out); refused by default.",
+        ),
+    ] = False,
     json_: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -115,6 +123,7 @@ def render(
         summary = run_render(
             source, out, settings, workers=workers, scheduler=scheduler, limit=limit,
             overwrite=overwrite, progress=not (json_ or no_progress),
+            allow_outside_source=allow_outside_source,
         )
     except (AcbinsError, ValueError, OSError) as exc:
         console.print(f"[red]error:[/red] {exc}", highlight=False)

@@ -21,6 +21,10 @@ def validate(
     schemas: Path | None = typer.Option(
         None, "--schemas", help="Also check this schemas/ folder against the code's models."
     ),
+    no_meshes: bool = typer.Option(
+        False, "--no-meshes",
+        help="Skip loading the source's meshes (which checks that no camera is inside one).",
+    ),
 ) -> None:
     """Check a store against its schema and against itself; name every defect."""
     from acbins.store.errors import StoreVersionError
@@ -28,7 +32,9 @@ def validate(
     from acbins.store.validate import validate as run_validate
 
     try:
-        defects = run_validate(store, sample=None if all_views else sample, seed=seed)
+        defects = run_validate(
+            store, sample=None if all_views else sample, seed=seed, meshes=not no_meshes
+        )
     except StoreVersionError as e:
         typer.echo(f"refused: {e}", err=True)
         raise typer.Exit(2) from None

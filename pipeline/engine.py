@@ -103,11 +103,24 @@ def dask_client(
         yield c
 
 
+# The local cluster's dashboard shows the workers, their folders and the tasks: it listens on
+# the loopback interface only unless this environment variable names another address (e.g.
+# "0.0.0.0:8787" to expose it on every interface; see docs/cluster.md).
+DASHBOARD_ENV = "ACBINS_DASHBOARD"
+DASHBOARD_DEFAULT = "127.0.0.1:0"  # loopback, any free port
+
+
+def dashboard_address() -> str:
+    """Where the local cluster's dashboard listens: ``$ACBINS_DASHBOARD``, else loopback on any
+    free port (never every interface unless asked)."""
+    return os.environ.get(DASHBOARD_ENV) or DASHBOARD_DEFAULT
+
+
 @contextlib.contextmanager
 def local_cluster(workers: int | None = None, *, backend: str | None = None) -> Iterator[Any]:
     """A ``LocalCluster`` of ``workers`` spawned processes, one thread each, with
-    :func:`worker_env` and without :data:`UNSET_ENV`; no dashboard port is claimed (``:0``,
-    any free one)."""
+    :func:`worker_env` and without :data:`UNSET_ENV`, its scheduler and dashboard on the
+    loopback interface (:func:`dashboard_address`; no fixed port is claimed)."""
     import dask
     from distributed import LocalCluster
 
@@ -129,7 +142,8 @@ def local_cluster(workers: int | None = None, *, backend: str | None = None) -> 
                 n_workers=n,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=":0",
+                host="127.0.0.1",
+                dashboard_address=dashboard_address(),
                 env=env,
                 # task errors reach the driver through their futures and the failure records;
                 # what is left at ERROR is shutdown chatter (heartbeats racing the close)

@@ -19,6 +19,7 @@ import math
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 from acbins.errors import SourceError
@@ -118,8 +119,10 @@ def scale_from_id(oid: str) -> float:
     return s if math.isfinite(s) and s > 0 else 1.0
 
 
-def inspect_object(grasp_path: str | Path) -> ObjectInputs:
-    """Read one grasp file's metadata and hash it and its mesh (paths made absolute).
+def inspect_object(grasp_path: str | Path, allow_outside: bool = False) -> ObjectInputs:
+    """Read one grasp file's metadata and hash it and its mesh (paths made absolute). A mesh
+    outside the source folder is refused unless ``allow_outside``
+    (:func:`acbins.sources.acronym.check_mesh_file`).
 
     Never raises for a bad file: the error (``"<path>: <reason>"``) is returned in ``error``.
     """
@@ -136,9 +139,12 @@ def inspect_object(grasp_path: str | Path) -> ObjectInputs:
         mesh_sha256="",
     )
     try:
+        if not path.is_file():
+            what = "a folder" if path.is_dir() else "missing (a broken link?)"
+            raise SourceError(path, f"is {what}, not a grasp file")
         grasp_sha = sha256_file(path)
         inputs = replace(inputs, grasp_sha256=grasp_sha)
-        gf = read_grasp_file(path)
+        gf = read_grasp_file(path, allow_outside=allow_outside)
         inputs = replace(
             inputs,
             category=gf.category,
@@ -203,6 +209,7 @@ def plan_source(
     split_test: float = 0.1,
     *,
     mapper: Mapper | None = None,
+    allow_outside: bool = False,
 ) -> Plan:
     """Plan every grasp file of an Acronym-style folder. ``mapper(fn, paths)`` runs
     :func:`inspect_object` over the paths (default: the builtin ``map``, in this process; the
@@ -212,4 +219,5 @@ def plan_source(
     # its own working directory
     paths = [os.path.abspath(p) for p in list_grasp_files(source)]
     run = mapper or (lambda fn, xs: map(fn, xs))
-    return make_plan(source, run(inspect_object, paths), root_seed, split_test)
+    inspect = partial(inspect_object, allow_outside=True) if allow_outside else inspect_object
+    return make_plan(source, run(inspect, paths), root_seed, split_test)

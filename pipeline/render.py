@@ -29,6 +29,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from acbins.errors import AcbinsError
 from acbins.outputs import refuse_overlap
 from acbins.pipeline import engine
 from acbins.pipeline.plan import plan_source
@@ -80,6 +83,7 @@ class RenderTask:
     grasp_path: str
     seed: int
     settings: RenderSettings
+    allow_outside: bool = False  # a mesh outside the source folder may be read
 
 
 @dataclass(frozen=True)
@@ -164,6 +168,42 @@ def check_arrays(out: Path) -> None:
         )
 
 
+DISTANCE_SAMPLE = 3  # objects whose meshes the driver loads to judge --distance up front
+
+
+class DistanceError(AcbinsError, ValueError):
+    """The camera distance puts every camera inside the objects: the run is refused."""
+
+
+def check_distance(plan: Any, settings: RenderSettings, allow_outside: bool = False) -> None:
+    """Refuse (:class:`DistanceError`), before any object is rendered, a camera distance that
+    puts every camera inside the bounding box of the objects: judged on up to
+    :data:`DISTANCE_SAMPLE` objects spread over the plan (their meshes are loaded here), and
+    refused only when it holds for all of them (sizes differ; the others are judged per
+    object)."""
+    ok = [o for o in plan.objects if o.ok]
+    if not ok:
+        return
+    picks = sorted({0, len(ok) // 2, len(ok) - 1})[:DISTANCE_SAMPLE]
+    hi = settings.distance[1]
+    worst = None
+    for k in picks:
+        try:
+            mesh = load_mesh(read_grasp_file(ok[k].grasp_path, allow_outside=allow_outside))
+        except Exception:
+            return
+        need = float(mesh.extents.min()) / 2
+        if hi >= need:
+            return
+        worst = (ok[k].id, mesh.extents, need)
+    oid, extents, need = worst
+    raise DistanceError(
+        f"--distance {settings.distance[0]:g} {hi:g} puts every camera inside the objects' "
+        f"bounding boxes (e.g. {oid}: extent {np.round(extents, 4).tolist()} m needs cameras "
+        f"at least {need:.3g} m from its centre); choose a larger distance"
+    )
+
+
 def render_task(task: RenderTask) -> TaskResult:
     """Render, transform and write one object (runs on a worker). Any error is recorded in the
     store as the object's failure, with the stage it happened in, and reported back, also when
@@ -180,7 +220,7 @@ def render_task(task: RenderTask) -> TaskResult:
         t = now
 
     try:
-        gf = read_grasp_file(task.grasp_path)
+        gf = read_grasp_file(task.grasp_path, allow_outside=task.allow_outside)
         mesh = load_mesh(gf)
         lap("load")
         renderer = engine.worker_renderer(s.backend, s.width, s.height)
@@ -247,6 +287,7 @@ def run_render(
     limit: int | None = None,
     overwrite: bool = False,
     progress: bool = False,
+    allow_outside_source: bool = False,
 ) -> RenderSummary:
     """Render every object of the Acronym-style folder ``source`` into the store ``out``.
 
@@ -261,7 +302,9 @@ def run_render(
     :class:`acbins.errors.SourceError`; a store that cannot be written (full or read-only
     disk) :class:`acbins.store.StoreWriteError`, after stopping the run (the objects done so
     far stay done).
-    Per-object failures do not raise: they are in the summary and the store.
+    Per-object failures do not raise: they are in the summary and the store. A grasp file
+    whose ``object/file`` leaves the source folder (absolute, ``..``, a symlink out) fails
+    its object unless ``allow_outside_source``.
     """
     settings = RenderSettings.model_validate(settings or {})
     if settings.backend not in BACKENDS:
@@ -296,8 +339,10 @@ def run_render(
             plan = plan_source(
                 source, settings.seed, settings.split_test,
                 mapper=engine.client_mapper(c, f"acbins-plan-{token}"),
+                allow_outside=allow_outside_source,
             )
             timings["plan"] = time.perf_counter() - t
+            check_distance(plan, settings, allow_outside_source)  # refused now, not per object
 
             t = time.perf_counter()
             create_store(
@@ -331,7 +376,10 @@ def run_render(
                 summary.pending = max(len(todo) - limit, 0)
                 todo = todo[:limit]
             tasks = [
-                RenderTask(str(out), o.index, o.id, o.grasp_path, o.seed, settings) for o in todo
+                RenderTask(
+                    str(out), o.index, o.id, o.grasp_path, o.seed, settings, allow_outside_source
+                )
+                for o in todo
             ]
             keys = [f"acbins-render-{token}-{tk.index:06d}" for tk in tasks]
             _compute(c, tasks, keys, summary, progress)

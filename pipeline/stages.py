@@ -33,7 +33,12 @@ from acbins.conventions import Intrinsics
 from acbins.errors import AcbinsError
 from acbins.pipeline.seeds import rng_for
 from acbins.render.backends import Renderer, render_views
-from acbins.render.cameras import camera_poses_for_mesh
+from acbins.render.cameras import (
+    aim_point,
+    camera_poses_for_mesh,
+    cameras_inside,
+    sample_camera_poses,
+)
 from acbins.se3 import relative_poses_7
 from acbins.store.schema import RenderSettings
 
@@ -45,8 +50,16 @@ STAGE_WRITE = "write"
 STAGE_LABEL = "label"
 
 
+# Rounds of re-drawing the cameras that fell inside the mesh before the object fails.
+CAMERA_REDRAWS = 10
+
+
 class NothingVisibleError(AcbinsError):
     """No view of an object hit its mesh: every view would have 0 points."""
+
+
+class CameraInsideError(NothingVisibleError):
+    """Cameras of an object stay inside its mesh however often they are drawn again."""
 
 
 @dataclass(frozen=True)
@@ -84,11 +97,37 @@ def as_float32_exact(a: np.ndarray) -> np.ndarray:
 
 def camera_poses(mesh: trimesh.Trimesh, settings: RenderSettings, object_seed: int) -> np.ndarray:
     """``(V, 4, 4)`` float64 (float32-exact) camera poses aimed at the centre of the mesh's
-    bounding box, from the object's ``"cameras"`` stream (see :mod:`acbins.render.cameras`)."""
-    poses = camera_poses_for_mesh(
-        mesh, settings.views, rng_for(object_seed, "cameras"), tuple(settings.distance)
+    bounding box, from the object's ``"cameras"`` stream (see :mod:`acbins.render.cameras`).
+
+    A camera inside the mesh's solid (:func:`cameras_inside`) would "see" the inside of the
+    object: it is drawn again (direction and distance, from the object's own
+    ``"cameras-redraw"`` stream, so the run stays deterministic) up to
+    :data:`CAMERA_REDRAWS` times; one still inside then fails the object
+    (:class:`CameraInsideError`, naming how many and the distance range)."""
+    target = aim_point(mesh)
+    distance = tuple(settings.distance)
+    poses = camera_poses_for_mesh(mesh, settings.views, rng_for(object_seed, "cameras"), distance)
+    poses = as_float32_exact(poses)
+    eyes = poses[:, :3, 3]
+    lo, hi = mesh.bounds
+    if len(eyes) and ((eyes > lo) & (eyes < hi)).all():
+        return poses  # all inside the box: render_object says why (object/scale, typically)
+    inside = cameras_inside(mesh, eyes)
+    if not inside.any():
+        return poses
+    rng = rng_for(object_seed, "cameras-redraw")
+    for _ in range(CAMERA_REDRAWS):
+        idx = np.flatnonzero(inside)
+        poses[idx] = as_float32_exact(sample_camera_poses(target, idx.size, rng, distance))
+        inside[idx] = cameras_inside(mesh, poses[idx, :3, 3])
+        if not inside.any():
+            return poses
+    raise CameraInsideError(
+        f"{int(inside.sum())} of {settings.views} cameras stay inside the mesh after "
+        f"{CAMERA_REDRAWS} re-draws at {distance[0]}-{distance[1]} m from its centre (mesh "
+        f"extent {np.round(mesh.extents, 6).tolist()} m): their views would show its inside; "
+        "use a larger --distance"
     )
-    return as_float32_exact(poses)
 
 
 def render_object(

@@ -56,14 +56,14 @@ def test_list_grasp_files_sorted_by_name_with_json(tmp_path):
     assert all(p.parent == grasps for p in files)
 
 
-def test_list_grasp_files_skips_hidden_other_suffixes_and_folders(tmp_path):
+def test_list_grasp_files_skips_hidden_and_other_suffixes_but_lists_folders(tmp_path):
     grasps = tmp_path / "grasps"
     _touch(grasps / "Mug_a_1.0.h5")
     _touch(grasps / "._Mug_a_1.0.h5")  # macOS sidecar
     _touch(grasps / ".Mug_b_1.0.h5.123.tmp")  # an unfinished write
     _touch(grasps / "notes.txt")
-    (grasps / "sub.h5").mkdir()
-    assert [p.name for p in list_grasp_files(tmp_path)] == ["Mug_a_1.0.h5"]
+    (grasps / "sub.h5").mkdir()  # listed: the plan records it as a failed object (issue 16)
+    assert [p.name for p in list_grasp_files(tmp_path)] == ["Mug_a_1.0.h5", "sub.h5"]
 
 
 def test_list_grasp_files_missing_root(tmp_path):

@@ -102,3 +102,36 @@ def camera_poses_for_mesh(
     """:func:`sample_camera_poses` aimed at the centre of ``mesh``'s bounding box (object frame;
     the mesh must already carry ``object/scale``)."""
     return sample_camera_poses(aim_point(mesh), n_views, rng, distance, spread)
+
+
+# Directions of the rays :func:`cameras_inside` casts from each camera: the 6 axes and the 8
+# cube diagonals (fixed, so the answer is deterministic).
+_PROBE = np.concatenate(
+    [np.eye(3), -np.eye(3), np.array(np.meshgrid(*[[-1.0, 1.0]] * 3)).reshape(3, -1).T]
+)
+PROBE_DIRECTIONS = _PROBE / np.linalg.norm(_PROBE, axis=1, keepdims=True)
+
+
+def cameras_inside(mesh: trimesh.Trimesh, eyes: np.ndarray) -> np.ndarray:
+    """``(E,)`` bool: which camera positions ``eyes`` (E, 3) (object frame, m) are inside the
+    mesh's solid. A point is inside when every one of 14 rays from it (axes and diagonals) hits
+    the mesh and leaves through a back face (the first face hit faces away from the point): from
+    outside, some ray escapes or meets a front face first. Works for meshes that are not
+    watertight too (a gap a ray passes through counts as outside)."""
+    eyes = np.asarray(eyes, dtype=np.float64).reshape(-1, 3)
+    if eyes.size == 0:
+        return np.zeros(0, dtype=bool)
+    lo, hi = mesh.bounds
+    out = np.zeros(len(eyes), dtype=bool)
+    boxed = np.flatnonzero(((eyes >= lo) & (eyes <= hi)).all(axis=1))  # outside the box: out
+    if boxed.size == 0:
+        return out
+    d = PROBE_DIRECTIONS
+    origins = np.repeat(eyes[boxed], len(d), axis=0)
+    dirs = np.tile(d, (len(boxed), 1))
+    tri = mesh.ray.intersects_first(origins, dirs)
+    hit = tri >= 0
+    back = np.zeros(len(tri), dtype=bool)
+    back[hit] = (mesh.face_normals[tri[hit]] * dirs[hit]).sum(axis=1) > 0
+    out[boxed] = back.reshape(len(boxed), len(d)).all(axis=1)
+    return out

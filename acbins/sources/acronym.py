@@ -107,12 +107,16 @@ def default_root(path: str | Path) -> Path:
     return path.parent.parent if path.parent.name == GRASP_DIR else path.parent
 
 
-def read_grasp_file(path: str | Path, root: str | Path | None = None) -> GraspFile:
+def read_grasp_file(
+    path: str | Path, root: str | Path | None = None, *, allow_outside: bool = False
+) -> GraspFile:
     """Read and validate an Acronym grasp file (``.h5``/``.hdf5`` or the older ``.json``).
 
     ``root`` is the folder that ``object/file`` is relative to; by default
     :func:`default_root` (``<root>/grasps/<file>`` gives ``<root>``, otherwise the file's own
     folder). The mesh itself is not opened here (see :func:`load_mesh`).
+    ``object/file`` must stay inside ``root``: an absolute path, a ``..`` part, or a symlink
+    that resolves outside it is refused unless ``allow_outside`` (:func:`check_mesh_file`).
     Raises :class:`SourceError` naming the file and what is wrong with it.
     """
     path = Path(path)
@@ -134,7 +138,8 @@ def read_grasp_file(path: str | Path, root: str | Path | None = None) -> GraspFi
         raise
     except Exception as exc:  # h5py/numpy raise many kinds; the user needs file + cause
         raise SourceError(path, f"cannot read grasp file ({type(exc).__name__}: {exc})") from exc
-    return _validate(path, raw, default_root(path) if root is None else Path(root))
+    root = default_root(path) if root is None else Path(root)
+    return _validate(path, raw, root, allow_outside)
 
 
 def _decode(value: Any) -> Any:
@@ -287,7 +292,30 @@ def _check_transforms(path: str | Path, key: str, T: np.ndarray, exc: type[Excep
         )
 
 
-def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
+def check_mesh_file(path: Path, mesh_file: str, root: Path) -> None:
+    """Refuse (:class:`SourceError`, naming the grasp file ``path``) an ``object/file`` that
+    leaves the source folder ``root``: an absolute path, one with a ``..`` part, or one that
+    resolves (through symlinks) to a file outside ``root``. A source is data from elsewhere:
+    it must not make acbins read, hash and record files the user never gave it."""
+    how = None
+    parts = mesh_file.replace("\\", "/").split("/")
+    if os.path.isabs(mesh_file) or mesh_file.startswith("\\"):
+        how = "is an absolute path"
+    elif ".." in parts:
+        how = "contains '..'"
+    else:
+        real = Path(os.path.realpath(root / mesh_file))
+        if not real.is_relative_to(os.path.realpath(root)):
+            how = f"resolves through a symlink to {real}"
+    if how is not None:
+        raise SourceError(
+            path,
+            f"'{MESH_FILE_KEY}' {mesh_file!r} {how}, outside the source folder {root}; refused "
+            "(a mesh must be inside the source; --allow-outside-source allows it)",
+        )
+
+
+def _validate(path: Path, raw: _Raw, root: Path, allow_outside: bool = False) -> GraspFile:
     T = raw.transforms
     _check_transforms(path, raw.transforms_key, T, SourceError)
     G = T.shape[0]
@@ -324,8 +352,18 @@ def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
         raise SourceError(path, f"'{raw.scale_key}' must be a finite number > 0, got {scale!r}")
 
     mesh_file = raw.mesh_file
-    if not isinstance(mesh_file, str) or not mesh_file.strip():
-        raise SourceError(path, f"'{MESH_FILE_KEY}' (the mesh file) is empty: {mesh_file!r}")
+    if not isinstance(mesh_file, str):
+        one = isinstance(mesh_file, np.generic | np.ndarray) and np.size(mesh_file) == 1
+        got = np.asarray(mesh_file).reshape(-1)[0].item() if one else mesh_file
+        raise SourceError(
+            path,
+            f"'{MESH_FILE_KEY}' must be the mesh's path as text, got {type(got).__name__} "
+            f"{got!r}",
+        )
+    if not mesh_file.strip():
+        raise SourceError(path, f"'{MESH_FILE_KEY}' (the mesh file) is empty")
+    if not allow_outside:
+        check_mesh_file(path, mesh_file, root)
 
     oid = object_id(path)
     return GraspFile(
@@ -345,9 +383,30 @@ def _validate(path: Path, raw: _Raw, root: Path) -> GraspFile:
 
 
 def _load_trimesh(mesh_path: Path) -> Any:
-    """``trimesh.load`` as one mesh, never re-centred (``process=True`` only merges duplicate
-    vertices). Text meshes of any encoding decode through charset-normalizer (a dependency)."""
-    return trimesh.load(mesh_path, force="mesh", process=True)
+    """``trimesh.load`` as one mesh, never re-centred, then processed (duplicate vertices
+    merged) as ``process=True`` would. Text meshes of any encoding decode through
+    charset-normalizer (a dependency). Loaded unprocessed first because trimesh's processing
+    silently drops vertices that are NaN or inf, and their faces with them: such a mesh is
+    refused instead (:func:`refuse_non_finite`)."""
+    mesh = trimesh.load(mesh_path, force="mesh", process=False)
+    if isinstance(mesh, trimesh.Trimesh):
+        refuse_non_finite(mesh, mesh_path)
+        mesh.process()
+    return mesh
+
+
+def refuse_non_finite(mesh: trimesh.Trimesh, path: str | Path, named: str = "") -> None:
+    """Raise :class:`SourceError` when a vertex of the (unprocessed) ``mesh`` read from
+    ``path`` is NaN or inf: rendering it would leave holes where its faces were."""
+    bad = ~np.isfinite(np.asarray(mesh.vertices)).all(axis=1)
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise SourceError(
+            path,
+            f"mesh has {int(bad.sum())} vertices that are not finite numbers (NaN or inf; the "
+            f"first is vertex {first + 1} of {len(bad)}): refusing it rather than render it "
+            f"with holes{(' ' + named) if named else ''}",
+        )
 
 
 def load_mesh(grasp_file: GraspFile | str | Path) -> trimesh.Trimesh:

@@ -35,8 +35,10 @@ def list_grasp_files(root: str | Path) -> list[Path]:
     name so that every run sees the same order.
 
     Hidden files (``.name``, e.g. macOS ``._x.h5`` sidecars or unfinished temporary writes) are
-    skipped. Raises :class:`SourceError` when ``root`` or ``root/grasps`` is missing or not a
-    folder, when it holds no grasp file, or when two files give the same object id.
+    skipped; any other entry with a grasp suffix is listed, also a folder or a broken link (its
+    object then fails with the reason). Raises :class:`SourceError` when ``root`` or
+    ``root/grasps`` is missing or not a folder, when it holds no grasp file, or when two files
+    give the same object id.
     """
     root = Path(root)
     if not root.exists():
@@ -54,7 +56,9 @@ def list_grasp_files(root: str | Path) -> list[Path]:
         (
             p
             for p in grasp_dir.iterdir()
-            if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in GRASP_SUFFIXES
+            # not only regular files: a folder or a broken link named X.h5 is listed too, so
+            # the plan records it as a failed object instead of skipping it silently
+            if not p.name.startswith(".") and p.suffix.lower() in GRASP_SUFFIXES
         ),
         key=lambda p: p.name,
     )

@@ -466,12 +466,49 @@ def _label_names(path: Path) -> list[str]:
     return sorted(e.name for e in d.iterdir() if (e / "zarr.json").is_file())
 
 
+def _source_meshes(attrs: RootAttrs) -> dict[str, Path] | None:
+    """Object id -> grasp file of the store's source folder, or None when it is not there."""
+    from acbins.sources.folder import list_grasp_files, object_id
+
+    if attrs.source is None:
+        return None
+    try:
+        return {object_id(p): p for p in list_grasp_files(attrs.source.path)}
+    except (OSError, ValueError):
+        return None
+
+
+def _camera_defects(
+    grasp_file: Path, camera_pose: np.ndarray, label: str, i: int
+) -> list[Defect]:
+    """Cameras of object ``i`` that sit inside its mesh (its views show the inside)."""
+    from acbins.render.cameras import cameras_inside
+    from acbins.sources.acronym import load_mesh
+
+    try:
+        mesh = load_mesh(grasp_file)
+    except (OSError, ValueError) as e:
+        return [Defect(f"views/camera_pose, object {label}", f"mesh not checked: {e}", i)]
+    inside = np.flatnonzero(cameras_inside(mesh, camera_pose[:, :3, 3].astype(np.float64)))
+    if inside.size == 0:
+        return []
+    return [
+        Defect(
+            f"views/camera_pose, object {label}",
+            f"{inside.size} of {len(camera_pose)} cameras are inside the object's mesh (views "
+            f"{_listed(inside)}): their points are of its inside",
+            i,
+        )
+    ]
+
+
 def validate(
     path: str | Path,
     *,
     sample: int | None = 8,
     seed: int = 0,
     objects: Iterable[int] | None = None,
+    meshes: bool = True,
 ) -> list[Defect]:
     """Every defect of the store at ``path`` (empty: the store is valid).
 
@@ -480,7 +517,8 @@ def validate(
     done object (or those in ``objects``): data present, finite, matching its done-record's
     hash, rigid poses, unit quaternions, points in front of the camera, ``views/grasps`` equal
     to ``inv(camera_pose) @ grasps/pose`` on ``sample`` views per object (None: all), and
-    labels present and equal to the bins of ``views/grasps``. Raises
+    labels present and equal to the bins of ``views/grasps``; with ``meshes`` (and the
+    store's source folder where it was), no camera inside its object's mesh. Raises
     :class:`~acbins.store.errors.StoreVersionError` for a store of a newer major format.
     """
     path = Path(path).absolute()
@@ -568,6 +606,7 @@ def validate(
         labels.append((name, arr, aspec, set(ldone)))
 
     rng = np.random.default_rng(seed)
+    sources = _source_meshes(attrs) if meshes else None
     for i in sorted(chosen):  # one object at a time: its data are read once
         g7 = None
         if data_ok:
@@ -576,6 +615,11 @@ def validate(
                 path, i, name_of(i), arrays, data_specs, rec, V, c.points, sample, rng
             )
             out += defects
+            gfile = None if sources is None or ids is None else sources.get(str(ids[i]))
+            if gfile is not None and g7 is not None:
+                cam = read_rows(arrays["views/camera_pose"], path, "views/camera_pose",
+                                data_specs["views/camera_pose"].rows(i, V))
+                out += _camera_defects(gfile, cam, name_of(i), i)
         for name, arr, aspec, ldone in labels:
             if i in ldone:
                 rec = records.get(path, layout.record_key(layout.DONE, i, name), DoneRecord)

@@ -41,7 +41,7 @@ from acbins.errors import SourceError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
 from acbins.grasps.oracle import GraspOracle, Reason
 from acbins.outputs import refuse_overlap
-from acbins.sources.acronym import write_grasp_file
+from acbins.sources.acronym import refuse_non_finite, write_grasp_file
 from acbins.sources.folder import GRASP_DIR, MESH_DIR
 from acbins.synth.shapes import builtin_object
 
@@ -306,9 +306,12 @@ def load_user_mesh(path: str | Path) -> trimesh.Trimesh:
     units. Raises :class:`SourceError` naming the file when it cannot be read or is empty."""
     path = Path(path)
     try:
-        mesh = trimesh.load(path, force="mesh", process=True)
+        mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh's loaders raise anything from ValueError to ImportError
         raise SourceError(path, f"unreadable mesh ({type(exc).__name__}: {exc})") from exc
+    if isinstance(mesh, trimesh.Trimesh):  # processing would drop NaN vertices silently
+        refuse_non_finite(mesh, path)
+        mesh.process()
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise SourceError(path, "not a triangle mesh with faces")
     if not np.isfinite(mesh.vertices).all():
