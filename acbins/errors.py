@@ -22,3 +22,22 @@ class SourceError(AcbinsError, ValueError):
 
     def __reduce__(self):  # keep it picklable across Dask workers
         return (type(self), (self.path, self.reason))
+
+
+def validation_message(err: Exception, names: dict[str, str] | None = None) -> str:
+    """One sentence for a pydantic ``ValidationError`` (duck-typed: anything with
+    ``errors()``), without pydantic's layout and documentation links: ``"--views: must be >= 1
+    (got 0)"``. ``names`` maps a field (dotted location) to what the user typed, e.g. a CLI
+    option. Anything else gives ``str(err)``."""
+    errors = getattr(err, "errors", None)
+    if not callable(errors):
+        return str(err)
+    parts = []
+    for e in errors(include_url=False):
+        loc = ".".join(str(x) for x in e.get("loc", ()))
+        name = (names or {}).get(loc, loc or "value")
+        msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")
+        msg = msg.replace("Input should be ", "must be ")
+        got = f" (got {e['input']!r})" if "input" in e and e.get("type") != "value_error" else ""
+        parts.append(f"{name}: {msg}{got}")
+    return "; ".join(parts) or str(err)

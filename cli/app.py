@@ -20,7 +20,7 @@ from acbins.cli.stats import stats
 from acbins.cli.synth import synth
 from acbins.cli.train import train
 from acbins.cli.validate import validate
-from acbins.errors import AcbinsError
+from acbins.errors import AcbinsError, validation_message
 
 app = typer.Typer(
     name="acbins",
@@ -65,4 +65,9 @@ def main() -> None:
         app()
     except AcbinsError as err:
         console.print(f"[red]error:[/red] {err}", highlight=False)
+        sys.exit(2)
+    except ValueError as err:  # a pydantic ValidationError of a bad value: one sentence
+        if not callable(getattr(err, "errors", None)):
+            raise
+        console.print(f"[red]error:[/red] {validation_message(err)}", highlight=False)
         sys.exit(2)

@@ -15,6 +15,12 @@ import typer
 from acbins.pipeline.summary import EXIT_USAGE
 
 MAX_LISTED = 20
+# RenderSettings' fields as the options that set them (for one-sentence errors)
+OPTIONS = {
+    "views": "--views", "grasps": "--grasps", "points": "--points", "width": "--width",
+    "height": "--height", "yfov_deg": "--yfov", "distance": "--distance", "seed": "--seed",
+    "split_test": "--split-test", "backend": "--backend",
+}
 
 
 class Backend(StrEnum):
@@ -108,7 +114,7 @@ def render(
     source, bad options).
     """
     from acbins.cli.console import console
-    from acbins.errors import AcbinsError
+    from acbins.errors import AcbinsError, validation_message
     from acbins.pipeline.render import run_render
 
     if workers is not None and scheduler:
@@ -126,7 +132,8 @@ def render(
             allow_outside_source=allow_outside_source,
         )
     except (AcbinsError, ValueError, OSError) as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
+        # a bad option is one sentence naming it, not pydantic's report with its links
+        console.print(f"[red]error:[/red] {validation_message(exc, OPTIONS)}", highlight=False)
         raise typer.Exit(EXIT_USAGE) from None
     if json_:
         typer.echo(json.dumps(summary.as_dict(), indent=2))

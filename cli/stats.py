@@ -125,7 +125,11 @@ def stats(
     if plot is not None:
         from acbins.viz.plots import plot_stats
 
-        plot_stats(s, plot)
+        try:
+            plot_stats(s, plot)
+        except OSError as e:  # a read-only or full folder: one sentence, not a traceback
+            typer.echo(f"error: {plot}: cannot write the plot ({e.strerror or e})", err=True)
+            raise typer.Exit(2) from None
     if json_:
         typer.echo(json.dumps(s, indent=2))
     else:

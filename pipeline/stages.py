@@ -161,10 +161,17 @@ def render_object(
     )
     if not n_points.any():
         lo, hi = mesh.bounds
+        size = float((hi - lo).max())
+        hint = (
+            "; it is smaller than a millimetre after object/scale: is the scale right?"
+            if size < 1e-3
+            else ""
+        )
         raise NothingVisibleError(
             f"no view sees the mesh: all {settings.views} views have 0 points (mesh extent "
-            f"{np.round(hi - lo, 6).tolist()} m at {settings.distance[0]}-{settings.distance[1]} m"
-            f", {settings.width}x{settings.height} px, yfov {settings.yfov_deg} deg)"
+            f"{[float(f'{x:.3g}') for x in hi - lo]} m at {settings.distance[0]}-"
+            f"{settings.distance[1]} m, {settings.width}x{settings.height} px, yfov "
+            f"{settings.yfov_deg} deg){hint}"
         )
     return RenderedViews(poses.astype(np.float32), points, n_points.astype(np.int32))
 

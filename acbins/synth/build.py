@@ -53,6 +53,9 @@ MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 OBJ_HEADER = "acbins synth"
 OBJ_DIGITS = 8
 HASH_LENGTH = 32
+# Largest extent (m, after scale) of a mesh synth accepts: outside it the scale is wrong (the
+# Panda opens 8 cm; Acronym's objects are ~2 cm to ~1 m).
+MIN_SIZE, MAX_SIZE = 0.005, 5.0
 
 
 @dataclass(frozen=True)
@@ -182,6 +185,13 @@ def _synth_object(
     docstring."""
     start = time.perf_counter()
     category, mesh, scale = job.load()
+    size = float(mesh.extents.max()) * scale
+    if not MIN_SIZE <= size <= MAX_SIZE:  # a wrong --scale: say so, not "0% success"
+        raise ValueError(
+            f"the mesh is {size:.3g} m across with scale {scale!r}: graspable objects are "
+            f"{MIN_SIZE:g}-{MAX_SIZE:g} m; is --scale right (0.001 for millimetres, 0.01 for "
+            "centimetres)?"
+        )
     data = obj_bytes(mesh)
     digest = hashlib.sha256(data).hexdigest()[:HASH_LENGTH]
     oid = f"{category}_{digest}_{scale!r}"
