@@ -151,7 +151,7 @@ def check_output_store(path: str | Path, *, overwrite: bool = False) -> bool:
     existing acbins store (to resume, or to replace with ``overwrite``). Deletes nothing; a
     command calls it before any work, :func:`create_store` again before it removes anything."""
     path = Path(path)
-    if not (path.exists() or path.is_symlink()):
+    if not path.exists():  # also a symlink to a store not made yet: it is made where it points
         return False
     if not path.is_dir():
         raise StoreError(path, "exists and is not a folder; refusing to touch it")
