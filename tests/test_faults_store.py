@@ -195,3 +195,7 @@ def test_a_store_of_the_format_before_checksums_still_reads(tmp_path, monkeypatc
     assert integrity.verify_done(fs.path, [0, 1], newest=2) == {}
     shard(fs.path, "views/grasps", 1).unlink()  # a pre-1.3 record: the never-fill shards
     assert list(integrity.verify_done(fs.path, [0, 1])) == [1]
+    doc["attributes"]["format_version"] = FORMAT_VERSION  # claims 1.3 without the checksums
+    root.write_text(json.dumps(doc))
+    missing = [d.where for d in validate(fs.path) if "no crc32c checksum" in d.what]
+    assert "views/grasps" in missing and "objects/id" in missing

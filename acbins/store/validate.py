@@ -32,6 +32,7 @@ from acbins.store.errors import StoreError, StoreVersionError
 from acbins.store.integrity import check_files, read_rows
 from acbins.store.reader import load_attrs
 from acbins.store.schema import (
+    CHECKSUM_SINCE,
     DoneRecord,
     FailureRecord,
     IntrinsicsModel,
@@ -132,11 +133,31 @@ def _dtype_ok(arr: zarr.Array, want: object) -> bool:
     return np.dtype(arr.dtype) == np.dtype(want)
 
 
-def _structure(path: Path, spec: layout.ArraySpec) -> tuple[zarr.Array | None, list[Defect]]:
+def _checksummed(path: Path, name: str) -> bool:
+    """Whether every chunk of array ``name`` ends in a crc32c (format 1.3's codec chain)."""
+    import json
+
+    try:
+        codecs = json.loads((path / name / "zarr.json").read_bytes())["codecs"]
+        inner = codecs[0]["configuration"]["codecs"] if len(codecs) == 1 else codecs
+        return inner[-1]["name"] == "crc32c"
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        return False
+
+
+def _structure(
+    path: Path, spec: layout.ArraySpec, version: tuple[int, int] | None = None
+) -> tuple[zarr.Array | None, list[Defect]]:
     arr = _zopen(path, spec.name)
     if arr is None:
         return None, [Defect(spec.name, "array is missing or unreadable")]
     out = []
+    unchecked = []  # a defect, but the data can still be checked
+    if version is not None and version >= CHECKSUM_SINCE and not _checksummed(path, spec.name):
+        v = ".".join(map(str, CHECKSUM_SINCE))
+        unchecked.append(
+            Defect(spec.name, f"chunks carry no crc32c checksum (format {v} requires it)")
+        )
     if tuple(arr.shape) != spec.shape:
         out.append(Defect(spec.name, f"shape is {tuple(arr.shape)}, expected {spec.shape}"))
     if not _dtype_ok(arr, spec.dtype):
@@ -156,7 +177,7 @@ def _structure(path: Path, spec: layout.ArraySpec) -> tuple[zarr.Array | None, l
         out.append(
             Defect(spec.name, f"dimension names are {dims}, expected {spec.dimension_names}")
         )
-    return (None if out else arr), out
+    return (None if out else arr), out + unchecked
 
 
 # --- objects and records -----------------------------------------------------------------------
@@ -542,7 +563,7 @@ def validate(
         since = SINCE.get(spec.name)
         if since is not None and version < since and _zopen(path, spec.name) is None:
             continue  # an older store, made before this array existed
-        arr, defects = _structure(path, spec)
+        arr, defects = _structure(path, spec, version)
         out += defects
         if arr is not None:
             arrays[spec.name] = arr
@@ -585,7 +606,7 @@ def validate(
     labels: list[tuple[str, zarr.Array, layout.ArraySpec, set[int]]] = []
     for name in sorted(label_dirs):
         aspec = layout.label_array(name, c.objects, V, c.grasps)
-        arr, defects = _structure(path, aspec)
+        arr, defects = _structure(path, aspec, version)
         out += defects
         if arr is None:
             continue
