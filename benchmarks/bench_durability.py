@@ -53,6 +53,36 @@ def _object(rng: np.random.Generator) -> dict[str, np.ndarray]:
     }
 
 
+def shard_crc(directory: Path, reps: int = 200) -> dict[str, tuple[float, float]]:
+    """Median ms to read and to write one views/grasps shard (V x G x 7 f4, lz4 + bitshuffle,
+    one chunk) through :class:`acbins.store.shards.ShardFile`, with and without the crc32c."""
+    import zarr
+    from zarr.storage import LocalStore
+
+    from acbins.store import layout
+    from acbins.store.shards import ShardFile
+
+    data = np.random.default_rng(0).normal(size=(V, G, 7)).astype("f4")
+    buf = np.empty_like(data)
+    out = {}
+    chains = {"crc32c": [layout.FAST_COMPRESSOR, layout.CHECKSUM], "none": [layout.FAST_COMPRESSOR]}
+    for name, comps in chains.items():
+        zarr.create_array(LocalStore(directory), name=name, shape=data.shape, dtype="f4",
+                          chunks=data.shape, shards=data.shape, compressors=comps)
+        sf = ShardFile.open(directory, name)
+        sf.write((0, 0, 0), data)
+        r, w = [], []
+        for _ in range(reps):
+            t = time.perf_counter()
+            sf.read((0, 0, 0), out=buf)
+            r.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            sf.write((0, 0, 0), data, atomic=False)
+            w.append(time.perf_counter() - t)
+        out[name] = (1e3 * statistics.median(r), 1e3 * statistics.median(w))
+    return out
+
+
 def run(objects: int = 20, directory: Path = Path("bench-out") / "durability") -> list[str]:
     """The Markdown section (lines) of ``make bench``; see the module docstring."""
     import acbins.store as S
@@ -95,6 +125,7 @@ def run(objects: int = 20, directory: Path = Path("bench-out") / "durability") -
     assert integrity.verify_done(stores["durable"], done, newest=len(done)) == {}
     deep = time.perf_counter() - t0
 
+    crc = shard_crc(directory)
     med = {k: 1e3 * statistics.median(v) for k, v in secs.items()}
     lines = [
         "## Durability of the render stage's writes (format 1.3)",
@@ -113,6 +144,11 @@ def run(objects: int = 20, directory: Path = Path("bench-out") / "durability") -
         f"Resume checks of {len(done)} done-records: sizes only {1e3 * shallow / len(done):.2f} "
         f"ms/object, sizes and crc32c of every file {1e3 * deep / len(done):.2f} ms/object "
         "(a resume checks crc32c on the newest 16 records only).",
+        "",
+        f"One views/grasps shard ({V} x {G} x 7 f4, 2.8 MB) through `acbins.store.shards`, "
+        "median of 200: read "
+        f"{crc['crc32c'][0]:.2f} ms with its crc32c checked vs {crc['none'][0]:.2f} ms "
+        f"without; write {crc['crc32c'][1]:.2f} vs {crc['none'][1]:.2f} ms.",
     ]
     shutil.rmtree(directory, ignore_errors=True)
     return [*lines, ""]
