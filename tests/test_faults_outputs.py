@@ -216,3 +216,22 @@ def test_the_lock_is_taken_on_the_resolved_path(tmp_path):
             with pytest.raises(StoreLocked):
                 StoreLock(alias).acquire()
     assert not lock_path(real).exists()
+
+
+def test_synth_overwrite_never_deletes_files_synth_did_not_write(tmp_path, capsys):
+    out = tmp_path / "acronym"  # e.g. a real Acronym download, or a user's own grasps
+    (out / "grasps").mkdir(parents=True)
+    (out / "grasps" / "Mug_10f6e09036350e92b3f21f1b5ad3ab1f_0.0002.h5").write_bytes(b"theirs")
+    (out / "meshes" / "Mug").mkdir(parents=True)
+    (out / "meshes" / "Mug" / "10f6e09036350e92b3f21f1b5ad3ab1f.obj").write_text("v 0 0 0\n")
+    before = tree(tmp_path)
+    code, text = run_main(capsys, "synth", out, "--objects", "1", "--grasps", "8", "--overwrite")
+    assert code == 2 and "overwrite replaces only what acbins synth wrote" in text, text
+    assert tree(tmp_path) == before
+    mine = tmp_path / "mine"  # what synth wrote (a category with an underscore too) it replaces
+    meshes = _meshes(tmp_path / "user")
+    (meshes / "Cube").rename(meshes / "coffee_mug")
+    assert run_main(capsys, "synth", mine, "--meshes", meshes, "--grasps", "8")[0] == 0
+    code, text = run_main(capsys, "synth", mine, "--objects", "1", "--grasps", "8", "--overwrite")
+    assert code == 0, text
+    assert [p.name.split("_")[0] for p in (mine / "grasps").glob("*.h5")] == ["Mug"]

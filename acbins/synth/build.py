@@ -357,10 +357,52 @@ def _prepare(out: Path, overwrite: bool) -> None:
     if used and not overwrite:
         names = ", ".join(f"{d.name}/" for d in used)
         raise FileExistsError(f"{out}: already holds {names}; pass overwrite to replace them")
+    if used:
+        foreign = not_synth_output(out)
+        if foreign:  # overwrite replaces what synth wrote, never a user's (or Acronym's) files
+            more = " ..." if len(foreign) > 3 else ""
+            raise FileExistsError(
+                f"{out}: overwrite replaces only what acbins synth wrote, but it also holds "
+                f"{', '.join(foreign[:3])}{more}; refusing to delete them"
+            )
     for d in used:
         shutil.rmtree(d)
     (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
     (out / MESH_DIR).mkdir(parents=True, exist_ok=True)
+
+
+_SYNTH_GRASP_FILE = re.compile(rf"^(.+)_([0-9a-f]{{{HASH_LENGTH}}})_(.+)\.h5$")
+
+
+def not_synth_output(out: Path) -> list[str]:
+    """Files under ``out/grasps`` and ``out/meshes`` that ``synth`` did not write (relative
+    paths, sorted): synth's meshes are ``meshes/<Category>/<hash>.obj`` opening with the
+    ``# acbins synth`` header, its grasp files ``grasps/<Category>_<hash>_<scale>.h5`` naming
+    one of those meshes by category and hash. Read: only each mesh's first line."""
+    bad: list[str] = []
+    mine: set[tuple[str, str]] = set()
+    head = f"# {OBJ_HEADER}".encode()
+    for p in sorted((out / MESH_DIR).rglob("*")):
+        if p.is_dir() and not p.is_symlink():
+            continue
+        rel = p.relative_to(out / MESH_DIR)
+        try:
+            with open(p, "rb") as f:
+                ok = len(rel.parts) == 2 and p.suffix == ".obj" and f.read(len(head)) == head
+        except OSError:
+            ok = False
+        if ok and not p.is_symlink():
+            mine.add((rel.parts[0], p.stem))
+        else:
+            bad.append(f"{MESH_DIR}/{rel}")
+    for p in sorted((out / GRASP_DIR).rglob("*")):
+        if p.is_dir() and not p.is_symlink():
+            continue
+        rel = p.relative_to(out / GRASP_DIR)
+        m = _SYNTH_GRASP_FILE.match(p.name) if len(rel.parts) == 1 else None
+        if m is None or (m.group(1), m.group(2)) not in mine or p.is_symlink():
+            bad.append(f"{GRASP_DIR}/{rel}")
+    return bad
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
