@@ -29,6 +29,7 @@ class Stream(StrEnum):
     """The named random streams. Values are part of the derivation: never rename one."""
 
     CAMERAS = "cameras"
+    CAMERAS_REDRAW = "cameras-redraw"  # cameras drawn again where one fell inside the mesh
     POINTS = "points"
     GRASPS = "grasps"
     SPLIT = "split"

@@ -20,7 +20,7 @@ sys.path.insert(0, str(ROOT))  # `benchmarks` is not installed; run from any fol
 
 SECTIONS = [
     "oracle", "check_labels", "physics", "physics_builtin", "synth", "render", "pipeline", "label",
-    "reader", "train",
+    "reader", "train", "durability",
 ]
 
 

@@ -17,6 +17,12 @@ from acbins.store.schema import RenderSettings
 
 MAX_LISTED = 20
 _D = RenderSettings()  # the defaults of every option below: one home, the settings type
+# RenderSettings' fields as the options that set them (for one-sentence errors)
+OPTIONS = {
+    "views": "--views", "grasps": "--grasps", "points": "--points", "width": "--width",
+    "height": "--height", "yfov_deg": "--yfov", "distance": "--distance", "seed": "--seed",
+    "split_test": "--split-test", "backend": "--backend",
+}
 
 
 class Backend(StrEnum):
@@ -91,6 +97,14 @@ def render(
         bool,
         typer.Option(help="Replace a store made with other settings instead of refusing it."),
     ] = False,
+    allow_outside_source: Annotated[
+        bool,
+        typer.Option(
+            "--allow-outside-source",
+            help="Read meshes that a grasp file's object/file places outside SOURCE (an "
+            "absolute path, '..', a symlink out); refused by default.",
+        ),
+    ] = False,
     json_: Annotated[
         bool, typer.Option("--json", help="Print the summary as JSON on stdout.")
     ] = False,
@@ -107,7 +121,7 @@ def render(
     source, bad options).
     """
     from acbins.cli.console import console, progress_callback
-    from acbins.errors import AcbinsError
+    from acbins.errors import AcbinsError, validation_message
     from acbins.pipeline.render import run_render
 
     if workers is not None and scheduler:
@@ -122,10 +136,11 @@ def render(
         with progress_callback("render", disable=json_ or no_progress) as tick:
             summary = run_render(
                 source, out, settings, workers=workers, scheduler=scheduler, limit=limit,
-                overwrite=overwrite, progress=tick,
+                overwrite=overwrite, progress=tick, allow_outside_source=allow_outside_source,
             )
     except (AcbinsError, ValueError, OSError) as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
+        # a bad option is one sentence naming it, not pydantic's report with its links
+        console.print(f"[red]error:[/red] {validation_message(exc, OPTIONS)}", highlight=False)
         raise typer.Exit(EXIT_USAGE) from None
     if json_:
         typer.echo(json.dumps(summary.as_dict(), indent=2))
@@ -148,6 +163,11 @@ def _print(summary) -> None:
         f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
     )
     console.print(table)
+    for r in s.redone:
+        console.print(
+            f"[yellow]redone[/yellow] {r.index} {r.id}: was done but broken ({r.error})",
+            highlight=False, soft_wrap=True,
+        )
     if s.failed:
         failed = Table(title=f"{len(s.failed)} failed", title_style="red")
         failed.add_column("index", justify="right")

@@ -33,6 +33,10 @@ def show(
     if out is None and html is None:
         raise typer.BadParameter("give --out FILE.png, --html FILE.html or both")
     try:
+        if out is not None:
+            out = picture_path(out, store)
+        if html is not None:
+            html = picture_path(html, store, suffix=".html")
         st = open_store(store)
         index = resolve_object(st, object_)
         if out is not None:
@@ -47,3 +51,21 @@ def show(
     except AcbinsError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
+    except OSError as e:  # a read-only or full folder: one sentence, not a traceback
+        where = e.filename or out or html
+        typer.echo(f"error: {where}: cannot write the picture ({e.strerror or e})", err=True)
+        raise typer.Exit(2) from None
+
+
+def picture_path(out: Path, store: Path, suffix: str = ".png") -> Path:
+    """The file ``show`` writes for ``--out`` (``--html``): a name without a suffix gets
+    ``suffix`` (as matplotlib would add .png), an existing folder or a path inside the store is
+    refused."""
+    from acbins.outputs import OutputError, refuse_overlap
+
+    if out.is_dir():
+        raise OutputError(out, f"is a folder; give the file's name, e.g. view{suffix}")
+    if not out.suffix:
+        out = out.with_name(out.name + suffix)
+    refuse_overlap(out, [store], what="picture")
+    return out

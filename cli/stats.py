@@ -51,6 +51,19 @@ def _print(s: dict[str, Any]) -> None:
             markup=True,
             highlight=False,
         )
+    for b in s.get("broken", []):
+        # done, but its data are not what its record says: stats leaves it out of the numbers
+        con.print(
+            "[yellow]warning[/yellow] "
+            + escape(
+                f"object {b['index']} {b['id']} is done but broken: {b['problem']}; its data "
+                "are left out of these numbers (`acbins validate` checks it, a re-run of "
+                "`acbins render` redoes it)"
+            ),
+            soft_wrap=True,
+            markup=True,
+            highlight=False,
+        )
     p = v["points"]
     frac = v["empty_fraction"]
     con.print(
@@ -114,7 +127,11 @@ def stats(
     if plot is not None:
         from acbins.viz.plots import plot_stats
 
-        plot_stats(s, plot)
+        try:
+            plot_stats(s, plot)
+        except OSError as e:  # a read-only or full folder: one sentence, not a traceback
+            typer.echo(f"error: {plot}: cannot write the plot ({e.strerror or e})", err=True)
+            raise typer.Exit(2) from None
     if json_:
         typer.echo(json.dumps(s, indent=2))
     else:

@@ -29,6 +29,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from acbins.errors import AcbinsError
+from acbins.outputs import refuse_overlap
 from acbins.pipeline import engine
 from acbins.pipeline.plan import plan_source
 from acbins.pipeline.stages import render_object, transform_grasps
@@ -46,17 +50,25 @@ from acbins.sources.acronym import load_mesh, read_grasp_file, read_quality
 from acbins.sources.folder import list_grasp_files
 from acbins.store import (
     RenderSettings,
+    StoreError,
     StoreMismatch,
     create_store,
     done_indices,
+    integrity,
+    layout,
     load_attrs,
+    records,
     store_lock,
     write_failure,
     write_object,
 )
 from acbins.store.errors import is_store_write_error, stopped
+from acbins.store.writer import check_output_store
 
 TIMED_STAGES = ("load", "render", "transform", "write")
+# done-records, newest first, whose files a resume checks byte for byte (crc32c), beyond the
+# size check every record gets: the writes a power cut can have lost are the last ones
+VERIFY_NEWEST = 16
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +84,7 @@ class RenderTask:
     grasp_path: str
     seed: int
     settings: RenderSettings
+    allow_outside: bool = False  # a mesh outside the source folder may be read
 
 
 @dataclass(frozen=True)
@@ -101,7 +114,9 @@ class RenderSummary(RunSummary):
     sampling, transform and write, all workers together); ``timings`` holds the driver's phases
     (``cluster``, ``plan``, ``create``, ``compute``) and the workers' summed per-stage seconds
     (``load``, ``render``, ``transform``, ``write``). ``warnings`` name workers of an existing
-    cluster whose environment works against the run (:func:`engine.check_workers`)."""
+    cluster whose environment works against the run (:func:`engine.check_workers`).
+    ``redone``: objects whose done-record's files were broken (stage ``"resume"``, the problem
+    as error), rendered again in this run."""
 
     store: Path
     objects: int
@@ -116,6 +131,7 @@ class RenderSummary(RunSummary):
     timings: dict[str, float] = field(default_factory=dict)
     peak_rss_mb: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    redone: list[FailedObject] = field(default_factory=list)  # done, but broken: rendered again
 
 
 def check_settings(out: Path, settings: RenderSettings) -> None:
@@ -129,6 +145,56 @@ def check_settings(out: Path, settings: RenderSettings) -> None:
     for name in RenderSettings.model_fields:
         if stored.get(name) != asked.get(name):
             raise StoreMismatch(out, f"settings.{name}", stored.get(name), asked.get(name))
+
+
+def check_arrays(out: Path) -> None:
+    """Refuse to resume a store one of whose arrays lost its ``zarr.json`` (every object's
+    data in it would be unreadable, yet its done-records say done)."""
+    names = [s.name for s in layout.object_arrays(0)] + list(layout.expected_shapes(1, 1, 1))
+    missing = integrity.missing_arrays(out, names)
+    if missing:
+        raise StoreError(
+            out,
+            f"the store is damaged: {', '.join(m + '/zarr.json' for m in missing)} missing, so "
+            "no object's data in it can be read; `acbins validate` lists the defects, "
+            "--overwrite makes the store again",
+        )
+
+
+DISTANCE_SAMPLE = 3  # objects whose meshes the driver loads to judge --distance up front
+
+
+class DistanceError(AcbinsError, ValueError):
+    """The camera distance puts every camera inside the objects: the run is refused."""
+
+
+def check_distance(plan: Any, settings: RenderSettings, allow_outside: bool = False) -> None:
+    """Refuse (:class:`DistanceError`), before any object is rendered, a camera distance that
+    puts every camera inside the bounding box of the objects: judged on up to
+    :data:`DISTANCE_SAMPLE` objects spread over the plan (their meshes are loaded here), and
+    refused only when it holds for all of them (sizes differ; the others are judged per
+    object)."""
+    ok = [o for o in plan.objects if o.ok]
+    if not ok:
+        return
+    picks = sorted({0, len(ok) // 2, len(ok) - 1})[:DISTANCE_SAMPLE]
+    hi = settings.distance[1]
+    worst = None
+    for k in picks:
+        try:
+            mesh = load_mesh(read_grasp_file(ok[k].grasp_path, allow_outside=allow_outside))
+        except Exception:
+            return
+        need = float(mesh.extents.min()) / 2
+        if hi >= need:
+            return
+        worst = (ok[k].id, mesh.extents, need)
+    oid, extents, need = worst
+    raise DistanceError(
+        f"--distance {settings.distance[0]:g} {hi:g} puts every camera inside the objects' "
+        f"bounding boxes (e.g. {oid}: extent {np.round(extents, 4).tolist()} m needs cameras "
+        f"at least {need:.3g} m from its centre); choose a larger distance"
+    )
 
 
 def render_task(task: RenderTask) -> TaskResult:
@@ -147,7 +213,7 @@ def render_task(task: RenderTask) -> TaskResult:
         t = now
 
     try:
-        gf = read_grasp_file(task.grasp_path)
+        gf = read_grasp_file(task.grasp_path, allow_outside=task.allow_outside)
         labels = read_quality(gf, s.quality)  # which labels become grasps/success
         mesh = load_mesh(gf)
         lap("load")
@@ -203,6 +269,7 @@ def run_render(
     limit: int | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    allow_outside_source: bool = False,
 ) -> RenderSummary:
     """Render every object of the Acronym-style folder ``source`` into the store ``out``.
 
@@ -218,7 +285,9 @@ def run_render(
     disk) :class:`acbins.store.StoreWriteError`, after stopping the run (the objects done so
     far stay done).
     Per-object failures do not raise: they are in the summary and the store.
-    ``progress(done, total, rate)`` is called after each object computed in this run.
+    A grasp file whose ``object/file`` leaves the source folder (absolute, ``..``, a symlink
+    out) fails its object unless ``allow_outside_source``. ``progress(done, total, rate)`` is
+    called after each object computed in this run.
     """
     settings = RenderSettings.model_validate(settings or {})
     if settings.backend not in BACKENDS:
@@ -229,9 +298,12 @@ def run_render(
         raise ValueError(f"limit must be >= 0, got {limit}")
     t_start = time.perf_counter()
     out = Path(out).absolute()
+    refuse_overlap(out, [source], what="store")  # before anything is read, made or deleted
     list_grasp_files(source)  # an unusable source is refused before any cluster starts
-    if not overwrite:
+    exists = check_output_store(out, overwrite=overwrite)  # a user's folder: refused now
+    if exists and not overwrite:
         check_settings(out, settings)
+        check_arrays(out)
     summary = RenderSummary(store=out, objects=0)
     timings = summary.timings
     token = uuid.uuid4().hex[:8]
@@ -250,8 +322,10 @@ def run_render(
             plan = plan_source(
                 source, settings.seed, settings.split_test,
                 mapper=engine.client_mapper(c, f"acbins-plan-{token}"),
+                allow_outside=allow_outside_source,
             )
             timings["plan"] = time.perf_counter() - t
+            check_distance(plan, settings, allow_outside_source)  # refused now, not per object
 
             t = time.perf_counter()
             create_store(
@@ -262,6 +336,14 @@ def run_render(
             summary.objects = len(plan)
 
             done = set(done_indices(out))
+            # a done-record is trusted only while its files are what it lists: those that are
+            # not (deleted, truncated, or for the newest records changed) are rendered again
+            ids = {o.index: o.id for o in plan.objects}
+            for i, why in sorted(integrity.verify_done(out, done, newest=VERIFY_NEWEST).items()):
+                records.remove(out, layout.record_key(layout.DONE, i))
+                done.discard(i)
+                summary.redone.append(FailedObject(i, ids.get(i, ""), "resume", why))
+                log.warning("acbins render: object %d is done but broken (%s): redoing it", i, why)
             summary.skipped = len(done)
             for o in plan.failed:
                 try:
@@ -277,7 +359,10 @@ def run_render(
                 summary.pending = max(len(todo) - limit, 0)
                 todo = todo[:limit]
             tasks = [
-                RenderTask(str(out), o.index, o.id, o.grasp_path, o.seed, settings) for o in todo
+                RenderTask(
+                    str(out), o.index, o.id, o.grasp_path, o.seed, settings, allow_outside_source
+                )
+                for o in todo
             ]
             keys = [f"acbins-render-{token}-{tk.index:06d}" for tk in tasks]
             _compute(c, tasks, keys, summary, progress)

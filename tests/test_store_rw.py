@@ -261,7 +261,8 @@ def test_newer_major_version_is_refused(tmp_path):
 
 def test_newer_minor_version_with_new_fields_is_read(tmp_path):
     p = make(tmp_path)
-    _set_root_version(p, "1.99.0", {"added_in_1_99": {"x": 1}})
+    major, minor, _ = S.schema.parse_version(S.FORMAT_VERSION)
+    _set_root_version(p, f"{major}.{minor + 1}.0", {"added_in_a_newer_minor": {"x": 1}})
     assert S.open(p).n_views == V
 
 

@@ -22,6 +22,7 @@ from zarr.storage import LocalStore
 from acbins.seeds import object_seed
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
+from acbins.store.integrity import read_rows
 from acbins.store.schema import (
     FORMAT_MAJOR,
     FORMAT_VERSION,
@@ -72,6 +73,23 @@ def load_attrs(path: str | Path) -> RootAttrs:
         return RootAttrs.model_validate(attrs)
     except ValidationError as e:
         raise StoreError(path, f"invalid root attributes: {e}") from None
+
+
+def is_acbins_store(path: str | Path) -> bool:
+    """Whether ``path`` is recognisably an acbins store: its root ``zarr.json`` is a zarr v3
+    group whose attributes carry acbins' ``format_version`` and ``conventions`` (any version,
+    also one this code cannot read). A bare zarr group, or a stray ``zarr.json``, is not."""
+    try:
+        doc = json.loads((Path(path) / "zarr.json").read_bytes())
+    except (OSError, ValueError):
+        return False
+    attrs = doc.get("attributes") if isinstance(doc, dict) else None
+    return (
+        isinstance(attrs, dict)
+        and doc.get("node_type") == "group"
+        and isinstance(attrs.get("format_version"), str)
+        and isinstance(attrs.get("conventions"), dict)
+    )
 
 
 def _code_version() -> str:
@@ -181,7 +199,7 @@ class Store:
             block = sf.read((i,) + (0,) * (len(sf.shape) - 1))
             return block if per_view else block[0]
         arr = self._array(name)
-        return arr[self._rows(i)] if per_view else arr[i]
+        return read_rows(arr, self.path, name, self._rows(i) if per_view else i)
 
     # -- sizes ---------------------------------------------------------------------------------
     @property
@@ -208,13 +226,17 @@ class Store:
     def objects(self) -> ObjectTable:
         """The object table (read once, then cached)."""
         if self._objects is None:
-            cols = {n.split("/")[1]: self._array(n)[:] for n in layout.OBJECT_ARRAYS}
+            cols = {
+                n.split("/")[1]: read_rows(self._array(n), self.path, n, slice(None))
+                for n in (*layout.OBJECT_ARRAYS, "objects/scale")
+            }
             if parse_version(self.attrs.format_version)[:2] >= layout.SEED_SINCE:
-                seed = np.asarray(self._array(layout.OBJECT_SEED)[:], dtype=np.int64)
+                seed = read_rows(self._array(layout.OBJECT_SEED), self.path, layout.OBJECT_SEED,
+                                 slice(None)).astype(np.int64)  # fmt: skip
             else:  # made before objects/seed was stored: the same derivation
                 root = self.attrs.settings.seed
                 seed = np.array([object_seed(root, str(i)) for i in cols["id"]], np.int64)
-            self._objects = ObjectTable(scale=self._array("objects/scale")[:], seed=seed, **cols)
+            self._objects = ObjectTable(seed=seed, **cols)
         return self._objects
 
     @property
@@ -276,9 +298,8 @@ class Store:
         if not 0 <= int(view) < self.n_views:
             raise StoreError(self.path, f"view {view} out of range [0, {self.n_views})")
         r = i * self.n_views + int(view)
-        return ViewBlock(
-            *(self._array(f"views/{n}")[r] for n in ("camera_pose", "points", "n_points", "grasps"))
-        )
+        names = [f"views/{n}" for n in ("camera_pose", "points", "n_points", "grasps")]
+        return ViewBlock(*(read_rows(self._array(n), self.path, n, r) for n in names))
 
     def grasps(self, index: int, *, require_done: bool = True) -> GraspBlock:
         """Object ``index``'s object-frame grasps: pose (G,4,4), success (G,) bool."""

@@ -30,8 +30,10 @@ from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
 from acbins.seeds import object_seed
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
+from acbins.store.integrity import check_files, read_rows
 from acbins.store.reader import load_attrs
 from acbins.store.schema import (
+    CHECKSUM_SINCE,
     DoneRecord,
     FailureRecord,
     IntrinsicsModel,
@@ -133,11 +135,31 @@ def _dtype_ok(arr: zarr.Array, want: object) -> bool:
     return np.dtype(arr.dtype) == np.dtype(want)
 
 
-def _structure(path: Path, spec: layout.ArraySpec) -> tuple[zarr.Array | None, list[Defect]]:
+def _checksummed(path: Path, name: str) -> bool:
+    """Whether every chunk of array ``name`` ends in a crc32c (format 1.3's codec chain)."""
+    import json
+
+    try:
+        codecs = json.loads((path / name / "zarr.json").read_bytes())["codecs"]
+        inner = codecs[0]["configuration"]["codecs"] if len(codecs) == 1 else codecs
+        return inner[-1]["name"] == "crc32c"
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        return False
+
+
+def _structure(
+    path: Path, spec: layout.ArraySpec, version: tuple[int, int] | None = None
+) -> tuple[zarr.Array | None, list[Defect]]:
     arr = _zopen(path, spec.name)
     if arr is None:
         return None, [Defect(spec.name, "array is missing or unreadable")]
     out = []
+    unchecked = []  # a defect, but the data can still be checked
+    if version is not None and version >= CHECKSUM_SINCE and not _checksummed(path, spec.name):
+        v = ".".join(map(str, CHECKSUM_SINCE))
+        unchecked.append(
+            Defect(spec.name, f"chunks carry no crc32c checksum (format {v} requires it)")
+        )
     if tuple(arr.shape) != spec.shape:
         out.append(Defect(spec.name, f"shape is {tuple(arr.shape)}, expected {spec.shape}"))
     if not _dtype_ok(arr, spec.dtype):
@@ -157,7 +179,7 @@ def _structure(path: Path, spec: layout.ArraySpec) -> tuple[zarr.Array | None, l
         out.append(
             Defect(spec.name, f"dimension names are {dims}, expected {spec.dimension_names}")
         )
-    return (None if out else arr), out
+    return (None if out else arr), out + unchecked
 
 
 # --- objects and records -----------------------------------------------------------------------
@@ -281,9 +303,9 @@ def _object_defects(
     n_points_max: int,
     sample: int | None,
     rng: np.random.Generator,
-) -> tuple[list[Defect], np.ndarray]:
+) -> tuple[list[Defect], np.ndarray | None]:
     """Defects of done object ``i``'s data (``label`` is how to name it), and its
-    ``views/grasps`` block (V, G, 7), which the label checks reuse."""
+    ``views/grasps`` block (V, G, 7), which the label checks reuse (None: unreadable)."""
     out: list[Defect] = []
     rows = {n: s.rows(i, n_views) for n, s in specs.items()}
     exists = {n: _shard_exists(path, arrays[n], specs[n], i) for n in specs}
@@ -291,10 +313,16 @@ def _object_defects(
     def where(name: str) -> str:
         return f"{name}, object {label}"
 
+    problem = None if record is None else check_files(path, record, deep=True)
+    if problem is not None:
+        out.append(Defect(where("files"), f"{problem}: changed or lost after the write", i))
     for name in ("grasps/pose", "views/camera_pose", "views/grasps"):
         if not exists[name]:
             out.append(Defect(where(name), "done, but its shard is missing (no data written)", i))
-    d = {n: arrays[n][rows[n]] for n in specs}
+    try:
+        d = {n: read_rows(arrays[n], path, n, rows[n]) for n in specs}
+    except StoreError as e:  # a chunk that fails its checksum, a truncated shard
+        return [*out, Defect(f"data, object {label}", e.reason, i)], None
     d = {n: (v[0] if specs[n].per == "object" else v) for n, v in d.items()}
     n = d["views/n_points"]
     if exists["views/points"] and not exists["views/n_points"]:
@@ -405,7 +433,10 @@ def _labels_defects(
     where = f"{aspec.name}, object {label}"
     if not _shard_exists(path, arr, aspec, i):
         return [Defect(where, "labels done, but their shard is missing (no labels written)", i)]
-    lab = arr[aspec.rows(i, n_views)]
+    try:
+        lab = read_rows(arr, path, aspec.name, aspec.rows(i, n_views))
+    except StoreError as e:
+        return [Defect(where, e.reason, i)]
     out: list[Defect] = []
     if record is not None and _digest([lab]) != record.sha256:
         out.append(Defect(where, "differ from what the labeller recorded (sha256)", i))
@@ -469,12 +500,49 @@ def _label_names(path: Path) -> list[str]:
     return sorted(e.name for e in d.iterdir() if (e / "zarr.json").is_file())
 
 
+def _source_meshes(attrs: RootAttrs) -> dict[str, Path] | None:
+    """Object id -> grasp file of the store's source folder, or None when it is not there."""
+    from acbins.sources.folder import list_grasp_files, object_id
+
+    if attrs.source is None:
+        return None
+    try:
+        return {object_id(p): p for p in list_grasp_files(attrs.source.path)}
+    except (OSError, ValueError):
+        return None
+
+
+def _camera_defects(
+    grasp_file: Path, camera_pose: np.ndarray, label: str, i: int
+) -> list[Defect]:
+    """Cameras of object ``i`` that sit inside its mesh (its views show the inside)."""
+    from acbins.render.cameras import cameras_inside
+    from acbins.sources.acronym import load_mesh
+
+    try:
+        mesh = load_mesh(grasp_file)
+    except (OSError, ValueError) as e:
+        return [Defect(f"views/camera_pose, object {label}", f"mesh not checked: {e}", i)]
+    inside = np.flatnonzero(cameras_inside(mesh, camera_pose[:, :3, 3].astype(np.float64)))
+    if inside.size == 0:
+        return []
+    return [
+        Defect(
+            f"views/camera_pose, object {label}",
+            f"{inside.size} of {len(camera_pose)} cameras are inside the object's mesh (views "
+            f"{_listed(inside)}): their points are of its inside",
+            i,
+        )
+    ]
+
+
 def validate(
     path: str | Path,
     *,
     sample: int | None = 8,
     seed: int = 0,
     objects: Iterable[int] | None = None,
+    meshes: bool = True,
 ) -> list[Defect]:
     """Every defect of the store at ``path`` (empty: the store is valid).
 
@@ -483,7 +551,8 @@ def validate(
     done object (or those in ``objects``): data present, finite, matching its done-record's
     hash, rigid poses, unit quaternions, points in front of the camera, ``views/grasps`` equal
     to ``inv(camera_pose) @ grasps/pose`` on ``sample`` views per object (None: all), and
-    labels present and equal to the bins of ``views/grasps``. Raises
+    labels present and equal to the bins of ``views/grasps``; with ``meshes`` (and the
+    store's source folder where it was), no camera inside its object's mesh. Raises
     :class:`~acbins.store.errors.StoreVersionError` for a store of a newer major format.
     """
     path = Path(path).absolute()
@@ -507,16 +576,18 @@ def validate(
         since = SINCE.get(spec.name)
         if since is not None and version < since and _zopen(path, spec.name) is None:
             continue  # an older store, made before this array existed
-        arr, defects = _structure(path, spec)
+        arr, defects = _structure(path, spec, version)
         out += defects
         if arr is not None:
             arrays[spec.name] = arr
             specs[spec.name] = spec
-    table = {
-        n: arrays[n][:]
-        for n in (*layout.OBJECT_ARRAYS, "objects/scale", layout.OBJECT_SEED)
-        if n in arrays
-    }
+    table = {}
+    for n in (*layout.OBJECT_ARRAYS, "objects/scale", layout.OBJECT_SEED):
+        if n in arrays:
+            try:
+                table[n] = read_rows(arrays[n], path, n, slice(None))
+            except StoreError as e:
+                out.append(Defect(n, e.reason))
     out += _objects_defects(table, attrs.settings.seed)
     ids = table.get("objects/id")
 
@@ -548,7 +619,7 @@ def validate(
     labels: list[tuple[str, zarr.Array, layout.ArraySpec, set[int]]] = []
     for name in sorted(label_dirs):
         aspec = layout.label_array(name, c.objects, V, c.grasps)
-        arr, defects = _structure(path, aspec)
+        arr, defects = _structure(path, aspec, version)
         out += defects
         if arr is None:
             continue
@@ -569,6 +640,7 @@ def validate(
         labels.append((name, arr, aspec, set(ldone)))
 
     rng = np.random.default_rng(seed)
+    sources = _source_meshes(attrs) if meshes else None
     for i in sorted(chosen):  # one object at a time: its data are read once
         g7 = None
         if data_ok:
@@ -577,6 +649,11 @@ def validate(
                 path, i, name_of(i), arrays, data_specs, rec, V, c.points, sample, rng
             )
             out += defects
+            gfile = None if sources is None or ids is None else sources.get(str(ids[i]))
+            if gfile is not None and g7 is not None:
+                cam = read_rows(arrays["views/camera_pose"], path, "views/camera_pose",
+                                data_specs["views/camera_pose"].rows(i, V))
+                out += _camera_defects(gfile, cam, name_of(i), i)
         for name, arr, aspec, ldone in labels:
             if i in ldone:
                 rec = records.get(path, layout.record_key(layout.DONE, i, name), DoneRecord)

@@ -44,8 +44,9 @@ import trimesh
 from acbins.errors import SourceError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
 from acbins.grasps.oracle import GraspOracle, Reason
+from acbins.outputs import refuse_overlap
 from acbins.seeds import Stream, rng_for
-from acbins.sources.acronym import write_grasp_file
+from acbins.sources.acronym import refuse_non_finite, write_grasp_file
 from acbins.sources.folder import GRASP_DIR, MESH_DIR
 from acbins.synth.shapes import builtin_object
 
@@ -57,6 +58,9 @@ MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 OBJ_HEADER = "acbins synth"
 OBJ_DIGITS = 8
 HASH_LENGTH = 32
+# Largest extent (m, after scale) of a mesh synth accepts: outside it the scale is wrong (the
+# Panda opens 8 cm; Acronym's objects are ~2 cm to ~1 m).
+MIN_SIZE, MAX_SIZE = 0.005, 5.0
 
 
 @dataclass(frozen=True)
@@ -155,6 +159,8 @@ def synth_folder(
             raise ValueError(f"objects must be >= 1, got {objects}")
         jobs = [_builtin_job(i, seed) for i in range(objects)]
     else:
+        # the two folders written (and, with overwrite, emptied) must not hold the meshes read
+        refuse_overlap([out / GRASP_DIR, out / MESH_DIR], [meshes], what="synth output")
         jobs = [_mesh_job(p, Path(meshes), scale) for p in find_meshes(meshes)]
     _prepare(out, overwrite)
 
@@ -189,6 +195,13 @@ def _synth_object(
     docstring."""
     start = time.perf_counter()
     category, mesh, scale = job.load()
+    size = float(mesh.extents.max()) * scale
+    if not MIN_SIZE <= size <= MAX_SIZE:  # a wrong --scale: say so, not "0% success"
+        raise ValueError(
+            f"the mesh is {size:.3g} m across with scale {scale!r}: graspable objects are "
+            f"{MIN_SIZE:g}-{MAX_SIZE:g} m; is --scale right (0.001 for millimetres, 0.01 for "
+            "centimetres)?"
+        )
     data = obj_bytes(mesh)
     digest = hashlib.sha256(data).hexdigest()[:HASH_LENGTH]
     oid = f"{category}_{digest}_{scale!r}"
@@ -322,9 +335,12 @@ def load_user_mesh(path: str | Path) -> trimesh.Trimesh:
     units. Raises :class:`SourceError` naming the file when it cannot be read or is empty."""
     path = Path(path)
     try:
-        mesh = trimesh.load(path, force="mesh", process=True)
+        mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh's loaders raise anything from ValueError to ImportError
         raise SourceError(path, f"unreadable mesh ({type(exc).__name__}: {exc})") from exc
+    if isinstance(mesh, trimesh.Trimesh):  # processing would drop NaN vertices silently
+        refuse_non_finite(mesh, path)
+        mesh.process()
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise SourceError(path, "not a triangle mesh with faces")
     if not np.isfinite(mesh.vertices).all():
@@ -360,10 +376,52 @@ def _prepare(out: Path, overwrite: bool) -> None:
     if used and not overwrite:
         names = ", ".join(f"{d.name}/" for d in used)
         raise FileExistsError(f"{out}: already holds {names}; pass overwrite to replace them")
+    if used:
+        foreign = not_synth_output(out)
+        if foreign:  # overwrite replaces what synth wrote, never a user's (or Acronym's) files
+            more = " ..." if len(foreign) > 3 else ""
+            raise FileExistsError(
+                f"{out}: overwrite replaces only what acbins synth wrote, but it also holds "
+                f"{', '.join(foreign[:3])}{more}; refusing to delete them"
+            )
     for d in used:
         shutil.rmtree(d)
     (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
     (out / MESH_DIR).mkdir(parents=True, exist_ok=True)
+
+
+_SYNTH_GRASP_FILE = re.compile(rf"^(.+)_([0-9a-f]{{{HASH_LENGTH}}})_(.+)\.h5$")
+
+
+def not_synth_output(out: Path) -> list[str]:
+    """Files under ``out/grasps`` and ``out/meshes`` that ``synth`` did not write (relative
+    paths, sorted): synth's meshes are ``meshes/<Category>/<hash>.obj`` opening with the
+    ``# acbins synth`` header, its grasp files ``grasps/<Category>_<hash>_<scale>.h5`` naming
+    one of those meshes by category and hash. Read: only each mesh's first line."""
+    bad: list[str] = []
+    mine: set[tuple[str, str]] = set()
+    head = f"# {OBJ_HEADER}".encode()
+    for p in sorted((out / MESH_DIR).rglob("*")):
+        if p.is_dir() and not p.is_symlink():
+            continue
+        rel = p.relative_to(out / MESH_DIR)
+        try:
+            with open(p, "rb") as f:
+                ok = len(rel.parts) == 2 and p.suffix == ".obj" and f.read(len(head)) == head
+        except OSError:
+            ok = False
+        if ok and not p.is_symlink():
+            mine.add((rel.parts[0], p.stem))
+        else:
+            bad.append(f"{MESH_DIR}/{rel}")
+    for p in sorted((out / GRASP_DIR).rglob("*")):
+        if p.is_dir() and not p.is_symlink():
+            continue
+        rel = p.relative_to(out / GRASP_DIR)
+        m = _SYNTH_GRASP_FILE.match(p.name) if len(rel.parts) == 1 else None
+        if m is None or (m.group(1), m.group(2)) not in mine or p.is_symlink():
+            bad.append(f"{GRASP_DIR}/{rel}")
+    return bad
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
