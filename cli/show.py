@@ -64,7 +64,7 @@ def picture_path(out: Path, store: Path, suffix: str = ".png") -> Path:
     from acbins.outputs import OutputError, refuse_overlap
 
     if out.is_dir():
-        raise OutputError(out, f"is a folder; give the file's name, e.g. view{suffix}")
+        raise OutputError(out, f"is a folder; give the picture's file name, e.g. view{suffix}")
     if not out.suffix:
         out = out.with_name(out.name + suffix)
     refuse_overlap(out, [store], what="picture")
