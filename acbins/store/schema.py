@@ -32,8 +32,10 @@ from acbins import conventions
 # 1.1: grasps/source_index (row of each grasp in its source file).
 # 1.2: views/grasps and labels/* compressed with lz4 + bitshuffle, labels/* one chunk per shard
 # (acbins.store.layout; the arrays' shapes, dtypes and meaning are unchanged).
-FORMAT_VERSION = "1.2.0"
+# 1.3: RootAttrs.lineage, the steps a derived store (select, split, merge) was made by.
+FORMAT_VERSION = "1.3.0"
 FORMAT_MAJOR = 1
+LINEAGE_SINCE = (1, 3)  # the first (major, minor) whose root attributes may hold a lineage
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 _SEMVER = r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$"
 SPEC_NAME = re.compile(r"^y([1-9]\d*)p([1-9]\d*)$")
@@ -110,6 +112,44 @@ class Counts(_Model):
     points: int = Field(ge=1)
 
 
+class LineageCounts(_Model):
+    """A store's size at one step of its lineage: objects in the table, those done (data
+    written) and failed, and the views of the done objects (all, and those with points)."""
+
+    objects: int = Field(ge=0)
+    done: int = Field(ge=0)
+    failed: int = Field(ge=0)
+    views: int = Field(ge=0, description="views of done objects")
+    views_with_points: int = Field(ge=0, description="views of done objects with n_points > 0")
+
+
+class LineageParent(_Model):
+    """A store a step read: where it was and what it was, when the step ran."""
+
+    path: str = Field(description="the parent store's absolute path when the step ran")
+    sha256: str = Field(
+        pattern=r"^[0-9a-f]{64}$",
+        description="identity: hash of the root attributes and every done-record "
+        "(acbins.store.lineage.store_identity)",
+    )
+    format_version: str = Field(pattern=_SEMVER)
+    created: datetime = Field(description="the parent's own creation time")
+    counts: LineageCounts
+
+
+class LineageStep(_Model):
+    """One operation that made a store from other stores."""
+
+    operation: Literal["select", "split", "merge"]
+    options: dict[str, Any] = Field(default_factory=dict, description="the operation's options")
+    parents: list[LineageParent] = Field(min_length=1)
+    counts_before: LineageCounts = Field(description="the parents' counts, summed")
+    counts_after: LineageCounts
+    notes: list[str] = Field(default_factory=list, description="e.g. duplicates dropped")
+    code_version: str
+    time: datetime = Field(description="when the step ran (UTC)")
+
+
 class RootAttrs(_Model):
     """The root group's attributes: the dataset's description."""
 
@@ -124,6 +164,9 @@ class RootAttrs(_Model):
     counts: Counts
     # Lives in the root group's attributes only, so the arrays stay byte-identical across runs.
     created: datetime = Field(description="when the store was created (UTC)")
+    # format 1.3: the steps that made this store from others, ancestors' steps first (a merge's
+    # after those of each of its parents, in input order); absent for a rendered store
+    lineage: list[LineageStep] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> RootAttrs:

@@ -29,7 +29,8 @@ from acbins import conventions, se3
 from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
-from acbins.store.reader import load_attrs
+from acbins.store.lineage import lineage_defects
+from acbins.store.reader import Store, load_attrs
 from acbins.store.schema import (
     DoneRecord,
     FailureRecord,
@@ -470,7 +471,8 @@ def validate(
     done object (or those in ``objects``): data present, finite, matching its done-record's
     hash, rigid poses, unit quaternions, points in front of the camera, ``views/grasps`` equal
     to ``inv(camera_pose) @ grasps/pose`` on ``sample`` views per object (None: all), and
-    labels present and equal to the bins of ``views/grasps``. Raises
+    labels present and equal to the bins of ``views/grasps``, and a derived store's lineage
+    (:func:`acbins.store.lineage.lineage_defects`). Raises
     :class:`~acbins.store.errors.StoreVersionError` for a store of a newer major format.
     """
     path = Path(path).absolute()
@@ -564,6 +566,8 @@ def validate(
             if i in ldone:
                 rec = records.get(path, layout.record_key(layout.DONE, i, name), DoneRecord)
                 out += _labels_defects(path, i, name_of(i), name, arr, aspec, rec, g7, V)
+    if attrs.lineage and data_ok:  # format 1.3: the steps that made a derived store
+        out += [Defect(w, what) for w, what in lineage_defects(attrs, Store(path))]
     return out
 
 
