@@ -11,7 +11,9 @@ import typer
 from acbins import __version__
 from acbins.cli.check_labels import check_labels
 from acbins.cli.console import console
+from acbins.cli.curate import merge, select, split
 from acbins.cli.evaluate import evaluate
+from acbins.cli.export import export
 from acbins.cli.label import label
 from acbins.cli.render import render
 from acbins.cli.sample import sample
@@ -56,6 +58,10 @@ app.command("sample")(sample)
 app.command("evaluate")(evaluate)
 app.command("render")(render)
 app.command("label")(label)
+app.command("select")(select)
+app.command("split")(split)
+app.command("merge")(merge)
+app.command("export")(export)
 
 
 def main() -> None:

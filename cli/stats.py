@@ -63,6 +63,7 @@ def _print(s: dict[str, Any]) -> None:
         + (f" ({100 * sf:.1f}%)" if sf is not None else "")
     )
     con.print(f"label resolutions in the store: {', '.join(s['label_specs']) or 'none'}")
+    _print_lineage(con, s.get("lineage") or [])
     b = s.get("bins")
     if b is None:
         return
@@ -86,6 +87,37 @@ def _print(s: dict[str, Any]) -> None:
         f"per view (views with points): min {_fmt(bpv['min'])}, median {_fmt(bpv['median'])}, "
         f"mean {_fmt(bpv['mean'])}, max {_fmt(bpv['max'])}"
     )
+
+
+def _print_lineage(con, steps: list[dict[str, Any]]) -> None:
+    """The steps that made a derived store, oldest first: operation, options, parents, counts."""
+    from rich.markup import escape
+
+    if not steps:
+        return
+    con.print(f"lineage ({len(steps)} step{'s' * (len(steps) != 1)}):")
+    for k, st in enumerate(steps):
+        b, a = st["counts_before"], st["counts_after"]
+        opts = ", ".join(f"{key}={val!r}" for key, val in st["options"].items()) or "-"
+        con.print(
+            escape(
+                f"  {k}. {st['operation']} ({opts}) at {st['time']}, acbins "
+                f"{st['code_version']}: objects {b['objects']} -> {a['objects']}, done "
+                f"{b['done']} -> {a['done']}, views with points {b['views_with_points']} -> "
+                f"{a['views_with_points']}"
+            ),
+            soft_wrap=True,
+            highlight=False,
+        )
+        for p in st["parents"]:
+            con.print(
+                escape(f"     from {p['path']} (sha256 {p['sha256'][:16]}..., format "
+                       f"{p['format_version']}, {p['counts']['objects']} objects)"),
+                soft_wrap=True,
+                highlight=False,
+            )
+        for note in st["notes"]:
+            con.print(escape(f"     {note}"), soft_wrap=True, highlight=False)
 
 
 def stats(

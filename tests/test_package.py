@@ -49,6 +49,6 @@ def test_console_script_lists_commands():
     ).stdout
     for command in (
         "synth", "check-labels", "render", "label", "stats", "validate", "show", "train", "sample",
-        "evaluate",
+        "evaluate", "select", "split", "merge", "export",
     ):
         assert command in out

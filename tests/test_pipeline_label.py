@@ -279,7 +279,7 @@ def test_labels_are_one_lz4_chunk_per_shard(tmp_path):
         assert cfg["chunk_shape"] == shard, name  # one chunk in the shard
         blosc = next(c for c in cfg["codecs"] if c["name"] == "blosc")["configuration"]
         assert (blosc["cname"], blosc["shuffle"]) == ("lz4", "bitshuffle"), name
-    assert S.load_attrs(fs.path).format_version == S.FORMAT_VERSION == "1.2.0"
+    assert S.load_attrs(fs.path).format_version == S.FORMAT_VERSION == "1.3.0"
 
 
 def test_label_writer_writes_many_objects_with_their_ids(tmp_path):

@@ -87,7 +87,7 @@ def test_root_attrs_describe_the_dataset(tmp_path):
     src = {"path": "/data/acronym", "n_files": 3, "content_sha256": "d" * 64}
     st = S.open(make(tmp_path, source=src))
     a = st.attrs
-    assert a.format_version == "1.2.0"
+    assert a.format_version == S.FORMAT_VERSION
     assert a.settings.seed == 7 and a.settings.views == V
     assert a.source is not None and a.source.n_files == 3
     assert (a.counts.objects, a.counts.views, a.counts.grasps, a.counts.points) == (O, V, G, N)

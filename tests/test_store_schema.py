@@ -62,7 +62,7 @@ def test_write_json_schemas_writes_valid_json(tmp_path):
 
 def test_root_defaults_record_conventions_and_version():
     r = _root()
-    assert r.format_version == schema.FORMAT_VERSION == "1.2.0"
+    assert r.format_version == schema.FORMAT_VERSION == "1.3.0"
     assert r.conventions == conventions.record()
     again = RootAttrs.model_validate(r.model_dump(mode="json"))
     assert again == r

@@ -115,7 +115,7 @@ class RewriteTask:
 def _read(root: Path, name: str, i: int, n_views: int) -> np.ndarray:
     """Object ``i``'s block of array ``name`` (its V rows, or its one row for ``grasps/*``)."""
     sf = ShardFile.open(root, name)
-    per_view = name.startswith("views/")
+    per_view = name.startswith(("views/", "labels/"))
     if sf is not None:
         block = sf.read((i,) + (0,) * (len(sf.shape) - 1))
         return block if per_view else block[0]

@@ -141,7 +141,8 @@ def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, 
     objects: with no points, points per view), ``grasps`` (of done objects: count and success
     fraction), ``label_specs``, and with ``spec`` (e.g. ``"y8p4"``) ``bins``: successful grasps
     per ``[c_pitch][c_yaw]`` bin summed over views, the empty bins, and per view with points how
-    many bins hold successful grasps. ``bins.labelled`` is False when the store lacks ``spec``.
+    many bins hold successful grasps; ``lineage``: the steps that made a derived store.
+    ``bins.labelled`` is False when the store lacks ``spec``.
     """
     bins = _spec(spec)
     done = store.done
@@ -156,6 +157,8 @@ def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, 
         "views": _views_section(n_points[done].ravel(), store.n_points),
         "grasps": _grasps_section(success[done]),
         "label_specs": store.label_specs(),
+        # format 1.3: the steps that made a derived store (select, split, merge); [] if none
+        "lineage": [st.model_dump(mode="json") for st in store.attrs.lineage or []],
     }
     if bins is not None:
         out["bins"] = _bins_section(store, bins, done, success, n_points)
