@@ -29,9 +29,12 @@ Json = Annotated[bool, typer.Option("--json", help="Print the summary as JSON on
 
 
 def _fail(exc: BaseException) -> None:
+    from rich.markup import escape
+
     from acbins.cli.console import console
 
-    console.print(f"[red]error:[/red] {exc}", highlight=False)
+    # one line, never wrapped: the paths in it are what a user copies
+    console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
     raise typer.Exit(EXIT_USAGE) from None
 
 

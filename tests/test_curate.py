@@ -305,7 +305,7 @@ def test_merge_keeps_duplicates_once_and_common_labels(store, tmp_path):
 def test_merge_refuses_other_settings_and_versions(store, tmp_path):
     b = make_store(tmp_path / "b.zarr", n_objects=2, n_views=5)
     out = tmp_path / "m.zarr"
-    with pytest.raises(CurateError, match="settings.views is 5"):
+    with pytest.raises(CurateError, match=r"settings\.views is 5"):
         merge_stores([store.path, b.path], out)
     c = make_store(tmp_path / "c.zarr", n_objects=2)
     doc = json.loads((c.path / "zarr.json").read_text())
