@@ -18,7 +18,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # `benchmarks` is not installed; run from any folder
 
-SECTIONS = ["oracle", "check_labels", "synth", "render", "pipeline", "label", "reader", "train"]
+SECTIONS = [
+    "oracle", "check_labels", "synth", "render", "pipeline", "label", "reader", "train", "curate",
+]
 
 
 def _load() -> str:

@@ -25,6 +25,7 @@ from acbins.curate.split import split_by_category, split_by_object
 from acbins.store.errors import StoreWriteError
 from acbins.store.lineage import store_identity
 from acbins.store.lock import lock_path
+from acbins.store.schema import parse_version
 from acbins.store.validate import validate
 
 runner = CliRunner()
@@ -309,10 +310,12 @@ def test_merge_refuses_other_settings_and_versions(store, tmp_path):
         merge_stores([store.path, b.path], out)
     c = make_store(tmp_path / "c.zarr", n_objects=2)
     doc = json.loads((c.path / "zarr.json").read_text())
-    doc["attributes"]["format_version"] = "1.2.0"
+    major, minor, _ = parse_version(S.FORMAT_VERSION)
+    older = f"{major}.{minor - 1}.0"
+    doc["attributes"]["format_version"] = older
     (c.path / "zarr.json").write_text(json.dumps(doc))
     r = runner.invoke(app, ["merge", str(store.path), str(c.path), "--out", str(out)])
-    assert r.exit_code == 2 and "format_version is '1.2.0'" in r.output
+    assert r.exit_code == 2 and f"format_version is '{older}'" in r.output
     _nothing_written(out)
 
 

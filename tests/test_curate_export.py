@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gc
 import json
+import tarfile
 import warnings
 
 import numpy as np
@@ -60,6 +61,11 @@ def test_webdataset_read_back_by_webdataset(store, tmp_path):
     assert index["store_sha256"] == store_identity(store.path)
     assert sum(sh["views"] for sh in index["shards"]) == s.views
     urls = [str(out / f) for f in s.files]
+    per_view = 5 + len(SPECS)  # points, camera_pose, grasps, success, json, one per labels
+    with tarfile.open(urls[0]) as tf:  # the stdlib checks every header's checksum
+        names = tf.getnames()
+    assert len(names) == index["shards"][0]["views"] * per_view
+    assert names[:2] == ["000000_000.points.npy", "000000_000.camera_pose.npy"]
     with warnings.catch_warnings():
         # webdataset 1.0 leaves closing its tar streams to the garbage collector
         warnings.simplefilter("ignore", ResourceWarning)

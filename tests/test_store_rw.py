@@ -12,6 +12,7 @@ import zarr
 
 import acbins.store as S
 from acbins.store import layout
+from acbins.store.schema import parse_version
 
 O, V, G, N = 3, 4, 5, 16  # noqa: E741 - the design's names
 SETTINGS = {"views": V, "grasps": G, "points": N, "seed": 7}
@@ -261,7 +262,8 @@ def test_newer_major_version_is_refused(tmp_path):
 
 def test_newer_minor_version_with_new_fields_is_read(tmp_path):
     p = make(tmp_path)
-    _set_root_version(p, "1.3.0", {"added_in_1_3": {"x": 1}})
+    major, minor, _ = parse_version(S.FORMAT_VERSION)  # one minor version newer than this code
+    _set_root_version(p, f"{major}.{minor + 1}.0", {"added_later": {"x": 1}})
     assert S.open(p).n_views == V
 
 

@@ -49,6 +49,7 @@ from acbins.store.schema import (
     RootAttrs,
 )
 from acbins.store.shards import ShardFile
+from acbins.store.table import read_column
 from acbins.store.writer import _digest  # the done-record's hash: the same function, not a copy
 
 T = TypeVar("T")
@@ -212,7 +213,7 @@ def _parent_entry(store: Store, counts: LineageCounts) -> LineageParent:
 
 
 def _n_points(store: Store) -> np.ndarray:
-    return store._array("views/n_points")[:].reshape(store.n_objects, store.n_views)
+    return read_column(store.path, "views/n_points").reshape(store.n_objects, store.n_views)
 
 
 def _failed(store: Store) -> np.ndarray:

@@ -84,10 +84,20 @@ class ExportSummary:
     files: list[str] = field(default_factory=list)
 
 
+_NPY_HEADERS: dict[tuple[str, tuple[int, ...]], bytes] = {}
+
+
 def _npy(a: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.lib.format.write_array(buf, np.ascontiguousarray(a), allow_pickle=False)
-    return buf.getvalue()
+    """``a`` as ``.npy`` bytes (numpy's own header, made once per dtype and shape: building
+    it was a third of a small array's cost)."""
+    a = np.ascontiguousarray(a)
+    key = (a.dtype.str, a.shape)
+    head = _NPY_HEADERS.get(key)
+    if head is None:
+        buf = io.BytesIO()
+        np.lib.format.write_array(buf, a, allow_pickle=False)
+        head = _NPY_HEADERS[key] = buf.getvalue()[: -a.nbytes or None]
+    return head + a.tobytes()
 
 
 def _object_rows(st: Store, i: int, specs: Sequence[str]) -> dict[str, np.ndarray]:
@@ -115,20 +125,32 @@ def _meta(st: Store, i: int, v: int, n: int) -> dict[str, Any]:
 
 
 class _Tar:
-    """A POSIX (ustar) tar written member by member: the headers are :mod:`tarfile`'s, the
-    data goes straight to the file (tarfile's ``addfile`` costs a file object and a copy per
-    member, a third of the time of a small member)."""
+    """A POSIX (ustar) tar written member by member, straight to the file. The header of a
+    member differs from the previous one only in its name, size and checksum, so it is a
+    template with those three filled in (tarfile's ``TarInfo.tobuf`` took ~0.1 ms a member,
+    more than the member's data; tests read the tars back with tarfile and webdataset)."""
 
     def __init__(self, f) -> None:
         self.f = f
-        self.info = tarfile.TarInfo()
-        self.info.mode = 0o644
-        self.info.mtime = 0  # reproducible bytes
+        info = tarfile.TarInfo("x")
+        info.mode = 0o644
+        info.mtime = 0  # reproducible bytes
+        self.template = bytearray(info.tobuf(tarfile.USTAR_FORMAT))
+        self.template[0:100] = bytes(100)
+        self.template[124:136] = bytes(12)
+        self.template[148:156] = b" " * 8  # the checksum counts its own field as spaces
+        self.base = sum(self.template)
 
     def add(self, name: str, data: bytes) -> None:
-        self.info.name = name
-        self.info.size = len(data)
-        self.f.write(self.info.tobuf(tarfile.USTAR_FORMAT))
+        raw = name.encode("ascii")
+        if len(raw) > 100:
+            raise ValueError(f"tar member name longer than 100 bytes: {name!r}")
+        size = b"%011o\0" % len(data)
+        h = bytearray(self.template)
+        h[0 : len(raw)] = raw
+        h[124:136] = size
+        h[148:156] = b"%06o\0 " % (self.base + sum(raw) + sum(size))
+        self.f.write(h)
         self.f.write(data)
         pad = -len(data) % _BLOCK
         if pad:

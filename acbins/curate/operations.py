@@ -22,6 +22,7 @@ from acbins.curate.output import check_output
 from acbins.curate.split import make_split
 from acbins.store.lock import store_lock
 from acbins.store.reader import Store
+from acbins.store.table import read_column
 
 
 @dataclass
@@ -73,11 +74,11 @@ def selection_of(store: Store, f: SelectFilters) -> sel.Selection:
         obj.append(sel.not_failed_mask(failed & ~done))
     success = None
     if f.success is not None or f.min_bins is not None:
-        success = store._array("grasps/success")[:].reshape(O, G)
+        success = read_column(store.path, "grasps/success").reshape(O, G)
     if f.success is not None:
         obj.append(sel.success_range_mask(success, *f.success) & done)
     if f.min_points is not None:
-        n = store._array("views/n_points")[:].reshape(O, V)
+        n = read_column(store.path, "views/n_points").reshape(O, V)
         view.append(sel.min_points_mask(n, f.min_points))
     if f.min_bins is not None:
         if f.bins is None:

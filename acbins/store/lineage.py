@@ -19,6 +19,7 @@ import numpy as np
 from acbins.store import layout, records
 from acbins.store.reader import Store
 from acbins.store.schema import LINEAGE_SINCE, LineageCounts, RootAttrs, parse_version
+from acbins.store.table import read_column
 
 
 def store_identity(path: str | Path) -> str:
@@ -49,7 +50,9 @@ def store_counts(store: Store, n_points: np.ndarray | None = None) -> LineageCou
     failed = np.zeros_like(done)
     failed[[i for i in store.failures if i < store.n_objects]] = True
     if n_points is None:
-        n_points = store._array("views/n_points")[:].reshape(store.n_objects, store.n_views)
+        n_points = read_column(store.path, "views/n_points").reshape(
+            store.n_objects, store.n_views
+        )
     return LineageCounts(
         objects=store.n_objects,
         done=int(done.sum()),

@@ -206,8 +206,10 @@ class Store:
     def objects(self) -> ObjectTable:
         """The object table (read once, then cached)."""
         if self._objects is None:
-            cols = {n.split("/")[1]: self._array(n)[:] for n in layout.OBJECT_ARRAYS}
-            self._objects = ObjectTable(scale=self._array("objects/scale")[:], **cols)
+            from acbins.store.table import read_column  # shard files directly: ~100x zarr
+
+            cols = {n.split("/")[1]: read_column(self.path, n) for n in layout.OBJECT_ARRAYS}
+            self._objects = ObjectTable(scale=read_column(self.path, "objects/scale"), **cols)
         return self._objects
 
     @property
