@@ -51,6 +51,7 @@ def run() -> list[str]:
     from acbins.curate.export import export_store
     from acbins.curate.operations import SelectFilters, merge_stores, select_store
     from acbins.pipeline.label import run_label
+    from acbins.store.validate import validate
     from benchmarks.bench_label import LINKS, N_RENDERED, link_store, rendered_store
 
     rendered, _ = rendered_store()
@@ -73,6 +74,9 @@ def run() -> list[str]:
             return s
 
         t_sel, sel_secs, s_sel = _timed(select_all)
+        # the derived store is valid (10 objects checked, to keep the benchmark short)
+        defects = validate(s_sel.path, sample=1, objects=range(0, n_big, n_big // 10))
+        assert not defects, [str(d) for d in defects[:5]]
         halves = [tmp / "train.zarr", tmp / "test.zarr"]
         for h, name in zip(halves, ("train", "test"), strict=True):
             select_store(big, h, SelectFilters(split=name))

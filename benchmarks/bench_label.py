@@ -108,11 +108,13 @@ def link_store(src: Path, dst: Path, reps: int) -> Path:
         for r in range(reps):
             k = r * n + i
             for name in names:
-                for f in (src / name / "c" / str(i)).rglob("*"):
-                    if f.is_file():
-                        to = dst / name / "c" / str(k) / f.relative_to(src / name / "c" / str(i))
-                        to.parent.mkdir(parents=True, exist_ok=True)
-                        os.link(f, to)
+                base = src / name / "c" / str(i)
+                # a 1-D array's shard is the file c/<i> itself (views/n_points), not a folder
+                files = [base] if base.is_file() else [f for f in base.rglob("*") if f.is_file()]
+                for f in files:
+                    to = dst / name / "c" / str(k) / f.relative_to(base)
+                    to.parent.mkdir(parents=True, exist_ok=True)
+                    os.link(f, to)
             attrs = dict(rec["attributes"], index=k, id=table[k][0])
             records.atomic_write(
                 dst / layout.record_key(layout.DONE, k) / "zarr.json",

@@ -387,3 +387,16 @@ def test_select_and_merge_on_the_dask_engine(store, tmp_path, client):
     for j in range(4):
         _same_object(S.open(local.path), j, S.open(out), j)
     _valid(out)
+
+
+def test_newer_minor_lineage_fields_are_dropped_on_read(store, tmp_path):
+    out = select_store(store.path, tmp_path / "n.zarr", SelectFilters(split="train")).path
+    doc = json.loads((out / "zarr.json").read_text())
+    major, minor, _ = parse_version(S.FORMAT_VERSION)
+    doc["attributes"]["format_version"] = f"{major}.{minor + 1}.0"
+    step = doc["attributes"]["lineage"][0]
+    step["added_later"] = 1
+    step["parents"][0]["added_later"] = 2
+    (out / "zarr.json").write_text(json.dumps(doc))
+    attrs = S.load_attrs(out)
+    assert attrs.lineage[0].parents[0].path == str(store.path)

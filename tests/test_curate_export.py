@@ -146,3 +146,31 @@ def test_export_refusals_write_nothing(store, tmp_path):
     with pytest.raises(CurateError, match="exists"):
         export_store(store.path, out, format="webdataset")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.zarr", "x"]  # no partial export
+
+
+def test_full_disk_leaves_no_export(store, tmp_path, monkeypatch):
+    import errno
+
+    from acbins.curate import export as ex
+    from acbins.store.errors import StoreWriteError
+
+    def full(st, task, path):
+        path.write_bytes(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(ex, "_webdataset_shard", full)
+    with pytest.raises(StoreWriteError, match="partial export was removed"):
+        export_store(store.path, tmp_path / "w", format="webdataset")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.zarr"]
+
+
+@pytest.mark.cluster
+def test_export_on_the_dask_engine_equals_this_process(store, tmp_path, client):
+    from acbins.pipeline.engine import client_mapper
+
+    a = export_store(store.path, tmp_path / "a", format="webdataset", objects_per_shard=1,
+                     mapper=client_mapper(client, "export-test"))
+    b = export_store(store.path, tmp_path / "b", format="webdataset", objects_per_shard=1)
+    assert a.files == b.files and a.views == b.views
+    for f in a.files:  # tars are reproducible byte for byte (mtime 0, fixed order)
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()

@@ -266,7 +266,23 @@ def strip_unknown(model: type[BaseModel], data: Any) -> Any:
         sub = next(
             (a for a in candidates if isinstance(a, type) and issubclass(a, BaseModel)), None
         )
-        out[name] = strip_unknown(sub, value) if sub is not None else value
+        # list[Model] (e.g. the lineage's steps): strip each item
+        items = next(
+            (
+                a.__args__[0]
+                for a in candidates
+                if getattr(a, "__origin__", None) is list
+                and isinstance(a.__args__[0], type)
+                and issubclass(a.__args__[0], BaseModel)
+            ),
+            None,
+        )
+        if items is not None and isinstance(value, list):
+            out[name] = [strip_unknown(items, v) for v in value]
+        elif sub is not None:
+            out[name] = strip_unknown(sub, value)
+        else:
+            out[name] = value
     return out
 
 
