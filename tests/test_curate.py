@@ -400,3 +400,27 @@ def test_newer_minor_lineage_fields_are_dropped_on_read(store, tmp_path):
     (out / "zarr.json").write_text(json.dumps(doc))
     attrs = S.load_attrs(out)
     assert attrs.lineage[0].parents[0].path == str(store.path)
+
+
+def test_rewriting_the_parent_leaves_a_linked_store_unchanged(store, tmp_path):
+    out = select_store(store.path, tmp_path / "l.zarr", SelectFilters(split="train")).path
+    before = S.open(out).views(0)
+    d = dict(store.data[1])
+    S.write_object(store.path, 0, **d)  # object 0 now holds object 1's arrays in the parent
+    np.testing.assert_array_equal(store.open().views(0).points, d["points"].astype(np.float32))
+    for x, y in zip(S.open(out).views(0), before, strict=True):
+        np.testing.assert_array_equal(x, y)
+    _valid(out)
+
+
+def test_uncommitted_shards_are_not_linked(store, tmp_path):
+    # the pending object 5 gets a label shard but no label done-record (a labeller killed
+    # between the two): the derived store must not share that file
+    lab = np.zeros((4, 20, 2), np.uint8)
+    from acbins.store.shards import ShardFile
+
+    ShardFile.open(store.path, "labels/y8p4").write((5, 0, 0), lab, atomic=False)
+    out = select_store(store.path, tmp_path / "u.zarr", SelectFilters(ids=["Mug_*"])).path
+    assert not (out / "labels/y8p4/c/1/0/0").exists()  # object 5 is the second Mug
+    assert (out / "labels/y8p4/c/0/0/0").exists()
+    _valid(out)

@@ -10,6 +10,13 @@ changes is written: ``objects/split`` of a split, and the ``views/points`` and
 ``views/n_points`` shards of an object whose views a filter drops (:func:`rewrite_views`, one
 task per object, run through the caller's ``mapper``). Done and failure records are copied
 with the new index (the arrays' hash in a done-record is recomputed where they changed).
+Data and label shards are placed only for objects whose done-record commits them.
+
+Hard links share their file with the parent. That is safe because acbins never rewrites a
+committed shard in place: zarr and :class:`~acbins.store.shards.ShardFile` (atomic) replace a
+file by renaming a new one over it, and ``acbins label --overwrite`` deletes the resolution
+before labelling again; the one in-place writer (the labeller, ``atomic=False``) writes only
+shards not yet committed, which are not linked.
 
 The store is built beside its final place (``.<name>.<random>.creating``) and renamed into it
 only when complete, so a crash or a full disk never leaves a half-made store that looks
@@ -383,9 +390,26 @@ def _build(
     placer = _Placer()
     linked_names = [n for n in names if not (split is not None and n == "objects/split")]
     rewritten_names = {"views/points", "views/n_points"}
+    object_names = [n for n in linked_names if n.startswith("objects/")]
+    data_names = [n for n in linked_names if n.startswith(("grasps/", "views/"))]
+    label_names = [n for n in linked_names if n.startswith("labels/")]
     for j, pk in enumerate(picks):
         src = str(parents[pk.parent].path)
-        for name in linked_names:
+        # data and labels only where a done-record commits them: a shard without one may be
+        # partial, and the labeller rewrites such a shard in place (a hard link would share it)
+        chosen = list(object_names)
+        if done[pk.parent][pk.index]:
+            chosen += data_names
+            chosen += [
+                n
+                for n in label_names
+                if os.path.isfile(
+                    os.path.join(
+                        src, layout.record_key(layout.DONE, pk.index, n[7:]), "zarr.json"
+                    )
+                )
+            ]
+        for name in chosen:
             if j in views and name in rewritten_names:
                 continue
             rel_src = _shard_rel(name, ndim[name], pk.index)

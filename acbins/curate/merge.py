@@ -87,6 +87,13 @@ def plan_merge(stores: Sequence[Store]) -> MergePlan:
         common &= set(st.label_specs())
     labels = sorted(common)
     for name in labels:
+        ref_layout = _layout_of(stores[0], f"labels/{name}")
+        for st in stores[1:]:
+            if _layout_of(st, f"labels/{name}") != ref_layout:
+                raise CurateError(
+                    f"cannot merge {st.path}: array labels/{name} is stored differently from "
+                    f"{stores[0].path} (codecs, chunks or dtype)"
+                )
         ref = stores[0].label_spec(name).model_dump()
         for st in stores[1:]:
             d = _first_difference(ref, st.label_spec(name).model_dump(), f"labels/{name}")
