@@ -8,9 +8,13 @@ and exports to formats other training code reads (WebDataset, Parquet).
 * :mod:`acbins.curate.derive` - builds a derived store beside its place and renames it in
   (shard files hard-linked, or copied across file systems; objects whose views are filtered
   have only their own shards rewritten);
+* :mod:`acbins.curate.operations` - select_store, split_store, merge_stores (check, plan,
+  derive);
 * :mod:`acbins.curate.export` - one sample per view, to WebDataset tars or Parquet files;
-* :mod:`acbins.curate.lineage` - the lineage step a derived store records;
 * :mod:`acbins.curate.output` - refusing output paths that exist or lie inside an input.
+
+The lineage model is the store's (:mod:`acbins.store.schema`, ``LineageStep``), its identity,
+counts and checks :mod:`acbins.store.lineage`'s (``acbins validate`` uses them).
 
 Per-object work runs through a ``mapper(fn, items) -> list`` (default: this process), so the
 pipeline can hand it to the Dask engine without this package importing it.

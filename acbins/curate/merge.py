@@ -3,10 +3,11 @@
 Stores merge only when made alike: the same format version, conventions, intrinsics, render
 settings (views, grasps, points, camera, backend, seed, split fraction) and array layouts
 (codecs, chunks), so that their shard files can be linked side by side. The first difference
-is refused, naming the setting. The same object (mesh digest and scale) in two inputs is kept
-once, from the first input in which it is done (else the first in which it appears), and
-reported; two different objects under one id are refused. The label resolutions present in
-every input are kept (with identical attributes), the others dropped and reported.
+is refused, naming the setting. The same object (mesh digest and scale) in two inputs (or
+twice in one) is kept once, from the first input in which it is done (else the first in which
+it appears), and reported; two different objects under one id are refused. The label
+resolutions present in every input are kept (with identical attributes), the others dropped
+and reported.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 
 from acbins.curate.derive import Pick, _array_names, array_meta
 from acbins.curate.errors import CurateError
+from acbins.store.errors import StoreError
 from acbins.store.reader import Store
 from acbins.store.writer import _first_difference  # the writer's resume check, not a copy
 
@@ -72,7 +74,7 @@ def check_compatible(stores: Sequence[Store]) -> None:
 def _layout_of(store: Store, name: str) -> str:
     try:
         meta = array_meta(store.path, name)
-    except Exception:
+    except StoreError:
         return "missing"
     meta.pop("shape", None)
     meta.pop("attributes", None)
