@@ -66,9 +66,10 @@ def _report(s, json_: bool) -> None:
         f"{b.views_with_points} views with points); {s.linked} shard files linked, "
         f"{s.copied} copied, {s.rewritten} objects rewritten, in {s.seconds:.1f} s",
         highlight=False,
+        soft_wrap=True,
     )
     for note in s.notes:
-        console.print(f"  {note}", highlight=False)
+        console.print(f"  {note}", highlight=False, soft_wrap=True, markup=False)
 
 
 def _success_range(text: str | None) -> tuple[float, float] | None:

@@ -61,4 +61,5 @@ def export(
         f"{s.path}: {s.views} views of {s.objects} objects in {s.shards} {s.format} shards "
         f"({s.bytes / 1e6:.1f} MB) in {s.seconds:.1f} s ({s.views_per_s:.0f} views/s)",
         highlight=False,
+        soft_wrap=True,
     )

@@ -424,3 +424,17 @@ def test_uncommitted_shards_are_not_linked(store, tmp_path):
     assert not (out / "labels/y8p4/c/1/0/0").exists()  # object 5 is the second Mug
     assert (out / "labels/y8p4/c/0/0/0").exists()
     _valid(out)
+
+
+@pytest.mark.cluster
+def test_cli_workers_run_a_local_cluster(store, tmp_path):
+    a, b = tmp_path / "w.zarr", tmp_path / "l.zarr"
+    r = runner.invoke(app, ["select", str(store.path), "--out", str(a), "--min-points", "55",
+                            "--workers", "2", "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["rewritten"] == 4
+    r = runner.invoke(app, ["select", str(store.path), "--out", str(b), "--min-points", "55"])
+    assert r.exit_code == 0, r.output
+    for j in range(4):
+        _same_object(S.open(b), j, S.open(a), j)
+    _valid(a)
