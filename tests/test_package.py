@@ -49,6 +49,6 @@ def test_console_script_lists_commands():
     ).stdout
     for command in (
         "synth", "check-labels", "render", "label", "stats", "validate", "show", "train", "sample",
-        "evaluate", "view",
+        "evaluate", "view", "select", "split", "merge", "export", "relabel",
     ):
         assert command in out

@@ -226,13 +226,14 @@ class Store:
     def objects(self) -> ObjectTable:
         """The object table (read once, then cached)."""
         if self._objects is None:
+            from acbins.store.table import read_column  # shard files directly: ~100x zarr
+
             cols = {
-                n.split("/")[1]: read_rows(self._array(n), self.path, n, slice(None))
+                n.split("/")[1]: read_column(self.path, n)
                 for n in (*layout.OBJECT_ARRAYS, "objects/scale")
             }
             if parse_version(self.attrs.format_version)[:2] >= layout.SEED_SINCE:
-                seed = read_rows(self._array(layout.OBJECT_SEED), self.path, layout.OBJECT_SEED,
-                                 slice(None)).astype(np.int64)  # fmt: skip
+                seed = read_column(self.path, layout.OBJECT_SEED).astype(np.int64)
             else:  # made before objects/seed was stored: the same derivation
                 root = self.attrs.settings.seed
                 seed = np.array([object_seed(root, str(i)) for i in cols["id"]], np.int64)
