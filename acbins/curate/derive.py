@@ -43,7 +43,7 @@ import zarr
 from zarr.storage import LocalStore
 
 import acbins
-from acbins.store import layout, records
+from acbins.store import integrity, layout, records
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
 from acbins.store.lineage import store_counts, store_identity, sum_counts
 from acbins.store.reader import Store
@@ -57,23 +57,16 @@ from acbins.store.schema import (
 )
 from acbins.store.shards import ShardFile
 from acbins.store.table import read_column
+from acbins.store.validate import CORE
 from acbins.store.writer import _digest  # the done-record's hash: the same function, not a copy
 
 T = TypeVar("T")
 R = TypeVar("R")
 Mapper = Callable[[Callable[[T], R], list[T]], list[R]]
 
-OBJECT_NAMES = (*layout.OBJECT_ARRAYS, "objects/scale")
-# Data arrays, in the order the writer hashes them for the done-record (validate.CORE), then
-# those later minor versions added (hashed when their shard exists).
-CORE = (
-    "grasps/pose",
-    "grasps/success",
-    "views/camera_pose",
-    "views/points",
-    "views/n_points",
-    "views/grasps",
-)
+OBJECT_NAMES = (*layout.OBJECT_ARRAYS, "objects/scale", layout.OBJECT_SEED)
+# Data arrays beyond validate.CORE (the order the writer hashes them for the done-record) that
+# later minor versions added (hashed when their shard exists).
 LATER = ("grasps/source_index",)
 GROUPS = ("objects", "grasps", "views", "labels")
 # errnos of os.link that mean "no hard links here": copy instead
@@ -197,8 +190,10 @@ class _Placer:
 
 
 def _array_names(store: Store, labels: Sequence[str]) -> list[str]:
-    data = [n for n in (*CORE, *LATER) if (store.path / n / "zarr.json").is_file()]
-    return [*OBJECT_NAMES, *data, *(f"labels/{s}" for s in labels)]
+    present = [
+        n for n in (*OBJECT_NAMES, *CORE, *LATER) if (store.path / n / "zarr.json").is_file()
+    ]  # objects/seed (1.3) and grasps/source_index (1.1): where the parent's format has them
+    return [*present, *(f"labels/{s}" for s in labels)]
 
 
 def array_meta(path: Path, name: str) -> dict[str, Any]:
@@ -449,6 +444,10 @@ def _build(
                 rec = dict(doc["attributes"], index=j)
                 if kind == layout.DONE and spec is None and j in digests:
                     rec["sha256"] = digests[j]
+                    if rec.get("files"):  # format 1.3: the rewritten shards' sizes and crc32c
+                        rec["files"] = integrity.digest_files(
+                            integrity.data_shard_paths(tmp, j, list(rec["files"]))
+                        )
                 records.atomic_write(
                     tmp / layout.record_key(kind, j, spec) / "zarr.json",
                     records.group_document(rec),

@@ -39,9 +39,8 @@ def _strings(root: Path, name: str, meta: dict) -> np.ndarray | None:
     inner = meta["codecs"][0]["configuration"]["codecs"]
     if inner[0].get("name") != "vlen-utf8":
         return None
-    codec = None
-    if len(inner) == 2:
-        codec = _blosc(found[2], 1)
+    checksum = found[3]  # format 1.3: each chunk ends in its crc32c, as zarr's codec writes it
+    codec = None if found[2] is None else _blosc(found[2], 1)
     fill = str(meta.get("fill_value") or "")
     out = np.empty(shape[0], dtype=object)
     d = root / name / "c"
@@ -64,6 +63,12 @@ def _strings(root: Path, name: str, meta: dict) -> np.ndarray | None:
         if off + nb > len(data) - 20:
             raise StoreError(root, f"{p}: shard index points past the data")
         chunk = data[int(off) : int(off + nb)]
+        if checksum:
+            chunk, stored = chunk[:-4], chunk[-4:]
+            if np.uint32(google_crc32c.value(chunk)).astype("<u4").tobytes() != stored:
+                raise StoreError(
+                    root, f"{p}: chunk checksum (crc32c) does not match: the file is corrupt"
+                )
         if codec is not None:
             chunk = bytes(codec.decode(chunk))
         n = int.from_bytes(chunk[:4], "little")
