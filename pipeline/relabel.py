@@ -151,7 +151,7 @@ def _judge(mesh, source, transforms: np.ndarray, settings: RelabelSettings, cach
     return q, r.error
 
 
-NOT_JUDGED = 5  # reason of grasps beyond --max-grasps
+NOT_JUDGED = 5  # reason of grasps beyond --max-grasps (acbins.sim.protocol.SimReason.NOT_JUDGED)
 
 
 def relabel_object(task: RelabelTask) -> RelabelResult:

@@ -146,3 +146,27 @@ def test_concave_mesh_goes_through_coacd(cache):
     assert dec.n_pieces >= 2 and not dec.cached
     r = judge_grasps(L, top_down((0, -0.015, 0))[None], cache_dir=cache, threshold=0.02)
     assert r.reason[0] == SimReason.OK and r.success[0]
+
+
+def test_an_exploding_simulation_is_recorded_not_judged(cache, monkeypatch):
+    # MuJoCo does not blow up on these small cases, so the rollout is made to return NaN for
+    # the second grasp and a runaway speed for the third: the bookkeeping is what is tested
+    from acbins.sim import protocol
+
+    real = protocol.rollout.rollout
+
+    def broken(model, data, state0, control, **kw):
+        state, sensors = real(model, data, state0, control, **kw)
+        state = state.copy()
+        state[1, 200:, 3] = np.nan
+        layout = protocol._Layout(model)
+        qvel = layout.s(protocol.mujoco.mjtState.mjSTATE_QVEL)
+        state[2, 300, qvel.start + model.jnt_dofadr[model.body_jntadr[-1]]] = 1e3
+        return state, sensors
+
+    monkeypatch.setattr(protocol.rollout, "rollout", broken)
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    r = judge_grasps(box, np.stack([top_down((0, 0, 0))] * 3), cache_dir=cache)
+    assert r.reason.tolist() == [SimReason.OK, SimReason.UNSTABLE, SimReason.UNSTABLE]
+    assert r.success.tolist() == [True, False, False]
+    assert "unstable" in r.reasons[1]

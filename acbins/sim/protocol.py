@@ -59,6 +59,7 @@ class SimReason(IntEnum):
     PENETRATION = 2  # the open hand starts inside the object
     UNSTABLE = 3  # NaN or exploding state during the simulation
     NO_MESH = 4  # the object could not be decomposed / loaded (set by the judge)
+    NOT_JUDGED = 5  # left out on purpose (acbins relabel --max-grasps)
 
 
 REASON_TEXT = {
@@ -67,6 +68,7 @@ REASON_TEXT = {
     SimReason.PENETRATION: "the open hand starts in penetration with the object",
     SimReason.UNSTABLE: "the simulation became unstable (NaN or exploding velocities)",
     SimReason.NO_MESH: "the object mesh could not be decomposed into convex pieces",
+    SimReason.NOT_JUDGED: "not judged (beyond --max-grasps)",
 }
 
 
