@@ -84,7 +84,10 @@ class ShakeParams:
     angular_amplitude: float = 0.25
     angular_hz: float = 5.0
     angular_cycles: int = 2
-    start_penetration: float = 0.002  # m: deeper contacts at the start refuse the grasp
+    # m: a hand deeper than this in the object at the start is refused (PENETRATION). Not 0:
+    # a convex piece can stand up to millimetres proud of the mesh it approximates (CoACD's
+    # concavity threshold), so Acronym's collision-free grasps may touch a piece's hull.
+    start_penetration: float = 0.002
     contact_tol: float = 0.001  # m: a finger "touches" the object within this distance
     max_speed: float = 50.0  # m/s: a faster object means the simulation blew up
     max_spin: float = 2000.0  # rad/s: likewise (a knocked 13 g mug spins at ~100 rad/s)
