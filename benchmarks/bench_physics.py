@@ -100,18 +100,22 @@ def run() -> list[str]:
 
 def _sensitivity(src, mesh) -> list[str]:
     """Balanced accuracy on the whole mug when one parameter changes: the contact impedance
-    (the one parameter chosen by looking at this mug) and the finger force (datasheet: 70 N
-    continuous, 140 N maximum)."""
+    (the one parameter chosen by looking at this mug), the finger force (datasheet: 70 N
+    continuous, 140 N maximum), and the shake (gravity; the axes of an earlier version)."""
     from acbins.grasps.agreement import confusion
     from acbins.sim.judge import judge_grasps
     from acbins.sim.model import SceneParams
+    from acbins.sim.protocol import ShakeParams
 
     rows = [
-        ("default: solimp 0.9-0.95 (MuJoCo's), 70 N", SceneParams()),
-        ("solimp 0.95-0.99", SceneParams(contact_solimp=(0.95, 0.99, 0.001, 0.5, 2.0))),
-        ("solimp 0.99-0.999", SceneParams(contact_solimp=(0.99, 0.999, 0.001, 0.5, 2.0))),
-        ("finger force 140 N (the hand's maximum)", SceneParams(finger_force=140.0)),
-        ("contact time constant 0.02 s (MuJoCo's)", SceneParams(solref_timeconst=0.02)),
+        ("default: solimp 0.9-0.95 (MuJoCo's), 70 N", SceneParams(), None),
+        ("solimp 0.95-0.99", SceneParams(contact_solimp=(0.95, 0.99, 0.001, 0.5, 2.0)), None),
+        ("solimp 0.99-0.999", SceneParams(contact_solimp=(0.99, 0.999, 0.001, 0.5, 2.0)), None),
+        ("finger force 140 N (the hand's maximum)", SceneParams(finger_force=140.0), None),
+        ("contact time constant 0.02 s (MuJoCo's)", SceneParams(solref_timeconst=0.02), None),
+        ("no gravity (shaking only)", SceneParams(), ShakeParams(gravity=False)),
+        ("shake along the vertical, turn about the hand's y", SceneParams(),
+         ShakeParams(linear_axis="vertical", angular_axis="binormal")),
     ]
     lines = [
         "Sensitivity (all 2000 grasps of the mug, one change at a time). The contact impedance "
@@ -122,8 +126,9 @@ def _sensitivity(src, mesh) -> list[str]:
         f"{src.success.mean():.3f}) |",
         "|---|---:|---:|---:|",
     ]
-    for name, params in rows:
-        r = judge_grasps(mesh, src.transforms, object_info=src.object_info, scene=params)
+    for name, params, shake in rows:
+        r = judge_grasps(mesh, src.transforms, object_info=src.object_info, scene=params,
+                         shake=shake)
         c = confusion(r.success, src.success)
         lines.append(f"| {name} | {c.balanced_accuracy:.3f} | {c.kappa:.3f} | "
                      f"{c.predicted_positive_rate:.3f} |")

@@ -2,27 +2,33 @@
 object.
 
 What Acronym did (Eppner, Mousavian, Fox, "ACRONYM: A Large-Scale Grasp Dataset Based on
-Simulation", ICRA 2021, Sec. III, as summarised in the project's REFERENCES.md): in NVIDIA
-FleX, a free-floating Panda hand (no arm) is put at the grasp pose with open fingers, the
-object is free (density 150 kg/m^3, friction 1.0), the fingers close, then the hand performs
-a shaking motion; the grasp succeeds when the object is still in the gripper
-(``object_in_gripper``), and the object's motion during closing and during shaking is recorded
-(``object_motion_during_{closing,shaking}_{linear,angular}``). The amplitudes, frequencies and
-durations of FleX's shaking are not stated in what this project could consult (the paper text
-was not reachable from the reference search); the motion below is therefore this module's own,
-fixed before any comparison with FleX's labels and stated here in full:
+Simulation", ICRA 2021, Sec. III): in NVIDIA FleX, a free-floating Panda hand (no arm) is put
+at the grasp pose with open fingers, the object is free (density 150 kg/m^3, friction 1.0), the
+fingers close, then the hand performs a shaking motion; the grasp succeeds when the object is
+still in the gripper (``object_in_gripper``), and the object's motion during closing and during
+shaking is recorded (``object_motion_during_{closing,shaking}_{linear,angular}``). The paper's
+text itself was not reachable from this project's reference search; its wording as quoted by a
+third-party re-implementation found there (a ``shake_validate`` pass of a deformable-
+manipulation toolkit) is: the gripper "is simulated as an unconstrained position-controlled
+object", "fingers are closed using a velocity-based controller until a force threshold is
+reached or the hand is fully closed", the shake moves the hand "up and down along its approach
+direction" and "rotates around a line parallel to the prismatic joint axes of the fingers", and
+success is "whether the object is still in contact with both fingers". Amplitudes, frequencies
+and durations are not published; the numbers below are this module's own, fixed from physical
+reasoning (peak accelerations about 1 g) before any comparison with FleX's labels:
 
 1. ``close`` (0.2 s): no gravity; both fingers close (coupled, 0.2 m/s free speed, 70 N each
-   once they touch). The object moves only where the fingers push it (Acronym lets it slide
-   into the gripper the same way).
+   once they touch: the velocity-then-force behaviour quoted above). The object moves only
+   where the fingers push it.
 2. ``settle`` (0.05 s): the object's weight (mass x 9.81 m/s^2 along the object frame's -z,
-   the mesh's up being +z) is switched on; the hand holds still.
-3. ``shake, linear`` (2 cycles at 5 Hz, 0.4 s): the hand translates along the object frame's z
-   (up and down, along gravity), amplitude 1 cm: peak acceleration 1 g, so the grip carries
-   between 0 and 2 times the object's weight.
-4. ``shake, angular`` (2 cycles at 5 Hz, 0.4 s): the hand turns about its own y axis (normal to
-   the closing and approach directions) through the point between the fingertips, amplitude
-   0.25 rad (14 degrees): the object is swung along the pads.
+   the mesh's up being +z) is switched on; the hand holds still. (Whether FleX had gravity is
+   not stated in what we could read; ``ShakeParams(gravity=False)`` leaves it off. On the
+   Acronym mug it changes no label statistic by more than 0.003, see BENCHMARKS.md.)
+3. ``shake, linear`` (2 cycles at 5 Hz, 0.4 s): the hand moves up and down along its approach
+   direction, amplitude 1 cm (peak acceleration 1 g).
+4. ``shake, angular`` (2 cycles at 5 Hz, 0.4 s): the hand turns about a line parallel to the
+   fingers' joint axes (the closing direction) through the point between the fingertips,
+   amplitude 0.25 rad (14 degrees; peak angular acceleration 250 rad/s^2).
 
 Total 1.05 s, 525 steps of 2 ms. Success: after the shake the object touches both fingers
 (a contact within 1 mm of each finger box). Motion measures (the names of Acronym's four
@@ -84,6 +90,9 @@ class ShakeParams:
     angular_amplitude: float = 0.25
     angular_hz: float = 5.0
     angular_cycles: int = 2
+    linear_axis: str = "approach"  # "approach" (the hand's z) or "vertical" (the object's z)
+    angular_axis: str = "closing"  # "closing" (the hand's x) or "binormal" (the hand's y)
+    gravity: bool = True  # the object's weight from the end of closing on
     # m: a hand deeper than this in the object at the start is refused (PENETRATION). Not 0:
     # a convex piece can stand up to millimetres proud of the mesh it approximates (CoACD's
     # concavity threshold), so Acronym's collision-free grasps may touch a piece's hull.
@@ -155,20 +164,27 @@ def hand_trajectory(poses: np.ndarray, params: ShakeParams, dt: float):
     pos = np.repeat(p0[:, None, :], S, axis=1)
     quat = np.repeat(q0[:, None, :], S, axis=1)
     a = n_close + n_settle
-    pos[:, a:a + n_lin, 2] += dz[None, :]
-    # rotation about the hand's own y through the fingertip centre c: H = T @ Trans(c) Ry Trans(-c)
+    if params.linear_axis == "approach":  # the hand's own z, in the object frame per grasp
+        direction = R0[:, :, 2]
+    elif params.linear_axis == "vertical":  # the object frame's z (along gravity)
+        direction = np.broadcast_to([0.0, 0.0, 1.0], p0.shape)
+    else:
+        raise ValueError(f"linear_axis must be 'approach' or 'vertical', got "
+                         f"{params.linear_axis!r}")
+    pos[:, a:a + n_lin, :] += dz[None, :, None] * direction[:, None, :]
+    # rotation about a hand axis through the fingertip centre c: H = T @ Trans(c) R Trans(-c)
+    axes = {"closing": [1.0, 0.0, 0.0], "binormal": [0.0, 1.0, 0.0]}
+    if params.angular_axis not in axes:
+        raise ValueError(f"angular_axis must be one of {sorted(axes)}, got "
+                         f"{params.angular_axis!r}")
+    axis = np.asarray(axes[params.angular_axis])
     b = a + n_lin
     c = np.array([0.0, 0.0, FINGERTIP_OFFSET])
-    ry = np.zeros((n_ang, 3, 3))
-    ry[:, 0, 0] = ry[:, 2, 2] = np.cos(theta)
-    ry[:, 0, 2] = np.sin(theta)
-    ry[:, 2, 0] = -np.sin(theta)
-    ry[:, 1, 1] = 1.0
-    local_t = c - ry @ c  # (n_ang, 3): translation of Trans(c) Ry Trans(-c)
+    rot = se3.rotation_about(axis, theta)  # (n_ang, 3, 3)
+    local_t = c - rot @ c  # (n_ang, 3): translation of Trans(c) R Trans(-c)
     pos[:, b:, :] = p0[:, None, :] + np.einsum("gij,sj->gsi", R0, local_t)
-    qy = np.stack([np.cos(theta / 2), np.zeros_like(theta), np.sin(theta / 2),
-                   np.zeros_like(theta)], axis=-1)  # (n_ang, 4)
-    quat[:, b:, :] = se3.quat_multiply(q0[:, None, :], qy[None, :, :])
+    qr = np.concatenate([np.cos(theta / 2)[:, None], np.sin(theta / 2)[:, None] * axis], axis=1)
+    quat[:, b:, :] = se3.quat_multiply(q0[:, None, :], qr[None, :, :])
     return pos, quat
 
 
@@ -301,7 +317,8 @@ def shake_test(
         control[:, :, layout.c(mujoco.mjtState.mjSTATE_CTRL)] = 1.0
         control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_POS)] = pos
         control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_QUAT)] = quat
-        control[:, n_close:, xf.start + 6 * ob + 2] = -weight
+        if params.gravity:
+            control[:, n_close:, xf.start + 6 * ob + 2] = -weight
         state, _ = rollout.rollout(m, data, states0[ks], control,
                                    control_spec=layout.CONTROL)
         qpos = state[:, :, layout.s(mujoco.mjtState.mjSTATE_QPOS)]
