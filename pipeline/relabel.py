@@ -238,7 +238,8 @@ def _check_folders(source: Path, out: Path) -> None:
 
 def _settings_check(out: Path, settings: RelabelSettings, overwrite: bool) -> None:
     path = _state(out) / "settings.json"
-    mine = {"settings": asdict(settings)}
+    # through JSON, as the recorded copy went: tuples become lists
+    mine = {"settings": json.loads(json.dumps(asdict(settings)))}
     if path.exists() and not overwrite:
         theirs = json.loads(path.read_text())
         a, b = theirs.get("settings", {}), mine["settings"]

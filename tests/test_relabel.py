@@ -106,3 +106,14 @@ def test_max_grasps_marks_the_rest_not_judged(source, tmp_path):
         assert mj["object_in_gripper"][()].tolist() == [1, 0]
         assert mj["reason"][()].tolist() == [0, 5]
         assert np.isnan(mj["object_motion_during_closing_linear"][1])
+
+
+def test_recorded_settings_are_accepted_again_and_others_refused(tmp_path):
+    from acbins.pipeline.relabel import _settings_check
+
+    physics = RelabelSettings.for_judge("physics")
+    _settings_check(tmp_path, physics, overwrite=False)
+    _settings_check(tmp_path, physics, overwrite=False)  # as recorded (through JSON): accepted
+    with pytest.raises(RelabelRefused, match="max_grasps"):
+        _settings_check(tmp_path, RelabelSettings.for_judge("physics", 10), overwrite=False)
+    _settings_check(tmp_path, RelabelSettings.for_judge("oracle"), overwrite=True)
