@@ -47,7 +47,9 @@ HAND_GROUP, OBJECT_GROUP = 1, 2  # contype/conaffinity bits: the hand meets only
 # Contact impedance: MuJoCo's default (0.9 -> 0.95 within 1 mm). Its time constant is lowered
 # to two steps (SceneParams.solref_timeconst; MuJoCo's default 0.02 s lets 70 N fingers sink
 # centimetres into a 13 g object). The impedance was chosen on the Acronym mug between this and
-# two stiffer settings (0.95 -> 0.99, 0.99 -> 0.999), which held fewer grasps (see README).
+# two stiffer settings (0.95 -> 0.99, 0.99 -> 0.999), which agree less with FleX's labels
+# (balanced accuracy 0.82 against 0.72 and 0.63: BENCHMARKS.md, benchmarks/bench_physics.py):
+# the one parameter set by looking at the mug.
 CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 # The hand's own constraints (weld to the target, finger coupling, finger limits): stiff, so
 # that the hand follows its commanded motion and the fingers stop at their range.
