@@ -170,3 +170,17 @@ def test_an_exploding_simulation_is_recorded_not_judged(cache, monkeypatch):
     assert r.reason.tolist() == [SimReason.OK, SimReason.UNSTABLE, SimReason.UNSTABLE]
     assert r.success.tolist() == [True, False, False]
     assert "unstable" in r.reasons[1]
+
+
+def test_physics_judge_reused_equals_one_call(cache):
+    from acbins.sim import PhysicsJudge
+
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    poses = np.stack([top_down((0, 0, 0)), top_down((0, 0, 0.2)), top_down((0.005, 0, 0))])
+    judge = PhysicsJudge(box, cache_dir=cache)
+    parts = [judge.judge(poses[:1]), judge.judge(poses[1:])]
+    whole = judge_grasps(box, poses, cache_dir=cache)
+    np.testing.assert_array_equal(np.concatenate([p.success for p in parts]), whole.success)
+    np.testing.assert_array_equal(
+        np.concatenate([p.qualities["object_motion_during_shaking_linear"] for p in parts]),
+        whole.qualities["object_motion_during_shaking_linear"])

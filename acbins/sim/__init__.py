@@ -20,4 +20,12 @@ def judge_grasps(mesh, poses, **kwargs) -> JudgeResult:
     return _judge(mesh, poses, **kwargs)
 
 
-__all__ = ["judge_grasps"]
+def __getattr__(name: str):
+    if name == "PhysicsJudge":  # the reusable per-object judge, imported on first use
+        from acbins.sim.judge import PhysicsJudge
+
+        return PhysicsJudge
+    raise AttributeError(name)
+
+
+__all__ = ["PhysicsJudge", "judge_grasps"]

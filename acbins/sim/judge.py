@@ -68,6 +68,83 @@ def _mesh_mass_inputs(mesh: trimesh.Trimesh):
     return hull.volume, hull.center_mass, hull.moment_inertia / hull.density
 
 
+class PhysicsJudge:
+    """The shake test for one object, its scene built once: call :meth:`judge` as often as
+    needed (``acbins evaluate`` judges a few grasps per trial; building the scene costs ~0.3 s,
+    simulating a grasp ~13 ms). Arguments as :func:`judge_grasps`; never raises for a bad mesh
+    (every grasp then gets ``NO_MESH`` and :attr:`error` says why)."""
+
+    def __init__(
+        self,
+        mesh: trimesh.Trimesh,
+        *,
+        object_info: dict | None = None,
+        scene: SceneParams | None = None,
+        shake: ShakeParams | None = None,
+        cache_dir: str | Path | None = None,
+        threshold: float = DEFAULT_THRESHOLD,
+        max_pieces: int = DEFAULT_MAX_PIECES,
+    ):
+        from acbins.sim.decompose import DecompositionError
+
+        info = dict(object_info or {})
+        params = scene or SceneParams()
+        overrides = {}
+        for key in ("friction", "density"):
+            v = info.get(key)
+            if v is not None and np.size(v) == 1 and np.isfinite(float(v)) and float(v) > 0:
+                overrides[key] = float(v)
+        if overrides:
+            params = dataclasses.replace(params, **overrides)
+        self.params = params
+        self.shake = shake or ShakeParams()
+        self.error: str | None = None
+        self.scene = None
+        self.decomposition = None
+        self.mass = None
+        try:
+            self.decomposition = convex_pieces(mesh, threshold=threshold,
+                                               max_pieces=max_pieces, cache_dir=cache_dir)
+            volume, com, inertia_unit = _mesh_mass_inputs(mesh)
+            self.mass = mass_properties(volume, com, inertia_unit, params.density, info)
+            self.scene = build_scene(self.decomposition.pieces, self.mass, params)
+        except (DecompositionError, ValueError) as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def judge(self, poses: np.ndarray) -> JudgeResult:
+        """Shake-test grasps ``poses (N, 4, 4)`` (object frame, metres)."""
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+            raise ValueError(f"poses must be (N, 4, 4), got {poses.shape}")
+        N = poses.shape[0]
+        valid = se3.rigidity_error(poses) <= RIGID_ATOL
+        if self.scene is None:
+            reason = np.where(valid, SimReason.NO_MESH, SimReason.INVALID_POSE).astype(np.uint8)
+            nan = np.full(N, np.nan)
+            return JudgeResult(
+                np.zeros(N, bool), reason,
+                {"object_in_gripper": np.zeros(N, np.int8), **{k: nan.copy() for k in _MOTION}},
+                0, 0.0, False, 0, 0.0, 0.0, self.error,
+            )
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = shake_test(self.scene, poses, self.shake, valid=valid)
+        sim_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        dec = self.decomposition
+        return JudgeResult(
+            success=res.success & (res.reason == SimReason.OK),
+            reason=res.reason,
+            qualities=res.qualities(),
+            steps_per_grasp=res.steps,
+            decompose_seconds=dec.seconds,
+            decompose_cached=dec.cached,
+            n_pieces=dec.n_pieces,
+            sim_seconds=sim_s,
+            sim_cpu_seconds=cpu_s,
+            info={"mass": self.mass.mass, "friction": self.params.friction,
+                  "density": self.params.density},
+        )
+
+
 def judge_grasps(
     mesh: trimesh.Trimesh,
     poses: np.ndarray,
@@ -84,60 +161,18 @@ def judge_grasps(
 
     ``object_info`` is an Acronym file's ``object/`` group (``mass``, ``com``, ``inertia``,
     ``density``, ``friction``); where it gives them they are used, else density 150 kg/m^3 and
-    friction 1.0 (Acronym's values). Returns success (bool), reason codes and the motion
-    measures per grasp; never raises for a bad mesh or pose (the reason says what was wrong).
+    friction 1.0 (Acronym's values). ``cache_dir`` holds the convex decompositions (default
+    :func:`acbins.sim.decompose.default_cache_dir`). Returns success (bool), reason codes and
+    the motion measures per grasp; never raises for a bad mesh or pose (the reason says what
+    was wrong). For many calls on one object, :class:`PhysicsJudge` builds the scene once.
     """
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4):
         raise ValueError(f"poses must be (N, 4, 4), got {poses.shape}")
-    N = poses.shape[0]
-    info = dict(object_info or {})
-    params = scene or SceneParams()
-    overrides = {}
-    for key in ("friction", "density"):
-        v = info.get(key)
-        if v is not None and np.size(v) == 1 and np.isfinite(float(v)) and float(v) > 0:
-            overrides[key] = float(v)
-    if overrides:
-        params = dataclasses.replace(params, **overrides)
-    shake = shake or ShakeParams()
-    valid = se3.rigidity_error(poses) <= RIGID_ATOL
-
-    def failed_all(code: SimReason, error: str) -> JudgeResult:
-        reason = np.where(valid, code, SimReason.INVALID_POSE).astype(np.uint8)
-        nan = np.full(N, np.nan)
-        return JudgeResult(
-            np.zeros(N, bool), reason,
-            {"object_in_gripper": np.zeros(N, np.int8),
-             **{k: nan.copy() for k in _MOTION}},
-            0, 0.0, False, 0, 0.0, 0.0, error,
-        )
-
-    from acbins.sim.decompose import DecompositionError
-
-    try:
-        dec = convex_pieces(mesh, threshold=threshold, max_pieces=max_pieces,
-                            cache_dir=cache_dir)
-        volume, com, inertia_unit = _mesh_mass_inputs(mesh)
-        mp = mass_properties(volume, com, inertia_unit, params.density, info)
-        sc = build_scene(dec.pieces, mp, params)
-    except (DecompositionError, ValueError) as exc:
-        return failed_all(SimReason.NO_MESH, f"{type(exc).__name__}: {exc}")
-    t0, c0 = time.perf_counter(), time.process_time()
-    res = shake_test(sc, poses, shake, valid=valid)
-    sim_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
-    return JudgeResult(
-        success=res.success & (res.reason == SimReason.OK),
-        reason=res.reason,
-        qualities=res.qualities(),
-        steps_per_grasp=res.steps,
-        decompose_seconds=dec.seconds,
-        decompose_cached=dec.cached,
-        n_pieces=dec.n_pieces,
-        sim_seconds=sim_s,
-        sim_cpu_seconds=cpu_s,
-        info={"mass": mp.mass, "friction": params.friction, "density": params.density},
-    )
+    return PhysicsJudge(
+        mesh, object_info=object_info, scene=scene, shake=shake, cache_dir=cache_dir,
+        threshold=threshold, max_pieces=max_pieces,
+    ).judge(poses)
 
 
 _MOTION = (
