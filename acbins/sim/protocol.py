@@ -42,7 +42,7 @@ model and initial state, and nothing is drawn at random.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 
 import mujoco
@@ -115,7 +115,6 @@ class ShakeResult:
     shaking_linear: np.ndarray
     shaking_angular: np.ndarray
     steps: int = 0
-    extra: dict = field(default_factory=dict)
 
     def qualities(self) -> dict[str, np.ndarray]:
         """Acronym's quality names -> arrays (``object_in_gripper`` as int8 0/1)."""
