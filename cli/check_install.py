@@ -25,6 +25,8 @@ EXPECTED: dict[str, tuple] = {
     "embreex": (lambda v: True, "installed"),
     "python-fcl": (lambda v: True, "installed"),
     "fpsample": (lambda v: True, "installed"),
+    "mujoco": (lambda v: _release(v)[:1] == (4,), "4.x (acbins.sim uses its 4.x spec API)"),
+    "coacd": (lambda v: True, "installed"),
 }
 
 
