@@ -240,7 +240,10 @@ def _parquet_shard(st: Store, task: ExportTask, path: Path) -> int:
         table[f"labels_{s}"] = _lists(
             _fixed(_cat(labels[s], (G, 2), np.uint8), 2), per_view * G
         )
-    pq.write_table(pa.table(table), path, compression="zstd")
+    # dictionaries for the strings only: trying them on the float lists cost a third of the
+    # write for nothing (measured on rendered objects, 0.67 vs 0.46 s a 1000-view shard)
+    strings = ["object_id", "category", "split", "mesh_sha256"]
+    pq.write_table(pa.table(table), path, compression="zstd", use_dictionary=strings)
     return rows
 
 
