@@ -438,3 +438,19 @@ def test_cli_workers_run_a_local_cluster(store, tmp_path):
     for j in range(4):
         _same_object(S.open(b), j, S.open(a), j)
     _valid(a)
+
+
+def test_in_place_split_on_a_full_disk_leaves_the_store_as_it_was(store, tmp_path, monkeypatch):
+    before = store_identity(store.path)
+    split_before = store.open().objects.split.tolist()
+
+    def full(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device", dst)
+
+    monkeypatch.setattr(os, "link", full)
+    with pytest.raises(StoreWriteError):
+        split_store(store.path, test=0.5, by="object", seed=9)
+    assert store_identity(store.path) == before
+    assert store.open().objects.split.tolist() == split_before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.zarr"]
+    _valid(store.path)
