@@ -113,7 +113,7 @@ def run(objects: int = 20, directory: Path = Path("bench-out") / "durability") -
             writer.integrity.fsync_paths = real_fsync if fsync else (lambda paths: None)
             writer.integrity.digest_files = real_digest if digest else (lambda paths: None)
             t0 = time.perf_counter()
-            S.write_object(p, i, **d)
+            S.write_object(p, i, S.ObjectData(**d))
             secs[kind].append(time.perf_counter() - t0)
     writer.integrity.fsync_paths, writer.integrity.digest_files = real_fsync, real_digest
 

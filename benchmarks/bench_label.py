@@ -87,7 +87,7 @@ def copy_store(src: Path, dst: Path, reps: int, objects: int | None = None) -> l
         d = _object_data(st, i)
         for r in range(reps):
             t0 = time.perf_counter()
-            S.write_object(dst, r * n + i, **d)
+            S.write_object(dst, r * n + i, S.ObjectData(**d))
             secs.append(time.perf_counter() - t0)
     return secs
 
@@ -124,7 +124,7 @@ def link_store(src: Path, dst: Path, reps: int) -> Path:
 
 
 def _drop_spec(path: Path, name: str) -> None:
-    from acbins.pipeline.label import delete_labels
+    from acbins.store.label_writer import delete_labels
 
     delete_labels(path, name)
 

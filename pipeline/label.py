@@ -25,7 +25,6 @@ starts, and its worker processes start, in ~0.5 s.
 from __future__ import annotations
 
 import contextlib
-import shutil
 import threading
 import time
 import uuid
@@ -50,14 +49,13 @@ from acbins.store import (
     create_labels,
     done_indices,
     failures,
-    layout,
     load_attrs,
     store_lock,
     write_failure,
 )
 from acbins.store.errors import is_store_write_error, stopped
+from acbins.store.label_writer import LabelWriter, delete_labels
 from acbins.store.shards import ShardFile
-from acbins.store.writer import LabelWriter
 
 Engine = Literal["auto", "threads", "processes", "cluster"]
 ENGINES: tuple[str, ...] = ("auto", "threads", "processes", "cluster")
@@ -233,17 +231,6 @@ def label_attrs(spec: BinSpec) -> dict[str, Any]:
     """Attributes recorded with ``labels/<spec>`` beside its :class:`LabelSpec` fields (which
     already hold the resolution and the conventions): where the labels come from."""
     return {"from": LABEL_SOURCE}
-
-
-def delete_labels(store: str | Path, spec_name: str) -> None:
-    """Remove ``labels/<spec_name>`` and its done and failure records (for ``overwrite``)."""
-    root = Path(store).absolute()
-    for rel in (
-        f"labels/{spec_name}",
-        layout.record_dir(layout.DONE, spec_name),
-        layout.record_dir(layout.FAILURES, spec_name),
-    ):
-        shutil.rmtree(root / rel, ignore_errors=True)
 
 
 def run_label(

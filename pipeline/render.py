@@ -35,7 +35,7 @@ from acbins.errors import AcbinsError
 from acbins.outputs import refuse_overlap
 from acbins.pipeline import engine
 from acbins.pipeline.plan import plan_source
-from acbins.pipeline.stages import render_object, transform_grasps
+from acbins.pipeline.stages import object_data, render_object, transform_grasps
 from acbins.pipeline.summary import (
     STAGE_PLAN,
     STAGE_RENDER,
@@ -224,17 +224,7 @@ def render_task(task: RenderTask) -> TaskResult:
         grasps = transform_grasps(gf.transforms, labels, views.camera_pose, s.grasps, task.seed)
         lap("transform")
         stage = STAGE_WRITE
-        write_object(
-            task.store,
-            task.index,
-            pose=grasps.pose,
-            success=grasps.success,
-            camera_pose=views.camera_pose,
-            points=views.points,
-            n_points=views.n_points,
-            grasps7=grasps.grasps7,
-            source_index=grasps.source_index,
-        )
+        write_object(task.store, task.index, object_data(views, grasps))
         lap("write")
     except Exception as exc:
         error = _describe(exc)

@@ -41,6 +41,7 @@ from acbins.render.cameras import (
 from acbins.se3 import relative_poses_7
 from acbins.seeds import Stream, rng_for
 from acbins.store.schema import RenderSettings
+from acbins.store.writer import ObjectData
 
 # Rounds of re-drawing the cameras that fell inside the mesh before the object fails.
 CAMERA_REDRAWS = 10
@@ -214,3 +215,12 @@ def transform_grasps(
         source_index=idx.astype(np.int32),
         grasps7=camera_frame_grasps(camera_pose, pose),
     )
+
+
+def object_data(views: RenderedViews, grasps: GraspArrays) -> ObjectData:
+    """One object's rendered views and transformed grasps as the store writes them."""
+    return ObjectData(
+        pose=grasps.pose, success=grasps.success, camera_pose=views.camera_pose,
+        points=views.points, n_points=views.n_points, grasps7=grasps.grasps7,
+        source_index=grasps.source_index,
+    )  # fmt: skip

@@ -143,7 +143,7 @@ def make_store(
             d = object_data(i, n_views, n_grasps, n_points, seed, empty_views.get(i, set()))
             if not source_index:
                 d.pop("source_index")
-            S.write_object(path, i, **d)
+            S.write_object(path, i, S.ObjectData(**d))
             fs.data[i] = d
     for name in specs:
         spec = BinSpec.parse(name)

@@ -406,7 +406,8 @@ def test_rewriting_the_parent_leaves_a_linked_store_unchanged(store, tmp_path):
     out = select_store(store.path, tmp_path / "l.zarr", SelectFilters(split="train")).path
     before = S.open(out).views(0)
     d = dict(store.data[1])
-    S.write_object(store.path, 0, **d)  # object 0 now holds object 1's arrays in the parent
+    # object 0 now holds object 1's arrays in the parent
+    S.write_object(store.path, 0, S.ObjectData(**d))
     np.testing.assert_array_equal(store.open().views(0).points, d["points"].astype(np.float32))
     for x, y in zip(S.open(out).views(0), before, strict=True):
         np.testing.assert_array_equal(x, y)

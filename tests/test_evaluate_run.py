@@ -79,7 +79,7 @@ def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] 
     source = {"path": str(src), "n_files": n_objects - len(missing), "content_sha256": "0" * 64}
     S.create_store(path, settings=settings, objects=entries, source=source)
     for i, d in data.items():
-        S.write_object(path, i, **d)
+        S.write_object(path, i, S.ObjectData(**d))
     for name in ("y8p4", "y4p2"):
         spec = BinSpec.parse(name)
         S.create_labels(path, name, {"bins": spec.as_dict()})

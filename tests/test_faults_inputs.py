@@ -101,9 +101,10 @@ def test_validate_catches_a_camera_inside_the_object(tmp_path, monkeypatch):
     source = {"path": str(src), "n_files": 1, "content_sha256": "0" * 64}
     S.create_store(out, settings=settings, objects=[(gf.id, "Slab", "0" * 64, "train", 1.0)],
                    source=source)
-    S.write_object(out, 0, pose=grasps.pose, success=grasps.success,
-                   camera_pose=views.camera_pose, points=views.points, n_points=views.n_points,
-                   grasps7=grasps.grasps7)
+    S.write_object(out, 0, S.ObjectData(
+        pose=grasps.pose, success=grasps.success, camera_pose=views.camera_pose,
+        points=views.points, n_points=views.n_points, grasps7=grasps.grasps7,
+    ))  # fmt: skip
     inside = cameras_inside(slab, views.camera_pose[:, :3, 3].astype(np.float64))
     assert inside.any()
     defects = [d for d in validate(out) if "inside the object's mesh" in d.what]

@@ -286,7 +286,7 @@ def test_labels_are_one_lz4_chunk_per_shard(tmp_path):
 
 
 def test_label_writer_writes_many_objects_with_their_ids(tmp_path):
-    from acbins.store.writer import LabelWriter
+    from acbins.store.label_writer import LabelWriter
 
     fs = make_store(tmp_path / "s.zarr", n_objects=3, specs=())
     S.create_labels(fs.path, "y4p2")
@@ -340,7 +340,7 @@ def test_a_store_that_cannot_be_written_stops_the_run_and_it_resumes(
 
 def test_a_layout_the_shard_reader_does_not_handle_goes_through_zarr(tmp_path, monkeypatch):
     from acbins.pipeline import label as L
-    from acbins.store import writer as W
+    from acbins.store import label_writer as W
 
     monkeypatch.setattr(L.ShardFile, "open", classmethod(lambda cls, root, name: None))
     assert W.ShardFile is L.ShardFile  # both modules take it from acbins.store.shards

@@ -33,7 +33,10 @@ def test_concurrent_writers_of_different_objects_lose_nothing(tmp_path):
     # different processes. The library functions are the targets: nothing from this test
     # module has to be importable in the children.
     with ctx.Pool(3) as pool:
-        data = [pool.apply_async(S.write_object, (str(p), i), _data(i)) for i in range(O)]
+        data = [
+            pool.apply_async(S.write_object, (str(p), i, S.ObjectData(**_data(i))))
+            for i in range(O)
+        ]
         labs = [
             pool.apply_async(S.write_labels, (str(p), "y4p2", i, np.full((V, G, 2), i % 2)))
             for i in range(O)

@@ -60,7 +60,7 @@ def test_round_trip_equals_float32(tmp_path):
     p = make(tmp_path)
     data = {i: object_data(i) for i in range(O)}
     for i, d in data.items():
-        rec = S.write_object(p, i, **d)
+        rec = S.write_object(p, i, S.ObjectData(**d))
         assert rec.index == i and rec.id == OBJECTS[i][0] and rec.stage == "write"
     st = S.open(p)
     assert (st.n_objects, st.n_views, st.n_grasps, st.n_points) == (O, V, G, N)
@@ -113,7 +113,7 @@ def test_done_and_failure_records(tmp_path):
     )
     assert f[2].traceback is not None and "bad mesh" in f[2].traceback
     assert f[2].id == OBJECTS[2][0]
-    S.write_object(p, 0, **object_data(0))
+    S.write_object(p, 0, S.ObjectData(**object_data(0)))
     st = S.open(p)
     assert S.done_indices(p) == [0]
     np.testing.assert_array_equal(st.done, [True, False, False])
@@ -125,7 +125,7 @@ def test_done_and_failure_records(tmp_path):
 
 def test_records_keep_the_store_a_pure_zarr_hierarchy(tmp_path):
     p = make(tmp_path)
-    S.write_object(p, 1, **object_data(1))
+    S.write_object(p, 1, S.ObjectData(**object_data(1)))
     S.write_failure(p, 2, "render", "boom")
     S.create_labels(p, "y4p2")
     # Listing every member must not warn (pytest turns warnings into errors).
@@ -166,7 +166,7 @@ def test_labels_round_trip_and_resume(tmp_path):
 
 def test_same_settings_resume_keeps_data(tmp_path):
     p = make(tmp_path)
-    S.write_object(p, 1, **object_data(1))
+    S.write_object(p, 1, S.ObjectData(**object_data(1)))
     st = S.create_store(p, settings=SETTINGS, objects=OBJECTS)
     assert st.done.tolist() == [False, True, False]
     assert_object(st, 1, object_data(1))
@@ -201,7 +201,7 @@ def test_mismatch_names_the_setting(tmp_path, change, setting):
 
 def test_overwrite_replaces_a_store(tmp_path):
     p = make(tmp_path)
-    S.write_object(p, 0, **object_data(0))
+    S.write_object(p, 0, S.ObjectData(**object_data(0)))
     st = S.create_store(p, settings={**SETTINGS, "views": 2}, objects=OBJECTS, overwrite=True)
     assert st.n_views == 2 and not st.done.any()
 
@@ -233,15 +233,15 @@ def test_write_object_validates_inputs(tmp_path):
     p = make(tmp_path)
     d = object_data(0)
     with pytest.raises(S.StoreError, match=r"views/points: expected shape \(4, 16, 3\)"):
-        S.write_object(p, 0, **{**d, "points": d["points"][:, :8]})
+        S.write_object(p, 0, S.ObjectData(**{**d, "points": d["points"][:, :8]}))
     with pytest.raises(S.StoreError, match="out of range"):
-        S.write_object(p, 3, **d)
+        S.write_object(p, 3, S.ObjectData(**d))
     with pytest.raises(S.StoreError, match="n_points: values must be in"):
-        S.write_object(p, 0, **{**d, "n_points": np.full(V, N + 1)})
+        S.write_object(p, 0, S.ObjectData(**{**d, "n_points": np.full(V, N + 1)}))
     with pytest.raises(S.StoreError, match="NaN or inf"):
-        S.write_object(p, 0, **{**d, "grasps7": np.full((V, G, 7), np.nan)})
+        S.write_object(p, 0, S.ObjectData(**{**d, "grasps7": np.full((V, G, 7), np.nan)}))
     with pytest.raises(S.StoreError, match="boolean"):
-        S.write_object(p, 0, **{**d, "success": d["success"].astype(int)})
+        S.write_object(p, 0, S.ObjectData(**{**d, "success": d["success"].astype(int)}))
     assert S.done_indices(p) == []
 
 
@@ -277,7 +277,7 @@ def test_not_a_store_is_refused(tmp_path):
 
 def test_opening_is_lazy_and_pickles_without_arrays(tmp_path):
     p = make(tmp_path)
-    S.write_object(p, 0, **object_data(0))
+    S.write_object(p, 0, S.ObjectData(**object_data(0)))
     st = S.open(p)
     assert st._arrays == {} and st._shards == {}, "open must not open arrays"
     st.views(0)
@@ -293,7 +293,7 @@ def _read_in_child(st: S.Store, q) -> None:  # runs in a forked child
 
 def test_store_reopens_arrays_after_fork(tmp_path):
     p = make(tmp_path)
-    S.write_object(p, 0, **object_data(0))
+    S.write_object(p, 0, S.ObjectData(**object_data(0)))
     st = S.open(p)
     want = st.views(0).points.sum().item()  # parent opened arrays before the fork
     ctx = mp.get_context("fork")
@@ -311,7 +311,7 @@ def test_arrays_are_byte_identical_across_runs(tmp_path):
         p = tmp_path / name
         S.create_store(p, settings=SETTINGS, objects=OBJECTS)
         for i in (2, 0, 1):
-            S.write_object(p, i, **object_data(i))
+            S.write_object(p, i, S.ObjectData(**object_data(i)))
         return p
 
     a, b = build("a.zarr"), build("b.zarr")

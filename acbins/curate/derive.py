@@ -58,7 +58,6 @@ from acbins.store.schema import (
 from acbins.store.shards import ShardFile
 from acbins.store.table import read_column
 from acbins.store.validate import CORE
-from acbins.store.writer import _digest  # the done-record's hash: the same function, not a copy
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -159,7 +158,7 @@ def rewrite_views(task: RewriteTask) -> str:
             ndim = len(json.loads(meta.read_bytes())["shape"])
             if (src / _shard_rel(name, ndim, task.index)).is_file():
                 hashed.append(_read(src, name, task.index, n_views))
-    return _digest(hashed)
+    return integrity.data_digest(hashed)
 
 
 class _Placer:

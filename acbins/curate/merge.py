@@ -20,7 +20,7 @@ from acbins.curate.derive import Pick, _array_names, array_meta
 from acbins.curate.errors import CurateError
 from acbins.store.errors import StoreError
 from acbins.store.reader import Store
-from acbins.store.writer import _first_difference  # the writer's resume check, not a copy
+from acbins.store.writer import first_difference  # the writer's resume check, not a copy
 
 # Compared in this order, so the error names the setting a user changed first.
 COMPARED = ("format_version", "settings", "conventions", "intrinsics")
@@ -54,7 +54,7 @@ def check_compatible(stores: Sequence[Store]) -> None:
     for st in stores[1:]:
         have = st.attrs.model_dump(mode="json")
         for key in COMPARED:
-            d = _first_difference(ref[key], have[key], key)
+            d = first_difference(ref[key], have[key], key)
             if d is not None:
                 name, a, b = d
                 raise CurateError(
@@ -98,7 +98,7 @@ def plan_merge(stores: Sequence[Store]) -> MergePlan:
                 )
         ref = stores[0].label_spec(name).model_dump()
         for st in stores[1:]:
-            d = _first_difference(ref, st.label_spec(name).model_dump(), f"labels/{name}")
+            d = first_difference(ref, st.label_spec(name).model_dump(), f"labels/{name}")
             if d is not None:
                 raise CurateError(
                     f"cannot merge {st.path}: {d[0]} is {d[2]!r}, {stores[0].path} has "

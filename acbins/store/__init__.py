@@ -12,8 +12,10 @@ from acbins.store.errors import (
     StoreVersionError,
     StoreWriteError,
 )
+from acbins.store.label_writer import LabelWriter, create_labels, delete_labels, write_labels
 from acbins.store.lock import LockHolder, StoreLock, read_holder, store_lock
 from acbins.store.reader import GraspBlock, ObjectTable, Store, ViewBlock, load_attrs, open_store
+from acbins.store.records import done_indices, failures
 from acbins.store.schema import (
     FORMAT_VERSION,
     Counts,
@@ -28,16 +30,7 @@ from acbins.store.schema import (
     spec_name,
     write_json_schemas,
 )
-from acbins.store.writer import (
-    ObjectEntry,
-    create_labels,
-    create_store,
-    done_indices,
-    failures,
-    write_failure,
-    write_labels,
-    write_object,
-)
+from acbins.store.writer import ObjectData, ObjectEntry, create_store, write_failure, write_object
 
 open = open_store  # acbins.store.open(path), as the brief names it
 
@@ -49,7 +42,9 @@ __all__ = [
     "GraspBlock",
     "IntrinsicsModel",
     "LabelSpec",
+    "LabelWriter",
     "LockHolder",
+    "ObjectData",
     "ObjectEntry",
     "ObjectTable",
     "RenderSettings",
@@ -65,6 +60,7 @@ __all__ = [
     "ViewBlock",
     "create_labels",
     "create_store",
+    "delete_labels",
     "done_indices",
     "failures",
     "load_attrs",

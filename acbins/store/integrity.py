@@ -21,6 +21,7 @@ the shard file.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -181,8 +182,19 @@ def data_shard_paths(root: Path, index: int, names: Sequence[str]) -> dict[str, 
     return {n: shard_file(root, n, index, _ndim(root, n)) for n in names}
 
 
+def data_digest(arrays: Iterable[np.ndarray]) -> str:
+    """The done-record's ``sha256``: over each array's shape and bytes, in the given order (the
+    writer's: :data:`acbins.store.writer.ARRAY_FIELDS`)."""
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(str(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
 __all__ = [
     "check_files",
+    "data_digest",
     "data_shard_paths",
     "digest_files",
     "file_crc32c",

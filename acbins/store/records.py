@@ -16,6 +16,8 @@ from typing import TypeVar
 from pydantic import BaseModel, ValidationError
 
 from acbins.store import layout
+from acbins.store.errors import StoreError
+from acbins.store.schema import FailureRecord
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -110,3 +112,19 @@ def all_records(store: Path, kind: str, model: type[M], spec: str | None = None)
         if rec is not None:
             out[i] = rec
     return out
+
+
+def require_label_spec(path: Path, spec_name: str) -> None:
+    """Raise :class:`StoreError` unless ``create_labels`` made ``spec_name``'s record groups."""
+    if not (path / layout.record_dir(layout.DONE, spec_name) / "zarr.json").is_file():
+        raise StoreError(path, f"label spec {spec_name!r} was not created (create_labels first)")
+
+
+def done_indices(path: str | Path, spec_name: str | None = None) -> list[int]:
+    """Sorted indices of the objects whose data (or ``spec_name`` labels) are done."""
+    return indices(Path(path).absolute(), layout.DONE, spec_name)
+
+
+def failures(path: str | Path, spec_name: str | None = None) -> dict[int, FailureRecord]:
+    """The failure records (of the data stages, or of ``spec_name``'s labels), by index."""
+    return all_records(Path(path).absolute(), layout.FAILURES, FailureRecord, spec_name)

@@ -30,7 +30,7 @@ from acbins.bins import MAX_BINS_PER_AXIS, BinSpec
 from acbins.seeds import object_seed
 from acbins.store import layout, records
 from acbins.store.errors import StoreError, StoreVersionError
-from acbins.store.integrity import check_files, read_rows
+from acbins.store.integrity import check_files, data_digest, read_rows
 from acbins.store.lineage import lineage_defects
 from acbins.store.reader import Store, load_attrs
 from acbins.store.schema import (
@@ -44,7 +44,6 @@ from acbins.store.schema import (
     parse_spec_name,
     parse_version,
 )
-from acbins.store.writer import _digest  # the done-record's hash: the same function, not a copy
 
 # float32 storage of float64 inputs: errors ~1e-7; these bounds are far above that and far
 # below any real mistake (a wrong frame moves a grasp by centimetres and radians).
@@ -338,7 +337,7 @@ def _object_defects(
             hashed.append(d[name])
             bad = int((d[name] < 0).sum())
             out += _count(where(name), "negative (only the fill, -1, may be)", bad, d[name].size, i)
-    if record is not None and _digest(hashed) != record.sha256:
+    if record is not None and data_digest(hashed) != record.sha256:
         out.append(
             Defect(
                 where("data"),
@@ -439,7 +438,7 @@ def _labels_defects(
     except StoreError as e:
         return [Defect(where, e.reason, i)]
     out: list[Defect] = []
-    if record is not None and _digest([lab]) != record.sha256:
+    if record is not None and data_digest([lab]) != record.sha256:
         out.append(Defect(where, "differ from what the labeller recorded (sha256)", i))
     spec = BinSpec.parse(name)
     unwritten = (lab == layout.LABEL_FILL).any(axis=-1)

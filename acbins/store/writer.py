@@ -10,13 +10,13 @@ pipeline runs one task per object), as is a second run on the same store: the dr
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import socket
 import traceback as tb
 import uuid
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -36,12 +36,10 @@ from acbins.store.schema import (
     DoneRecord,
     FailureRecord,
     IntrinsicsModel,
-    LabelSpec,
     RenderSettings,
     RootAttrs,
     SourceInfo,
 )
-from acbins.store.shards import ShardFile
 
 
 class ObjectEntry(NamedTuple):
@@ -54,8 +52,6 @@ class ObjectEntry(NamedTuple):
     scale: float
 
 
-# Label attributes older acbins wrote beside the spec's own fields, which hold the same facts.
-_IMPLIED_ATTRS = ("bins", "conventions")
 # Compared in this order, so the error names the setting a user changed (settings.views) rather
 # than what follows from it (counts.views). created and code_version may differ on resume.
 _COMPARED = ("format_version", "settings", "source", "conventions", "counts", "intrinsics")
@@ -112,10 +108,10 @@ def _objects_table(path: Path, objects: Iterable[Sequence[Any]]) -> list[ObjectE
     return out
 
 
-def _first_difference(stored: Any, asked: Any, name: str) -> tuple[str, Any, Any] | None:
+def first_difference(stored: Any, asked: Any, name: str) -> tuple[str, Any, Any] | None:
     if isinstance(stored, dict) and isinstance(asked, dict):
         for k in sorted(set(stored) | set(asked)):
-            d = _first_difference(stored.get(k), asked.get(k), f"{name}.{k}" if name else k)
+            d = first_difference(stored.get(k), asked.get(k), f"{name}.{k}" if name else k)
             if d is not None:
                 return d
         return None
@@ -123,7 +119,7 @@ def _first_difference(stored: Any, asked: Any, name: str) -> tuple[str, Any, Any
         if len(stored) != len(asked):
             return name, stored, asked
         for i, (a, b) in enumerate(zip(stored, asked, strict=True)):
-            d = _first_difference(a, b, f"{name}[{i}]")
+            d = first_difference(a, b, f"{name}[{i}]")
             if d is not None:
                 return d
         return None
@@ -133,14 +129,14 @@ def _first_difference(stored: Any, asked: Any, name: str) -> tuple[str, Any, Any
 def _compare(path: Path, stored: RootAttrs, asked: RootAttrs, objects: list[ObjectEntry]) -> None:
     a, b = stored.model_dump(mode="json"), asked.model_dump(mode="json")
     for key in _COMPARED:
-        d = _first_difference(a[key], b[key], key)
+        d = first_difference(a[key], b[key], key)
         if d is not None:
             raise StoreMismatch(path, *d)
     table = Store(path).objects
     for field in ObjectEntry._fields:
         have = table.column(field).tolist()
         want = [getattr(e, field) for e in objects]
-        d = _first_difference(have, want, f"objects.{field}")
+        d = first_difference(have, want, f"objects.{field}")
         if d is not None:
             raise StoreMismatch(path, *d)
 
@@ -290,61 +286,64 @@ def _as(path: Path, name: str, value: Any, shape: tuple[int, ...], dtype: str) -
     return out
 
 
-def _digest(arrays: Iterable[np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for a in arrays:
-        h.update(str(a.shape).encode())
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
-
-
 def _object_id(path: Path, index: int) -> str:
     return str(zarr.open_array(_zstore(path, True), path="objects/id", mode="r")[index])
 
 
-def write_object(
-    path: str | Path,
-    index: int,
-    *,
-    pose: np.ndarray,
-    success: np.ndarray,
-    camera_pose: np.ndarray,
-    points: np.ndarray,
-    n_points: np.ndarray,
-    grasps7: np.ndarray,
-    source_index: np.ndarray | None = None,
-) -> DoneRecord:
-    """Write object ``index``'s whole shard of every data array, then its done-record.
+@dataclass(frozen=True)
+class ObjectData:
+    """One object's data, as the render stage makes it and :func:`write_object` stores it.
 
     ``pose`` (G,4,4) object-frame grasps, ``success`` (G,) bool, ``camera_pose`` (V,4,4) camera
     in the object frame (OpenCV), ``points`` (V,N,3) camera-frame points padded past
     ``n_points`` (V,), ``grasps7`` (V,G,7) camera-frame grasps (t, then quaternion wxyz). Metres.
-    ``source_index`` (G,) ints >= 0: each grasp's row in the source file (left at the fill,
-    -1, when not given). Floats are stored as float32. A previous failure record of this
-    object is removed.
-    """
+    ``source_index`` (G,) ints >= 0: each grasp's row in the source file (None: left at the
+    fill, -1)."""
+
+    pose: np.ndarray
+    success: np.ndarray
+    camera_pose: np.ndarray
+    points: np.ndarray
+    n_points: np.ndarray
+    grasps7: np.ndarray
+    source_index: np.ndarray | None = None
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The store's array name of each field given, in the done-record's hash order."""
+        out = {name: getattr(self, f) for name, f in ARRAY_FIELDS.items()}
+        return {n: a for n, a in out.items() if a is not None}
+
+
+# array name -> ObjectData field; the first six are validate.CORE, hashed in this order
+ARRAY_FIELDS = {
+    "grasps/pose": "pose",
+    "grasps/success": "success",
+    "views/camera_pose": "camera_pose",
+    "views/points": "points",
+    "views/n_points": "n_points",
+    "views/grasps": "grasps7",
+    "grasps/source_index": "source_index",
+}
+
+
+def write_object(path: str | Path, index: int, data: ObjectData) -> DoneRecord:
+    """Write object ``index``'s whole shard of every data array in ``data``, then its
+    done-record. Floats are stored as float32. A previous failure record of this object is
+    removed."""
     path = Path(path).absolute()
     attrs = load_attrs(path)
     i = _check_index(path, attrs, index)
     c = attrs.counts
     shapes = layout.expected_shapes(c.views, c.grasps, c.points)
-    given = {
-        "grasps/pose": pose,
-        "grasps/success": success,
-        "views/camera_pose": camera_pose,
-        "views/points": points,
-        "views/n_points": n_points,
-        "views/grasps": grasps7,
-    }
-    if source_index is not None:
-        given["grasps/source_index"] = source_index
+    given = data.arrays()
+    source_index = data.source_index
     specs = {s.name: s for s in layout.data_arrays(c.objects, c.views, c.grasps, c.points)}
     specs = {n: s for n, s in specs.items() if n in given}
-    data = {n: _as(path, n, v, shapes[n], specs[n].dtype) for n, v in given.items()}
-    n = data["views/n_points"]
+    arrays = {n: _as(path, n, v, shapes[n], specs[n].dtype) for n, v in given.items()}
+    n = arrays["views/n_points"]
     if n.min(initial=0) < 0 or n.max(initial=0) > c.points:
         raise StoreError(path, f"views/n_points: values must be in [0, {c.points}]")
-    if source_index is not None and data["grasps/source_index"].min(initial=0) < 0:
+    if source_index is not None and arrays["grasps/source_index"].min(initial=0) < 0:
         raise StoreError(path, "grasps/source_index: values must be >= 0")
     # Any old shard of this object goes first: zarr reads an existing shard before replacing
     # it, so a corrupt one (the reason an object is redone) would fail the write.
@@ -354,7 +353,7 @@ def write_object(
     # The record is written only after every array: resume trusts the record, nothing else.
     for name, spec in specs.items():
         _open_array(path, name)[spec.rows(i, c.views)] = (
-            data[name][None] if spec.per == "object" else data[name]
+            arrays[name][None] if spec.per == "object" else arrays[name]
         )
     # The shards reach the disk before the record does (a power cut must not leave a record
     # whose data is lost), and the record lists each file's size and crc32c for resume to
@@ -364,7 +363,7 @@ def write_object(
         index=i,
         id=_object_id(path, i),
         stage="write",
-        sha256=_digest(data.values()),
+        sha256=integrity.data_digest(arrays.values()),
         files=integrity.digest_files(shard_paths),
         finished=_now(),
         host=socket.gethostname(),
@@ -411,144 +410,8 @@ def write_failure(
         code_version=acbins.__version__,
     )
     if spec_name is not None:
-        _label_spec_exists(path, spec_name)
+        records.require_label_spec(path, spec_name)
     records.put(path, layout.record_key(layout.FAILURES, i, spec_name), rec)
     return rec
 
 
-def _label_spec_exists(path: Path, spec_name: str) -> None:
-    if not (path / layout.record_dir(layout.DONE, spec_name) / "zarr.json").is_file():
-        raise StoreError(path, f"label spec {spec_name!r} was not created (create_labels first)")
-
-
-def create_labels(path: str | Path, spec_name: str, attrs: dict[str, Any] | None = None) -> None:
-    """Create the ``labels/{spec_name}`` array (O*V, G, 2) u1 and its record groups.
-
-    ``attrs`` (JSON-serialisable) are kept in the array's attributes with the spec
-    (:class:`LabelSpec`). If the array exists with the same spec and attrs this is a no-op
-    (resume); otherwise :class:`StoreMismatch`. Call it from one process, before the workers.
-    """
-    path = Path(path).absolute()
-    root_attrs = load_attrs(path)
-    try:
-        spec = LabelSpec.from_name(spec_name, attrs)
-    except ValueError as e:
-        raise StoreError(path, str(e)) from None
-    c = root_attrs.counts
-    aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
-    want = spec.model_dump(mode="json")
-    try:
-        existing = zarr.open_array(_zstore(path, True), path=aspec.name, mode="r")
-    except FileNotFoundError:
-        existing = None
-    if existing is not None:
-        have = dict(existing.attrs)
-        if isinstance(have.get("attrs"), dict):
-            # acbins < 0.2 also wrote the resolution and conventions into attrs: the spec's own
-            # fields hold them, so a resumed labelling of such a store compares those
-            have["attrs"] = {k: v for k, v in have["attrs"].items() if k not in _IMPLIED_ATTRS}
-        d = _first_difference(have, want, f"labels.{spec_name}")
-        if d is not None:
-            raise StoreMismatch(path, *d)
-        if existing.shape != aspec.shape:
-            raise StoreMismatch(path, f"labels.{spec_name}.shape", existing.shape, aspec.shape)
-    else:
-        arr = _create(zarr.open_group(_zstore(path), mode="r+"), aspec)
-        arr.attrs.update(want)
-    for kind in (layout.DONE, layout.FAILURES):
-        records.ensure_group(path, layout.record_dir(kind, spec_name))
-
-
-class LabelWriter:
-    """Writes whole objects' labels of one spec: the store's attributes, the label array and the
-    object ids are read once, not per object (they cost more than the labels themselves).
-
-    ``ids``: ``objects/id`` in store order, if the caller has them (else each object's id is
-    read when its record is written). One writer may be shared by threads: each call writes
-    its own object's shard and record.
-    """
-
-    def __init__(
-        self, path: str | Path, spec_name: str, *, ids: Sequence[str] | None = None
-    ) -> None:
-        self.path = Path(path).absolute()
-        self.attrs = load_attrs(self.path)
-        _label_spec_exists(self.path, spec_name)
-        self.spec_name = spec_name
-        spec = LabelSpec.from_name(spec_name)
-        self.n_yaw, self.n_pitch = spec.n_yaw, spec.n_pitch
-        c = self.attrs.counts
-        self.aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
-        # write_empty_chunks: skip zarr's check of every shard for "all fill" (labels never are;
-        # numpy's array_equal with equal_nan costs ~0.6 ms an object)
-        self.array = _open_array(self.path, self.aspec.name).with_config(
-            {"write_empty_chunks": True}
-        )
-        # one object's labels are one shard: written as a file directly when the layout allows
-        # (2-3x faster than through zarr: acbins.store.shards), else through zarr
-        self.shards = ShardFile.open(self.path, self.aspec.name)
-        if self.shards is not None and self.shards.shard_shape != (c.views, c.grasps, 2):
-            self.shards = None
-        self.ids = None if ids is None else [str(x) for x in ids]
-
-    def write(self, index: int, labels: np.ndarray) -> DoneRecord:
-        """Write object ``index``'s labels ``(V, G, 2)`` ``[c_pitch, c_yaw]`` (camera-frame
-        approach bins), then its label done-record (removing a failure record)."""
-        path, c, name = self.path, self.attrs.counts, self.spec_name
-        i = _check_index(path, self.attrs, index)
-        a = np.asarray(labels)
-        if a.shape != (c.views, c.grasps, 2):
-            raise StoreError(
-                path, f"labels {name}: expected shape {(c.views, c.grasps, 2)}, got {a.shape}"
-            )
-        if a.dtype.kind not in "iu":
-            raise StoreError(path, f"labels {name}: expected integers, got {a.dtype}")
-        ny, np_ = self.n_yaw, self.n_pitch
-        if a.size and (
-            (a.dtype.kind == "i" and a.min() < 0) or a[..., 0].max() >= np_ or a[..., 1].max() >= ny
-        ):
-            raise StoreError(
-                path, f"labels {name}: c_pitch must be in [0, {np_}), c_yaw in [0, {ny})"
-            )
-        a = np.ascontiguousarray(a, dtype=np.uint8)
-        if self.shards is not None:
-            # not atomic: the done-record below commits the object (none: labelled again)
-            self.shards.write((i, 0, 0), a, atomic=False)
-        else:
-            self.array[self.aspec.rows(i, c.views)] = a
-        rec = DoneRecord(
-            index=i,
-            id=_object_id(path, i) if self.ids is None else self.ids[i],
-            stage="label",
-            spec=name,
-            sha256=_digest([a]),
-            finished=_now(),
-            host=socket.gethostname(),
-            pid=os.getpid(),
-            code_version=acbins.__version__,
-        )
-        # Not fsynced: labels are derived data, relabelled in seconds, and an fsync of the
-        # record alone does not order the shard's data before it anyway (the record was the
-        # largest cost of a label write: 19.0 vs 13.6 M labels/s, benchmarks/bench_label.py).
-        # A power cut can so lose the last labels' records (they are labelled again) or leave
-        # a record whose shard is short: `acbins validate` names it, --overwrite redoes it.
-        records.put(path, layout.record_key(layout.DONE, i, name), rec, durable=False)
-        records.remove(path, layout.record_key(layout.FAILURES, i, name))
-        return rec
-
-
-def write_labels(path: str | Path, spec_name: str, index: int, labels: np.ndarray) -> DoneRecord:
-    """Write object ``index``'s labels ``(V, G, 2)`` ``[c_pitch, c_yaw]`` (camera-frame approach
-    bins) of ``spec_name``, then its label done-record. For many objects, one
-    :class:`LabelWriter` is cheaper."""
-    return LabelWriter(path, spec_name).write(index, labels)
-
-
-def done_indices(path: str | Path, spec_name: str | None = None) -> list[int]:
-    """Sorted indices of the objects whose data (or ``spec_name`` labels) are done."""
-    return records.indices(Path(path).absolute(), layout.DONE, spec_name)
-
-
-def failures(path: str | Path, spec_name: str | None = None) -> dict[int, FailureRecord]:
-    """The failure records (of the data stages, or of ``spec_name``'s labels), by index."""
-    return records.all_records(Path(path).absolute(), layout.FAILURES, FailureRecord, spec_name)
