@@ -5,7 +5,9 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator
+from typing import Annotated
 
+import typer
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -21,8 +23,10 @@ from acbins.progress import Progress as ProgressCallback
 console = Console(stderr=True)
 
 # The --ny/--np options of every command that takes a bin resolution (acbins.bins.BinSpec).
-NY_HELP = "Yaw bins over [0, 2pi), 1-255."
+NY_HELP = "Yaw bins over [0, 2pi), 1-255 (with --np: the resolution, as labels/y{ny}p{np})."
 NP_HELP = "Pitch bins over [0, pi], 1-255."
+NyOption = Annotated[int, typer.Option("--ny", help=NY_HELP)]
+NpOption = Annotated[int, typer.Option("--np", help=NP_HELP)]
 
 
 def progress_bar(disable: bool = False, *extra_columns) -> Progress:

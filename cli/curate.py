@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 
+from acbins.cli.console import NpOption, NyOption
 from acbins.pipeline.summary import EXIT_USAGE
 
 Workers = Annotated[
@@ -108,8 +109,8 @@ def select(
             "labelled resolution --ny/--np."
         ),
     ] = None,
-    ny: Annotated[int, typer.Option("--ny", help="Yaw bins of --min-bins' resolution.")] = 8,
-    np_: Annotated[int, typer.Option("--np", help="Pitch bins of --min-bins' resolution.")] = 4,
+    ny: NyOption = 8,
+    np_: NpOption = 4,
     success: Annotated[
         str | None,
         typer.Option(

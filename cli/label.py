@@ -10,14 +10,14 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import NP_HELP, NY_HELP
+from acbins.cli.console import NpOption, NyOption
 from acbins.pipeline.summary import EXIT_USAGE
 
 
 def label(
     store: Annotated[Path, typer.Argument(help="A store written by `acbins render`.")],
-    ny: Annotated[int, typer.Option("--ny", help=NY_HELP)] = 8,
-    np_: Annotated[int, typer.Option("--np", help=NP_HELP)] = 4,
+    ny: NyOption = 8,
+    np_: NpOption = 4,
     overwrite: Annotated[
         bool, typer.Option(help="Delete and redo this resolution's labels if it exists.")
     ] = False,

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import typer
 
+from acbins.cli.console import NpOption, NyOption
+
 
 def view(
     store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
@@ -15,8 +17,8 @@ def view(
     host: str = typer.Option(
         "127.0.0.1", "--host", help="Address to bind (127.0.0.1: this machine only; use ssh -L)."
     ),
-    ny: int = typer.Option(8, "--ny", help="Yaw bins to colour and filter the grasps by."),
-    np_: int = typer.Option(4, "--np", help="Pitch bins to colour and filter the grasps by."),
+    ny: NyOption = 8,
+    np_: NpOption = 4,
     object_: str | None = typer.Option(
         None, "--object", help="Object id (objects/id) or index to open first."
     ),
