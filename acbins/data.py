@@ -27,6 +27,13 @@ key             shape, dtype   meaning
 ``view``        () i64         view index within the object
 =============== ============== =====================================================
 
+Point order (``point_order``): ``stored`` keeps the store's order (farthest-point order from
+the renderer); ``shuffle`` permutes each view's valid points, seeded by ``(seed, epoch, object,
+view)``, before the padding repeats them, which is what evaluation and ``acbins sample`` feed
+the networks (:func:`acbins.sample.resample`: a random order, repeats past the cloud's end).
+PointNet++'s farthest-point sampling starts at point 0 and its ball query takes the first
+neighbours in index order, so the order matters; training uses ``shuffle`` (issue 13).
+
 Which K are drawn is seeded by ``(seed, epoch, object, view)``: the same epoch gives the same
 items whatever the worker count. Labels come from ``labels/{spec}`` when the store has them
 (then only objects whose labels are done are items), else they are computed from
@@ -160,6 +167,7 @@ class ViewDataset(Dataset):
     """Views of an acbins store as training items (see the module docstring for the keys).
 
     ``spec`` ("y8p4", a :class:`BinSpec`, or None for no bins) picks the bin resolution;
+    ``point_order`` ``stored`` or ``shuffle`` (see the module docstring);
     ``k`` / ``k_neg`` (default ``k``) cap the positives / negatives per item; ``split``
     ("train", "test" or None for all) and ``objects`` (store indices) choose the objects; views
     with fewer than ``min_points`` points are left out. ``cache_objects`` objects' arrays are
@@ -178,6 +186,7 @@ class ViewDataset(Dataset):
         min_points: int = 1,
         seed: int = 0,
         cache_objects: int = 2,
+        point_order: str = "stored",
     ) -> None:
         self.store = store if isinstance(store, Store) else open_store(store)
         self.spec = BinSpec.parse(spec) if isinstance(spec, str) else spec
@@ -185,6 +194,9 @@ class ViewDataset(Dataset):
             raise ValueError(f"k must be >= 1 and k_neg >= 0, got {k}, {k_neg}")
         self.k, self.k_neg = int(k), int(k if k_neg is None else k_neg)
         self.seed = int(seed)
+        if point_order not in ("stored", "shuffle"):
+            raise ValueError(f"point_order must be 'stored' or 'shuffle', got {point_order!r}")
+        self.point_order = point_order
         self.epoch = 0
         self.cache_objects = max(1, int(cache_objects))
         st = self.store
@@ -285,6 +297,8 @@ class ViewDataset(Dataset):
         N = o.points.shape[1]
         shift = o.shift[v]
         valid = o.points[v, :n]
+        if self.point_order == "shuffle":
+            valid = valid[rng_for(Stream.TRAIN_POINTS, self.seed, self.epoch, i, v).permutation(n)]
         # the valid points repeat into the padding, so every row is a point of the cloud
         points = (valid if n == N else valid[np.arange(N) % n]) - shift
         rng = rng_for(Stream.TRAIN_GRASPS, self.seed, self.epoch, i, v)

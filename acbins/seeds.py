@@ -13,7 +13,10 @@ Streams (:class:`Stream`) name what is drawn; a stream's keys follow its name:
   ``split`` of the root seed.
 * evaluate: the views chosen per object, the top-k subset, GraspNet's and each GoNet
   method's samples, all from the evaluation's seed.
-* training: the grasps drawn per view and epoch, the item order per epoch, hard negatives.
+* evaluate (issue 13): the non-learned baselines' draws, refinement's proposals, the
+  bootstrap's resamples.
+* training: the grasps drawn per view and epoch, the item order per epoch, hard negatives, the
+  order of each view's points per epoch, the held-out monitors' views and samples.
 * synth: the built-in shapes and their grasps; pictures (``acbins show``): the grasps drawn.
 """
 
@@ -39,6 +42,12 @@ class Stream(StrEnum):
     TRAIN_GRASPS = "train/grasps"
     TRAIN_ORDER = "train/order"
     HARD_NEGATIVES = "train/hard-negatives"
+    TRAIN_POINTS = "train/points"
+    MONITOR_VIEWS = "train/monitor-views"
+    MONITOR_SAMPLES = "train/monitor-samples"
+    EVAL_BASELINE = "evaluate/baseline"
+    EVAL_REFINE = "evaluate/refine"
+    BOOTSTRAP = "evaluate/bootstrap"
     SYNTH_SHAPE = "synth/shape"
     SYNTH_GRASPS = "synth/grasps"
     PICTURE = "show/grasps"

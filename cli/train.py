@@ -63,6 +63,60 @@ def train(
             help="Steps over which eta ramps from 0 (0: constant, as in the papers).",
         ),
     ] = 0,
+    kl_schedule: Annotated[
+        str,
+        typer.Option(
+            "--kl-schedule",
+            help="constant (the papers': eta always), warmup (linear from 0 over --kl-warmup "
+            "steps) or cyclical (ramps over --kl-ramp of every --kl-cycle steps).",
+        ),
+    ] = "constant",
+    kl_cycle: Annotated[int, typer.Option("--kl-cycle", min=0, help="Cyclical: steps.")] = 0,
+    kl_ramp: Annotated[
+        float, typer.Option("--kl-ramp", help="Cyclical: fraction of a cycle spent ramping.")
+    ] = 0.5,
+    free_bits: Annotated[
+        float,
+        typer.Option(
+            "--free-bits", min=0.0,
+            help="Nats per latent dimension below which KL is not penalised (0: none).",
+        ),
+    ] = 0.0,
+    point_order: Annotated[
+        str,
+        typer.Option(
+            "--point-order",
+            help="shuffle (each view's points in a seeded random order, as evaluation feeds "
+            "them) or stored (the store's farthest-point order).",
+        ),
+    ] = "shuffle",
+    select: Annotated[
+        str,
+        typer.Option(
+            "--select",
+            help="best.pt by: sample_auc (held-out success-coverage AUC of samples judged by "
+            "the oracle), loss, or auto (sample_auc for GoNet/GraspNet when the store's meshes "
+            "are reachable, else loss).",
+        ),
+    ] = "auto",
+    monitor_views: Annotated[
+        int,
+        typer.Option(
+            "--monitor-views", min=0,
+            help="Held-out views of the per-epoch monitors (latent, spread, oracle). 0: none.",
+        ),
+    ] = 8,
+    monitor_evaluator: Annotated[
+        Path | None,
+        typer.Option(
+            "--monitor-evaluator",
+            help="An evaluator run that ranks the monitor's samples for its AUC (without: "
+            "success x coverage).",
+        ),
+    ] = None,
+    amp: Annotated[
+        bool, typer.Option("--amp", help="CUDA: bfloat16 autocast (ignored on the CPU).")
+    ] = False,
     width: Annotated[
         float | None,
         typer.Option("--width", help="PointNet++ channel factor (paper: 1, cpu-small: 0.25)."),
@@ -89,16 +143,28 @@ def train(
     import torch
 
     from acbins.cli.console import console, progress_bar
-    from acbins.model.train import Trainer, defaults_text, preset_config
+    from acbins.model.train import Trainer, TrainError, defaults_text, preset_config
 
     cfg = preset_config(
         preset.value, store=str(store), model=model.value, out=str(out), ny=ny, np=np_,
         epochs=epochs, batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight,
-        kl_warmup=kl_warmup,
+        kl_warmup=kl_warmup, kl_schedule=kl_schedule, kl_cycle=kl_cycle, kl_ramp=kl_ramp,
+        free_bits=free_bits, point_order=point_order, select=select,
+        monitor_views=monitor_views, amp=amp,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
     torch.manual_seed(seed)
-    trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False))
+    monitor = None
+    if model.value != "evaluator" and monitor_views > 0 and select != "loss":
+        monitor = _sample_monitor(cfg, monitor_evaluator)
+        if monitor is None:
+            console.print("no held-out mesh reachable: no oracle monitor, best.pt by loss")
+    try:
+        trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
+                          sample_monitor=monitor)  # fmt: skip
+    except TrainError as exc:
+        console.print(f"[red]error:[/red] {exc}", highlight=False)
+        raise typer.Exit(2) from None
     console.print(defaults_text(cfg), highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
@@ -115,3 +181,16 @@ def train(
         console.print(f"interrupted: saved {path}; continue with --resume", highlight=False)
         raise typer.Exit(130) from None
     console.print(f"done: {out / 'last.pt'}, best {out / 'best.pt'}", highlight=False)
+
+
+def _sample_monitor(cfg, evaluator_run: Path | None):
+    """The held-out oracle monitor of a CVAE run (None when no held-out mesh is reachable)."""
+    from acbins.evaluate.heldout import HeldOutSampling
+    from acbins.sample import load_run
+    from acbins.store.reader import open_store
+
+    store = open_store(cfg.store)
+    ev = None if evaluator_run is None else load_run(evaluator_run, "cpu")
+    spec = cfg.spec if cfg.model == "gonet" else None
+    mon = HeldOutSampling(store, spec, views=cfg.monitor_views, seed=cfg.seed, evaluator=ev)
+    return mon if len(mon) else None

@@ -14,6 +14,7 @@ from __future__ import annotations
 import torch
 
 from acbins.conventions import CONTROL_POINTS
+from acbins.model.klschedule import kl_objective
 
 KL_WEIGHT = 0.01  # 6-DOF GraspNet and GoNet: constant KL weight
 # the rolled gripper's control points are the original ones with the two fingers swapped
@@ -69,13 +70,16 @@ def cvae_loss(
     logvar: torch.Tensor,
     mask: torch.Tensor | None = None,
     kl_weight: float = KL_WEIGHT,
+    free_bits: float = 0.0,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """CVAE loss over grasps ``(..., 7)`` (camera frame): mean symmetric control-point L1 plus
-    ``kl_weight`` times the mean KL, over the grasps where ``mask (...)`` is true. Returns the
-    loss and its parts (``recon`` in metres, ``kl`` in nats)."""
+    ``kl_weight`` times the mean KL, over the grasps where ``mask (...)`` is true; with
+    ``free_bits`` > 0 nats the KL term is per dimension ``max(free_bits, KL_d)``
+    (:func:`acbins.model.klschedule.kl_objective`). Returns the loss and its parts (``recon``
+    in metres, ``kl`` the true mean KL in nats)."""
     recon = masked_mean(symmetric_l1(control_points(pred7), control_points(true7)), mask)
-    kl = masked_mean(kl_divergence(mu, logvar), mask)
-    return recon + kl_weight * kl, {"recon": recon.detach(), "kl": kl.detach()}
+    objective, kl = kl_objective(mu, logvar, mask, free_bits)
+    return recon + kl_weight * objective, {"recon": recon.detach(), "kl": kl.detach()}
 
 
 def evaluator_loss(

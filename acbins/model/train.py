@@ -14,7 +14,15 @@ loss of decoding z = 0 (:mod:`acbins.model.metrics`), and a run's first record (
 grasps fitted on the training split, and the chance in-bin fraction.
 
 A run folder holds ``config.json``, ``metrics.jsonl`` (one JSON object per step and per epoch),
-``loss.png`` and the checkpoints ``last.pt`` / ``best.pt`` (lowest validation loss). A
+``loss.png`` and the checkpoints ``last.pt`` / ``best.pt``. ``best.pt`` is chosen by
+``select``: ``loss`` (lowest validation loss) or ``sample_auc`` (highest held-out sampling
+metric of the trainer's ``sample_monitor``, :mod:`acbins.evaluate.heldout`); ``auto`` is
+``sample_auc`` for a CVAE with a sample monitor, else ``loss``. The KL term follows
+``kl_schedule`` (:mod:`acbins.model.klschedule`; ``constant`` 0.01 is the papers'); the CVAEs'
+validations add the latent monitors of :mod:`acbins.model.monitors` (KL per dimension, active
+units, the spread of samples within one bin). ``point_order`` ``shuffle`` (default) permutes
+each view's points as evaluation does (:mod:`acbins.data`). ``amp``: bfloat16 autocast on CUDA
+for the forward pass (losses in float32); ignored on the CPU. A
 checkpoint holds the model config, the training config, the bin spec, the store's identity, the
 weights, the optimizer, the position (epoch, batch within it) and the RNG states, so that
 ``resume`` continues exactly: the same next steps as a run that never stopped (the item order
@@ -46,8 +54,10 @@ from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
 from acbins.errors import AcbinsError
 from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
+from acbins.model.klschedule import KLSchedule
 from acbins.model.losses import KL_WEIGHT, cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
+from acbins.model.monitors import bin_spread, latent_usage, monitor_batch
 from acbins.model.negatives import HardNegatives, MeshLookup
 from acbins.model.plots import plot_metrics, read_metrics
 from acbins.model.pointnet2 import PointNet2Config
@@ -82,6 +92,20 @@ class TrainConfig:
     hard_negatives: int = 32  # evaluator: oracle-labelled perturbed grasps per view (0: none)
     preset: str = "paper"  # model sizes: a key of PRESETS
     baselines: bool = True  # CVAEs: fit and log the mean-grasp baselines at start
+    kl_schedule: str = "constant"  # constant | warmup | cyclical (acbins.model.klschedule)
+    kl_cycle: int = 0  # cyclical: steps per cycle
+    kl_ramp: float = 0.5  # cyclical: fraction of a cycle the weight ramps over
+    free_bits: float = 0.0  # nats per latent dimension (0: none, as in the papers)
+    point_order: str = "shuffle"  # stored | shuffle: each view's point order (acbins.data)
+    select: str = "auto"  # best.pt by: loss | sample_auc | auto
+    monitor_views: int = 8  # held-out views of the latent monitors (0: none)
+    monitor_samples: int = 32  # samples per view and bin of the spread monitor
+    amp: bool = False  # CUDA: bfloat16 autocast of the forward pass
+
+    @property
+    def kl(self) -> KLSchedule:
+        return KLSchedule(self.kl_schedule, self.kl_weight, self.kl_warmup, self.kl_cycle,
+                          self.kl_ramp, self.free_bits)  # fmt: skip
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -215,8 +239,16 @@ class Trainer:
         model_config: ModelConfig | None = None,
         log: Callable[[str], None] = print,
         mesh_lookup: MeshLookup | None = None,
+        sample_monitor: Callable[[torch.nn.Module], dict[str, float]] | None = None,
     ) -> None:
         self.cfg, self.log = cfg, log
+        self.sample_monitor = sample_monitor
+        try:
+            cfg.kl  # noqa: B018 -- validates the schedule before any work
+        except ValueError as e:
+            raise TrainError(str(e)) from None
+        if cfg.select not in ("auto", "loss", "sample_auc"):
+            raise TrainError(f"--select must be auto, loss or sample_auc, got {cfg.select!r}")
         self.out = Path(cfg.out)
         self.store = open_store(cfg.store)
         check_store(self.store, cfg)
@@ -234,12 +266,18 @@ class Trainer:
         self.epoch, self.step, self.batch_in_epoch = 0, 0, 0
         self.best = math.inf
         k = cfg.grasps if cfg.model != "evaluator" else max(1, cfg.grasps // 2)
-        common = {"spec": cfg.spec, "k": k, "k_neg": k, "seed": cfg.seed}
+        common = {"spec": cfg.spec, "k": k, "k_neg": k, "seed": cfg.seed,
+                  "point_order": cfg.point_order}  # fmt: skip
         self.train_set = ViewDataset(self.store, split="train", **common)
         self.val_set = ViewDataset(self.store, split="test", **common)
         if len(self.train_set) == 0 or len(self.val_set) == 0:
             raise TrainError(f"{self.store.path}: no usable views in the train or test split")
         self.sampler = ShardSampler(self.train_set, seed=cfg.seed)
+        self.monitor = None  # a fixed held-out batch for the latent monitors (CVAEs)
+        if cfg.model != "evaluator" and cfg.monitor_views > 0:
+            self.monitor = monitor_batch(self.val_set, cfg.monitor_views, cfg.seed)
+        if cfg.select == "sample_auc" and (sample_monitor is None or cfg.model == "evaluator"):
+            raise TrainError("--select sample_auc needs a CVAE and a held-out sample monitor")
         self.hard = None
         if cfg.model == "evaluator" and cfg.hard_negatives > 0:
             self.hard = HardNegatives(self.store, seed=cfg.seed, lookup=mesh_lookup)
@@ -333,8 +371,11 @@ class Trainer:
             g7 = poses_to_7(batch["pos_pose"]).to(dev)
             mask = batch["pos_mask"].to(dev)
             labels = batch["pos_bin"].to(dev) if self.model.spec is not None else None
-            pred, mu, logvar = self.model(xyz, g7, labels, generator=self.gen)
-            loss, parts = cvae_loss(pred, g7, mu, logvar, mask, self._kl_weight())
+            with self._autocast():
+                pred, mu, logvar = self.model(xyz, g7, labels, generator=self.gen)
+            free = self.cfg.free_bits if self.model.training else 0.0
+            loss, parts = cvae_loss(pred.float(), g7, mu.float(), logvar.float(), mask,
+                                    self._kl_weight(), free)  # fmt: skip
             return loss, {**{k: float(v) for k, v in parts.items()}, "grasps": int(mask.sum())}
         parts = [batch["pos_pose"], batch["neg_pose"]]
         masks = [batch["pos_mask"], batch["neg_mask"]]
@@ -347,18 +388,22 @@ class Trainer:
         g7 = poses_to_7(torch.cat(parts, dim=1)).to(dev)
         mask = torch.cat(masks, dim=1).to(dev)
         target = torch.cat(targets, dim=1).to(dev)
-        logits = self.model(xyz, g7)
+        with self._autocast():
+            logits = self.model(xyz, g7)
+        logits = logits.float()
         loss = evaluator_loss(logits, target, mask)
         acc = ((logits > 0) == target.bool()).float()[mask].mean()
         return loss, {"accuracy": float(acc), "grasps": int(mask.sum())}
 
     def _kl_weight(self) -> float:
-        """This step's KL weight: ramped over ``kl_warmup`` steps while training (a common
-        remedy for posterior collapse, not in the papers); the full weight in validation."""
-        w = self.cfg.kl_weight
-        if self.cfg.kl_warmup > 0 and self.model.training:
-            w *= min(1.0, self.step / self.cfg.kl_warmup)
-        return w
+        """This step's KL weight while training (:class:`KLSchedule`); the full weight in
+        validation."""
+        return self.cfg.kl.weight_at(self.step) if self.model.training else self.cfg.kl_weight
+
+    def _autocast(self) -> Any:
+        """bfloat16 autocast on CUDA when ``amp`` is set; a disabled context otherwise."""
+        on = bool(self.cfg.amp) and self.device.type == "cuda"
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=on)
 
     def _hard(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
         """This batch's hard negatives (centred camera frame), seeded per item and epoch."""
@@ -414,7 +459,40 @@ class Trainer:
                 device=self.device, seed=self.cfg.seed + 1,
             )  # fmt: skip
             out["in_bin"], out["prior_recon"] = held["in_bin"], held["prior_recon"]
+            out.update(self.monitors())
         return out
+
+    def monitors(self) -> dict[str, Any]:
+        """The held-out monitors (CVAEs): latent usage and in-bin spread on the fixed
+        monitor batch, then the sample monitor's numbers (``sample_*``) when one is given."""
+        out: dict[str, Any] = {}
+        if self.monitor is not None:
+            use = latent_usage(self.model, self.monitor, self.device)
+            out.update(kl_per_dim=use["kl_per_dim"], active_units=use["active_units"])
+            seed = int(rng_for(Stream.MONITOR_SAMPLES, self.cfg.seed).integers(2**31))
+            out.update(bin_spread(self.model, self.monitor, self.cfg.monitor_samples,
+                                  self.device, seed))  # fmt: skip
+        if self.sample_monitor is not None:
+            t0 = time.perf_counter()
+            out.update({f"sample_{k}": v for k, v in self.sample_monitor(self.model).items()})
+            out["sample_seconds"] = time.perf_counter() - t0
+            self.model.eval()
+        return out
+
+    @property
+    def select(self) -> str:
+        """What best.pt is chosen by: ``loss`` or ``sample_auc``."""
+        if self.cfg.select != "auto":
+            return self.cfg.select
+        cvae = isinstance(self.model, GraspCVAE)
+        return "sample_auc" if cvae and self.sample_monitor is not None else "loss"
+
+    def _score(self, val: dict[str, Any]) -> float:
+        """Lower is better: the validation loss, or minus the held-out sample AUC."""
+        if self.select == "sample_auc":
+            auc = val.get("sample_auc", math.nan)
+            return -float(auc) if math.isfinite(auc) else math.inf
+        return float(val["loss"])
 
     def _loader(
         self,
@@ -508,19 +586,19 @@ class Trainer:
                     have, lack = self.hard.counts()
                     last["hard_objects"], last["hard_objects_without_mesh"] = have, lack
                 self._checkpoint(log, last, val)
-                self.log(
-                    f"epoch {self.epoch}: train {last['train_loss']:.4f}, "
-                    + ", ".join(f"val {k} {v:.4f}" for k, v in val.items())
-                )
+                self.log(f"epoch {self.epoch}: train {last['train_loss']:.4f}, " + _val_text(val))
                 plot_metrics(metrics, self.out / "loss.png")
         return last
 
     def _checkpoint(self, log: Any, rec: dict[str, Any], val: dict[str, float]) -> None:
         """Log a validation record, keep best.pt if it improved, save last.pt."""
+        score = self._score(val)
+        rec["best_by"] = self.select
+        rec["is_best"] = bool(score < self.best)
         log.write(json.dumps(rec) + "\n")
         log.flush()
-        if val["loss"] < self.best:
-            self.best = val["loss"]
+        if score < self.best:
+            self.best = score
             self.save("best.pt")
         self.save()
 
@@ -537,19 +615,24 @@ class Trainer:
         self._checkpoint(log, rec, val)
         self.log(
             f"time limit reached at step {self.step} (epoch {self.epoch + 1}, batch "
-            f"{self.batch_in_epoch}): " + ", ".join(f"val {k} {v:.4f}" for k, v in val.items())
+            f"{self.batch_in_epoch}): " + _val_text(val)
         )
         plot_metrics(metrics, self.out / "loss.png")
         return rec
+
+
+def _val_text(val: dict[str, Any]) -> str:
+    """The scalar validation numbers, one line (lists such as ``kl_per_dim`` left out)."""
+    return ", ".join(f"val {k} {v:.4f}" for k, v in val.items() if isinstance(v, int | float))
 
 
 def defaults_text(cfg: TrainConfig) -> str:
     """The settings a run starts with, one line (printed at start)."""
     return (
         f"{cfg.model}: Adam lr {cfg.lr:g}, {cfg.grasps} grasps/view, {cfg.batch_size} views/step, "
-        f"KL weight {cfg.kl_weight:g}"
-        + (f" (warm-up {cfg.kl_warmup} steps)" if cfg.kl_warmup else "")
-        + f", bins {cfg.spec.name}, preset {cfg.preset}, width "
+        + cfg.kl.describe()
+        + f", points {cfg.point_order}, best.pt by {cfg.select}, bins {cfg.spec.name}, preset "
+        f"{cfg.preset}, width "
         f"{PRESETS[cfg.preset].backbone.width if cfg.width is None else cfg.width:g}, "
         f"{cfg.epochs} epochs, seed {cfg.seed}"
     )
