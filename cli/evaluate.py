@@ -43,6 +43,33 @@ def evaluate(
             help="Processes over objects (0: one per core); the report is the same for any N.",
         ),
     ] = 1,
+    baselines: Annotated[
+        bool,
+        typer.Option(
+            "--baselines/--no-baselines",
+            help="Also evaluate the non-learned baselines: the per-bin mean grasp (fitted on the "
+            "train split) and the geometric one (bin centre direction at the cloud centroid).",
+        ),
+    ] = True,
+    judge: Annotated[
+        str,
+        typer.Option(
+            "--judge",
+            help="oracle (every sample), physics (the MuJoCo judge of acbins.sim, every kept "
+            "sample) or both (the oracle, and physics on every trial's top-k grasps).",
+        ),
+    ] = "oracle",
+    refine_steps: Annotated[
+        int,
+        typer.Option(
+            "--refine-steps", min=0,
+            help="Refine every method's kept samples with the evaluator for N steps and report "
+            "them as extra '+refine' rows (0: no refinement).",
+        ),
+    ] = 0,
+    refine: Annotated[
+        str, typer.Option("--refine", help="Refinement: gradient (capped steps) or metropolis.")
+    ] = "gradient",
 ) -> None:
     """Compare GoNet (PCA, random, top-down, top-down + PCA bins) with GraspNet (unconstrained
     and filtered to GoNet's bins): ratio kept, coverage, success, success-over-coverage AUC and
@@ -62,6 +89,10 @@ def evaluate(
         seed=seed,
         device=device,
         workers=workers,
+        baselines=baselines,
+        judge=judge,
+        refine_steps=refine_steps,
+        refine=refine,
     )
     with progress_bar() as bar:
         task = bar.add_task("objects", total=None)

@@ -97,7 +97,8 @@ def _cfg(setup, **kw) -> R.EvalConfig:
     return R.EvalConfig(
         store=str(kw.pop("store", setup["store"])), gonet=(str(setup["g84"]), str(setup["g42"])),
         graspnet=str(setup["gn"]), evaluator=str(setup["ev"]),
-        views=kw.pop("views", 2), samples=kw.pop("samples", 60), **kw,
+        views=kw.pop("views", 2), samples=kw.pop("samples", 60),
+        baselines=kw.pop("baselines", False), **kw,
     )  # fmt: skip
 
 

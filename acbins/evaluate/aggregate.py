@@ -109,7 +109,8 @@ class Accumulator:
 
 
 SCALARS = ("ratio_kept", "success", "coverage", "coverage_translation", "auc",
-           "auc_translation", "topk_success", "failed_trial", "targets")  # fmt: skip
+           "auc_translation", "topk_success", "topk_success_physics", "failed_trial",
+           "targets")  # fmt: skip
 
 
 def aggregate(

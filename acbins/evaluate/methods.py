@@ -81,9 +81,20 @@ def run_labels(runs: Sequence[LoadedRun]) -> list[str]:
     return labels
 
 
-def method_names(labels: Sequence[str]) -> list[str]:
-    """Every method of a report, in table order."""
+BASELINES = ("bin-mean", "geometric")  # acbins.evaluate.baselines: samplers that learn nothing
+
+
+def method_names(
+    labels: Sequence[str], baselines: bool = False, refined: bool = False
+) -> list[str]:
+    """Every method of a report, in table order: GoNet, GraspNet, GraspNet filtered, then the
+    non-learned baselines (``bin-mean[R]/S``, ``geometric[R]/S``) and, with ``refined``, each of
+    those refined by the evaluator (``+refine`` appended)."""
     out = [f"gonet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
     out.append("graspnet")
     out += [f"graspnet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
+    if baselines:
+        out += [f"{b}[{lab}]/{s}" for b in BASELINES for lab in labels for s in STRATEGIES]
+    if refined:
+        out += [f"{m}+refine" for m in list(out)]
     return out

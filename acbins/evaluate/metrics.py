@@ -231,6 +231,14 @@ def curve_auc(coverage_: np.ndarray, precision: np.ndarray) -> float:
     return float(np.trapezoid(p[order], c[order]))
 
 
+def topk_indices(scores: np.ndarray, k: int = TOP_K, kept: np.ndarray | None = None) -> np.ndarray:
+    """Indices (int64) of the ``k`` highest-scored (kept) samples, best first; fewer if fewer
+    are kept. Ties are broken by sample order."""
+    scores = np.asarray(scores, dtype=np.float64)
+    idx = np.arange(len(scores)) if kept is None else np.flatnonzero(np.asarray(kept, bool))
+    return idx[np.argsort(-scores[idx], kind="stable")[:k]]
+
+
 def topk_success(
     scores: np.ndarray,
     success: np.ndarray,
@@ -239,13 +247,9 @@ def topk_success(
 ) -> float:
     """Oracle success rate of the ``k`` highest-scored (kept) samples; fewer if fewer are
     kept, 0.0 (a failed trial) if none is. Ties are broken by sample order."""
-    scores = np.asarray(scores, dtype=np.float64)
     success = np.asarray(success, dtype=bool)
-    idx = np.arange(len(scores)) if kept is None else np.flatnonzero(np.asarray(kept, bool))
-    if len(idx) == 0:
-        return 0.0
-    best = idx[np.argsort(-scores[idx], kind="stable")[:k]]
-    return float(success[best].mean())
+    best = topk_indices(scores, k, kept)
+    return float(success[best].mean()) if len(best) else 0.0
 
 
 def per_bin_counts(
@@ -280,5 +284,6 @@ __all__ = [
     "ratio_kept",
     "success_coverage_curve",
     "success_rate",
+    "topk_indices",
     "topk_success",
 ]

@@ -29,6 +29,13 @@ bin (:func:`acbins.evaluate.metrics.coverage_targets`). Top-k success uses a see
 ``topk_samples`` of the samples (i.i.d. draws, so a subset is a smaller draw), then the ``topk``
 best-scored kept ones.
 
+Issue 13 adds, each optional: the non-learned baselines ``bin-mean[R]/S`` and
+``geometric[R]/S`` (:mod:`acbins.evaluate.baselines`; asked the same bins as ``gonet[R]/S``,
+kept when they land in them), refinement of every method's kept samples by the evaluator
+(:mod:`acbins.evaluate.refine`; rows ``...+refine``; a refined sample that leaves its asked
+bin(s) is dropped), and the judge (:mod:`acbins.evaluate.judges`: ``oracle``, ``physics``, or
+``both``: the physics judge also judges every trial's top-k grasps, ``topk_success_physics``).
+
 Metrics are computed per trial (object, view, method), averaged over an object's views, then
 over objects (coverage over the trials that have targets). Everything is seeded by
 ``(seed, object, view, method)``: the numbers do not depend on the order of the objects.
@@ -55,6 +62,8 @@ import trimesh
 from acbins import se3
 from acbins.evaluate import metrics as M
 from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
+from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, geometric_grasps
+from acbins.evaluate.judges import Judges, check_judge, make_judges
 from acbins.evaluate.methods import (
     STRATEGIES,
     gravity_in_camera,
@@ -63,12 +72,13 @@ from acbins.evaluate.methods import (
     run_labels,
     score_grasps,
 )
-from acbins.grasps.oracle import GraspOracle
+from acbins.evaluate.refine import METHODS as REFINE_METHODS
+from acbins.evaluate.refine import refine_poses
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
 from acbins.model.negatives import find_mesh
 from acbins.sample import LoadedRun, load_run, sample_grasps
-from acbins.seeds import Stream, seed_for
+from acbins.seeds import Stream, rng_for, seed_for
 from acbins.store.reader import Store, open_store
 
 MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
@@ -95,6 +105,10 @@ class EvalConfig:
     max_distance: float = M.MAX_DISTANCE
     max_angle_deg: float = M.MAX_ANGLE_DEG
     workers: int = 1  # processes over objects; 0 = one per usable core
+    baselines: bool = True  # the non-learned baselines (acbins.evaluate.baselines)
+    judge: str = "oracle"  # oracle | physics | both (acbins.evaluate.judges)
+    refine_steps: int = 0  # evaluator refinement steps of every kept sample (0: none)
+    refine: str = "gradient"  # gradient | metropolis (acbins.evaluate.refine)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -246,7 +260,11 @@ def run_evaluation(
     store = open_store(cfg.store)
     lookup = mesh_lookup or (lambda i: find_mesh(store, i))
     runs = _load_runs(cfg)  # in the driver too: bad runs fail before any process starts
-    methods = method_names(runs.labels)
+    check_judge(cfg.judge)
+    if cfg.refine not in REFINE_METHODS:
+        raise ValueError(f"--refine must be one of {', '.join(REFINE_METHODS)}: {cfg.refine!r}")
+    methods = method_names(runs.labels, cfg.baselines, cfg.refine_steps > 0)
+    means = _fit_means(cfg, store, runs)
     result = EvalResult(
         config=cfg.as_dict(),
         runs={
@@ -262,7 +280,7 @@ def run_evaluation(
     indices = select_objects(store, cfg.objects)
     workers = resolve_workers(cfg.workers, len(indices))
     if workers == 1:
-        ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator)
+        ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator, means)
         for done, i in enumerate(indices, 1):
             out = _object_outcome(ctx, store, i, lookup)
             _merge(result, acc, out)
@@ -270,10 +288,24 @@ def run_evaluation(
                 progress(done, len(indices), out.oid)
     else:
         del runs  # the workers load their own copies
-        _run_parallel(cfg, indices, workers, lambda out: _merge(result, acc, out), progress)
+        merge = lambda out: _merge(result, acc, out)  # noqa: E731
+        _run_parallel(cfg, indices, workers, merge, progress, means)
     result.summary, result.per_object = aggregate(result.trials, methods)
     result.curves, result.bins = acc.curves(), acc.bins()
     return result
+
+
+def _fit_means(cfg: EvalConfig, store: Store, runs: _Runs) -> dict[str, BinMeans]:
+    """The per-bin mean grasps of every GoNet resolution, fitted once on the train split."""
+    if not cfg.baselines:
+        return {}
+    fitted: dict[str, BinMeans] = {}
+    out = {}
+    for lab, run in zip(runs.labels, runs.gonets, strict=True):
+        if run.spec.name not in fitted:
+            fitted[run.spec.name] = fit_bin_means(store, run.spec, seed=cfg.seed)
+        out[lab] = fitted[run.spec.name]
+    return out
 
 
 def _run_parallel(
@@ -282,6 +314,7 @@ def _run_parallel(
     workers: int,
     merge: Callable[[_ObjectOutcome], None],
     progress: Progress | None,
+    means: dict[str, BinMeans] | None = None,
 ) -> None:
     """Evaluate ``indices`` in ``workers`` spawned processes, one task per object; outcomes
     are merged in object order (a finished object waits for those before it) and progress is
@@ -291,7 +324,7 @@ def _run_parallel(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_init_worker,
-        initargs=(cfg,),
+        initargs=(cfg, means or {}),
     )
     try:
         futures: dict[Future[_ObjectOutcome], int] = {
@@ -324,19 +357,20 @@ class _Context:
     labels: Sequence[str]
     graspnet: LoadedRun
     evaluator: LoadedRun
+    means: dict[str, BinMeans] = field(default_factory=dict)  # per GoNet label
 
 
 # --- worker processes -------------------------------------------------------------------------
 _WORKER: tuple[_Context, Store] | None = None  # set once per worker process by _init_worker
 
 
-def _init_worker(cfg: EvalConfig) -> None:
+def _init_worker(cfg: EvalConfig, means: dict[str, BinMeans] | None = None) -> None:
     """Per worker process: one thread for torch (the processes are the parallelism), the
     store opened and the runs loaded once for all the objects it gets."""
     global _WORKER
     torch.set_num_threads(1)
     runs = _load_runs(cfg)
-    ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator)
+    ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator, means or {})
     _WORKER = (ctx, open_store(cfg.store))
 
 
@@ -360,20 +394,20 @@ def _object_outcome(ctx: _Context, store: Store, i: int, lookup: MeshLookup) -> 
     if len(chosen) == 0:
         return _ObjectOutcome(oid, skipped=f"no view with at least {MIN_POINTS} points")
     out = _ObjectOutcome(oid)
-    oracle = GraspOracle(mesh)
+    judges = make_judges(cfg.judge, mesh)
     ok_grasps = np.asarray(store.grasps(i).success, dtype=bool)
     for v in chosen.tolist():
         cam = np.asarray(views.camera_pose[v], dtype=np.float64)
         points = np.asarray(views.points[v][: int(views.n_points[v])], dtype=np.float64)
         gt = se3.pose_from_7(np.asarray(views.grasps7[v], dtype=np.float64))[ok_grasps]
-        _evaluate_view(ctx, out, oracle, i, oid, v, cam, points, gt)
+        _evaluate_view(ctx, out, judges, i, oid, v, cam, points, gt)
     return out
 
 
 def _evaluate_view(
     ctx: _Context,
     out: _ObjectOutcome,
-    oracle: GraspOracle,
+    judges: Judges,
     i: int,
     oid: str,
     v: int,
@@ -389,12 +423,16 @@ def _evaluate_view(
     sub = np.random.default_rng(seed_for(Stream.EVAL_TOPK, cfg.seed, i, v)).choice(
         n, min(n, cfg.topk_samples), replace=False
     )
+    in_sub = np.zeros(n, dtype=bool)
+    in_sub[sub] = True
 
     def record(method: str, samples, kept, success, scores, targets, asked) -> None:
         row, curve = trial_metrics(
             targets, samples, kept, success, scores, sub, cfg.topk,
             cfg.max_distance, cfg.max_angle_deg,
         )  # fmt: skip
+        row["topk_success_physics"] = _topk_physics(judges, cam, samples, kept & in_sub, scores,
+                                                    cfg.topk)  # fmt: skip
         row.update(method=method, object=oid, index=i, view=v, asked=asked)
         out.trials.append(row)
         out.curves.append((method, curve["precision"], curve["coverage"]))
@@ -404,38 +442,90 @@ def _evaluate_view(
         out.bins[method] = (nb, sb)
 
     def verdicts(poses_cam: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        # the oracle works in the object frame: G_obj = camera_pose @ G_cam
+        # the judges work in the object frame: G_obj = camera_pose @ G_cam
         out = np.zeros(len(poses_cam), dtype=bool)
         if mask.any():
-            out[mask] = oracle.label(cam @ poses_cam[mask])
+            out[mask] = judges.primary(cam @ poses_cam[mask])
         return out
 
+    def scored(poses: np.ndarray, kept: np.ndarray, seed: int) -> np.ndarray:
+        # only kept samples enter the curve and top-k: score those alone
+        scores = np.full(len(poses), np.nan)
+        if kept.any():
+            scores[kept] = score_grasps(ctx.evaluator, points, poses[kept], seed)
+        return scores
+
+    def refined(poses: np.ndarray, kept: np.ndarray, seed: int) -> np.ndarray:
+        r = poses.copy()
+        if kept.any():
+            r[kept] = refine_poses(ctx.evaluator, points, poses[kept], cfg.refine_steps,
+                                   cfg.refine, seed)  # fmt: skip
+        return r
+
+    def constrained(method, spec, poses, asked, targets, uniq, seed) -> None:
+        """A method asked bin ``asked[j]`` of sample ``j``: kept when it lands there."""
+        kept = spec.flat(spec.label_poses(poses)) == asked
+        record(method, poses, kept, verdicts(poses, kept), scored(poses, kept, seed), targets,
+               uniq)  # fmt: skip
+        if refine:
+            r = refined(poses, kept, seed)
+            kept_r = kept & (spec.flat(spec.label_poses(r)) == asked)
+            record(f"{method}+refine", r, kept_r, verdicts(r, kept_r), scored(r, kept_r, seed),
+                   targets, uniq)  # fmt: skip
+
+    refine = cfg.refine_steps > 0
     # GraspNet once per view, reused by every filtered variant
     gseed = seed_for(Stream.EVAL_GRASPNET, cfg.seed, i, v)
     g = sample_grasps(ctx.graspnet, points, np.zeros(n, dtype=np.int64), seed=gseed)
+    every = np.ones(n, dtype=bool)
     g_scores = score_grasps(ctx.evaluator, points, g["poses"], gseed)
-    g_success = verdicts(g["poses"], np.ones(n, dtype=bool))
-    record("graspnet", g["poses"], np.ones(n, dtype=bool), g_success, g_scores, gt, [])
+    g_success = verdicts(g["poses"], every)
+    record("graspnet", g["poses"], every, g_success, g_scores, gt, [])
+    if refine:
+        g_r = refined(g["poses"], every, gseed)
+        gr_scores = score_grasps(ctx.evaluator, points, g_r, gseed)
+        gr_success = verdicts(g_r, every)
+        record("graspnet+refine", g_r, every, gr_success, gr_scores, gt, [])
 
     for k, (run, lab) in enumerate(zip(ctx.gonets, ctx.labels, strict=True)):
         spec = run.spec
         g_flat = spec.flat(spec.label_poses(g["poses"]))
+        gr_flat = spec.flat(spec.label_poses(g_r)) if refine else None
         for s_i, strategy in enumerate(STRATEGIES):
             seed = seed_for(Stream.EVAL_GONET, cfg.seed, i, v, k, s_i)
             asked = method_bins(spec, points, strategy, n, gravity, np.random.default_rng(seed))
             res = sample_grasps(run, points, asked, seed=seed)
-            kept = res["in_bin"]
-            # only kept samples enter the curve and top-k: score those alone
-            scores = np.full(n, np.nan)
-            scores[kept] = score_grasps(ctx.evaluator, points, res["poses"][kept], seed)
-            success = verdicts(res["poses"], kept)
             uniq = np.unique(asked)
             targets = gt[M.coverage_targets(gt, uniq, spec)]
-            record(f"gonet[{lab}]/{strategy}", res["poses"], kept, success, scores, targets,
-                   uniq.tolist())  # fmt: skip
+            constrained(f"gonet[{lab}]/{strategy}", spec, res["poses"], asked, targets,
+                        uniq.tolist(), seed)  # fmt: skip
             g_kept = M.in_asked_bins(g_flat, uniq)
             record(f"graspnet[{lab}]/{strategy}", g["poses"], g_kept, g_success, g_scores,
                    targets, uniq.tolist())  # fmt: skip
+            if refine:
+                gr_kept = g_kept & M.in_asked_bins(gr_flat, uniq)
+                record(f"graspnet[{lab}]/{strategy}+refine", g_r, gr_kept, gr_success,
+                       gr_scores, targets, uniq.tolist())  # fmt: skip
+            if lab in ctx.means:
+                constrained(f"bin-mean[{lab}]/{strategy}", spec,
+                            bin_mean_grasps(ctx.means[lab], points, asked), asked, targets,
+                            uniq.tolist(), seed)  # fmt: skip
+                rng = rng_for(Stream.EVAL_BASELINE, cfg.seed, i, v, k, s_i)
+                constrained(f"geometric[{lab}]/{strategy}", spec,
+                            geometric_grasps(spec, points, asked, rng), asked, targets,
+                            uniq.tolist(), seed)  # fmt: skip
+
+
+def _topk_physics(judges: Judges, cam: np.ndarray, poses: np.ndarray, candidates: np.ndarray,
+                  scores: np.ndarray, topk: int) -> float:  # fmt: skip
+    """Success of the trial's top-k grasps (the ``topk`` best-scored ``candidates``) by the
+    second judge (``--judge both``); NaN without one, 0.0 for a trial that keeps nothing."""
+    if judges.topk is None:
+        return float("nan")
+    best = M.topk_indices(scores, topk, candidates)
+    if len(best) == 0:
+        return 0.0
+    return float(np.mean(judges.topk(cam @ poses[best])))
 
 
 __all__ = [

@@ -1,0 +1,95 @@
+"""Who decides whether a grasp succeeds in ``acbins evaluate`` (``--judge``).
+
+A judge is a function of object-frame grasp poses ``(N, 4, 4)`` (the object's mesh frame, scale
+applied; Panda grasp frame) returning success booleans ``(N,)``; :func:`make_judges` builds the
+judges of one object from its mesh:
+
+* ``oracle``: :class:`acbins.grasps.oracle.GraspOracle` on the full mesh (collision, contact,
+  friction cone) judges every sample; what labelled the built-in data.
+* ``physics``: the physics judge (MuJoCo, :mod:`acbins.sim`, being built) judges every kept
+  sample. About 50 grasps/s a core (REFERENCES.md): for small runs.
+* ``both``: the oracle judges every sample, and the physics judge *also* judges the top-k
+  grasps of every trial (at most ``topk`` each), reported beside the oracle's top-k success as
+  ``topk_success_physics``.
+
+The physics judge is found at :data:`PHYSICS_JUDGE` (module, function): a function
+``f(mesh: trimesh.Trimesh, poses: np.ndarray (N, 4, 4), object frame) -> np.ndarray (N,) bool``.
+Until that module exists, asking for it is refused with a clear error (exit code 2).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from acbins.grasps.oracle import GraspOracle
+
+JUDGES = ("oracle", "physics", "both")
+# where the physics judge lives (the physics issue): change here when it lands elsewhere
+PHYSICS_JUDGE = ("acbins.sim", "judge_grasps")
+
+Judge = Callable[[np.ndarray], np.ndarray]
+
+
+class JudgeUnavailable(ValueError):
+    """The asked judge cannot be used here (the physics judge is not installed)."""
+
+
+def physics_function() -> Callable[[trimesh.Trimesh, np.ndarray], np.ndarray]:
+    """The physics judge's function (see :data:`PHYSICS_JUDGE`), or :class:`JudgeUnavailable`."""
+    module, name = PHYSICS_JUDGE
+    try:
+        fn = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as e:
+        raise JudgeUnavailable(
+            f"--judge physics/both needs the physics judge {module}.{name} (the MuJoCo judge "
+            f"of the physics issue), which is not available: {e}"
+        ) from None
+    return fn
+
+
+@dataclass
+class Judges:
+    """One object's judges: ``primary`` judges every sample that is judged (success, AUC,
+    top-k); ``topk`` (``both`` only) judges the top-k grasps again."""
+
+    kind: str
+    primary: Judge
+    topk: Judge | None = None
+
+
+def check_judge(kind: str) -> None:
+    """Refuse an unknown judge, or one that is not available, before any work."""
+    if kind not in JUDGES:
+        raise JudgeUnavailable(f"--judge must be one of {', '.join(JUDGES)}, got {kind!r}")
+    if kind != "oracle":
+        physics_function()
+
+
+def make_judges(kind: str, mesh: trimesh.Trimesh,
+                physics: Callable[[trimesh.Trimesh, np.ndarray], np.ndarray] | None = None
+                ) -> Judges:  # fmt: skip
+    """The judges of ``kind`` for ``mesh`` (object frame). ``physics``: the physics function
+    (default :func:`physics_function`; tests pass their own)."""
+    check_judge(kind) if physics is None else None
+    if kind == "oracle":
+        return Judges(kind, GraspOracle(mesh).label)
+    fn = physics or physics_function()
+
+    def phys(poses: np.ndarray) -> np.ndarray:
+        poses = np.asarray(poses, dtype=np.float64)
+        if len(poses) == 0:
+            return np.zeros(0, dtype=bool)
+        return np.asarray(fn(mesh, poses), dtype=bool).reshape(len(poses))
+
+    if kind == "physics":
+        return Judges(kind, phys)
+    return Judges(kind, GraspOracle(mesh).label, phys)
+
+
+__all__ = ["JUDGES", "PHYSICS_JUDGE", "JudgeUnavailable", "Judges", "check_judge",
+           "make_judges", "physics_function"]  # fmt: skip
