@@ -16,7 +16,14 @@ def evaluate(
         list[Path],
         typer.Option("--gonet", help="A GoNet run folder; repeat for a resolution ablation."),
     ],
-    graspnet: Annotated[Path, typer.Option("--graspnet", help="The GraspNet (baseline) run.")],
+    graspnet: Annotated[
+        list[Path],
+        typer.Option(
+            "--graspnet",
+            help="The GraspNet (baseline) run; repeat for more training seeds (rows graspnet#2"
+            " ..., pooled in the claims).",
+        ),
+    ],
     evaluator: Annotated[
         Path, typer.Option("--evaluator", help="The evaluator run that scores every sample.")
     ],
@@ -81,7 +88,8 @@ def evaluate(
     cfg = EvalConfig(
         store=str(store),
         gonet=tuple(str(p) for p in gonet),
-        graspnet=str(graspnet),
+        graspnet=str(graspnet[0]),
+        graspnet_seeds=tuple(str(p) for p in graspnet[1:]),
         evaluator=str(evaluator),
         objects=objects,
         views=views,

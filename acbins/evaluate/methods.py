@@ -84,15 +84,24 @@ def run_labels(runs: Sequence[LoadedRun]) -> list[str]:
 BASELINES = ("bin-mean", "geometric")  # acbins.evaluate.baselines: samplers that learn nothing
 
 
+def graspnet_suffixes(n: int) -> list[str]:
+    """Suffixes of ``n`` GraspNet runs (training seeds): ``""``, ``#2``, ``#3``, ..."""
+    return [""] + [f"#{j}" for j in range(2, n + 1)]
+
+
 def method_names(
-    labels: Sequence[str], baselines: bool = False, refined: bool = False
+    labels: Sequence[str],
+    baselines: bool = False,
+    refined: bool = False,
+    graspnets: Sequence[str] = ("",),
 ) -> list[str]:
-    """Every method of a report, in table order: GoNet, GraspNet, GraspNet filtered, then the
-    non-learned baselines (``bin-mean[R]/S``, ``geometric[R]/S``) and, with ``refined``, each of
-    those refined by the evaluator (``+refine`` appended)."""
+    """Every method of a report, in table order: GoNet, GraspNet (one row per run: suffixes
+    ``graspnets``), GraspNet filtered, then the non-learned baselines (``bin-mean[R]/S``,
+    ``geometric[R]/S``) and, with ``refined``, each of those refined by the evaluator
+    (``+refine`` appended)."""
     out = [f"gonet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
-    out.append("graspnet")
-    out += [f"graspnet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
+    out += [f"graspnet{g}" for g in graspnets]
+    out += [f"graspnet{g}[{lab}]/{s}" for g in graspnets for lab in labels for s in STRATEGIES]
     if baselines:
         out += [f"{b}[{lab}]/{s}" for b in BASELINES for lab in labels for s in STRATEGIES]
     if refined:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from acbins.bins import GROUND_TRUTH, BinSpec
+from acbins.evaluate import claims as C
 from acbins.evaluate.methods import STRATEGIES
 from acbins.evaluate.run import EvalResult
 
@@ -74,6 +75,7 @@ COLUMNS = (
     ("auc", "success-coverage AUC"),
     ("auc_translation", "AUC (2 cm only)"),
     ("topk_success", "top-k success"),
+    ("topk_success_physics", "top-k success (physics)"),
     ("failed_trial", "failed trials"),
     ("targets", "targets per trial"),
 )
@@ -88,7 +90,9 @@ def _cell(key: str, x: float | None) -> str:
 def _family(method: str) -> str:
     if method.startswith("gonet"):
         return "gonet"
-    return "graspnet" if method == "graspnet" else "graspnet_filtered"
+    if not method.startswith("graspnet"):
+        return "baseline"  # acbins.evaluate.baselines: bin-mean, geometric
+    return "graspnet" if "[" not in method else "graspnet_filtered"
 
 
 def _pct(x: float | None) -> str:
@@ -118,7 +122,7 @@ def _paper_cell(method: str) -> str:
     """The paper's numbers for this method, with their source; the paper's GoNet (and its
     filtered GraspNet) used PCA bin selection, so only the ``/pca`` rows get them."""
     fam = _family(method)
-    if fam != "graspnet" and not method.endswith("/pca"):
+    if fam == "baseline" or (fam != "graspnet" and not method.endswith("/pca")):
         return ""
     bits = []
     for key, label in (("ratio_kept", "kept"), ("success", "success")):
@@ -227,17 +231,27 @@ def markdown(result: EvalResult) -> str:
         "",
         "## The paper's simulation findings, and ours",
         "",
-        "| comparison | ours | paper (source) |",
-        "|---|---|---|",
+        "The paper's success findings come from executing the evaluator's top 20 of 400 "
+        "samples: compare them with the top-k column. The success of all kept samples is "
+        "another metric (shown for reference); point estimates only, see the claims below for "
+        "intervals.",
+        "",
+        "| comparison | ours, top-k success | ours, success of kept samples | paper (source) |",
+        "|---|---|---|---|",
     ]
     labels = list(result.runs["gonet"])
     for text, a, b, paper, src in PAPER_FINDINGS:
         for lab in labels:
-            mine = s.get(f"gonet[{lab}]/{a}", {}).get("success", math.nan)
-            other = s.get("graspnet" if b == "graspnet" else f"gonet[{lab}]/{b}", {})
-            d = mine - other.get("success", math.nan)
-            ours = "-" if not math.isfinite(d) else f"{100 * d:+.1f} points"
-            lines.append(f"| {text} ({lab}) | {ours} | {100 * paper:+.0f} points ({src}) |")
+            cells = []
+            for key in ("topk_success", "success"):
+                mine = s.get(f"gonet[{lab}]/{a}", {}).get(key, math.nan)
+                other = s.get("graspnet" if b == "graspnet" else f"gonet[{lab}]/{b}", {})
+                d = mine - other.get(key, math.nan)
+                cells.append("-" if not math.isfinite(d) else f"{100 * d:+.1f} points")
+            lines.append(f"| {text} ({lab}) | {cells[0]} | {cells[1]} | {100 * paper:+.0f} "
+                         f"points ({src}) |")  # fmt: skip
+    lines += C.pooled_markdown(C.pooled_intervals(result, cfg.get("seed", 0)))
+    lines += C.markdown(C.claims(result, cfg.get("seed", 0)))
     abl = ablation(result)
     if abl is not None:
         lines += _ablation_markdown(abl)
@@ -378,7 +392,9 @@ def write_report(result: EvalResult, out_dir: str | Path) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     doc = {"note": ORACLE_NOTE, "paper": {"numbers": PAPER_NUMBERS, "source": PAPER_CITATION},
-           **result.as_dict(), "ablation": ablation(result)}  # fmt: skip
+           **result.as_dict(), "ablation": ablation(result),
+           "pooled": C.pooled_intervals(result, result.config.get("seed", 0)),
+           "claims": C.claims(result, result.config.get("seed", 0))}  # fmt: skip
     paths = {"json": out / "report.json", "md": out / "report.md"}
     paths["json"].write_text(json.dumps(jsonable(doc), indent=1, allow_nan=False))
     paths["md"].write_text(markdown(result))

@@ -66,6 +66,7 @@ from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, 
 from acbins.evaluate.judges import Judges, check_judge, make_judges
 from acbins.evaluate.methods import (
     STRATEGIES,
+    graspnet_suffixes,
     gravity_in_camera,
     method_bins,
     method_names,
@@ -109,10 +110,12 @@ class EvalConfig:
     judge: str = "oracle"  # oracle | physics | both (acbins.evaluate.judges)
     refine_steps: int = 0  # evaluator refinement steps of every kept sample (0: none)
     refine: str = "gradient"  # gradient | metropolis (acbins.evaluate.refine)
+    graspnet_seeds: tuple[str, ...] = ()  # more GraspNet runs (other training seeds): #2, #3...
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["gonet"] = list(self.gonet)
+        d["graspnet_seeds"] = list(self.graspnet_seeds)
         return d
 
 
@@ -190,6 +193,7 @@ class _Runs:
     labels: list[str]
     graspnet: LoadedRun
     evaluator: LoadedRun
+    graspnet_seeds: list[LoadedRun] = field(default_factory=list)
 
 
 def _load_runs(cfg: EvalConfig) -> _Runs:
@@ -197,13 +201,15 @@ def _load_runs(cfg: EvalConfig) -> _Runs:
     for r in gonets:
         if not (isinstance(r.model, GraspCVAE) and r.model.spec is not None):
             raise ValueError(f"{r.checkpoint} is not a GoNet run")
-    graspnet = load_run(cfg.graspnet, cfg.device)
-    if not (isinstance(graspnet.model, GraspCVAE) and graspnet.model.spec is None):
-        raise ValueError(f"{graspnet.checkpoint} is not a GraspNet (unconstrained) run")
+    graspnets = [load_run(p, cfg.device) for p in (cfg.graspnet, *cfg.graspnet_seeds)]
+    for graspnet in graspnets:
+        if not (isinstance(graspnet.model, GraspCVAE) and graspnet.model.spec is None):
+            raise ValueError(f"{graspnet.checkpoint} is not a GraspNet (unconstrained) run")
+    graspnet = graspnets[0]
     evaluator = load_run(cfg.evaluator, cfg.device)
     if not isinstance(evaluator.model, GraspEvaluator):
         raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
-    return _Runs(gonets, run_labels(gonets), graspnet, evaluator)
+    return _Runs(gonets, run_labels(gonets), graspnet, evaluator, graspnets[1:])
 
 
 @dataclass
@@ -263,7 +269,8 @@ def run_evaluation(
     check_judge(cfg.judge)
     if cfg.refine not in REFINE_METHODS:
         raise ValueError(f"--refine must be one of {', '.join(REFINE_METHODS)}: {cfg.refine!r}")
-    methods = method_names(runs.labels, cfg.baselines, cfg.refine_steps > 0)
+    suffixes = graspnet_suffixes(1 + len(cfg.graspnet_seeds))
+    methods = method_names(runs.labels, cfg.baselines, cfg.refine_steps > 0, suffixes)
     means = _fit_means(cfg, store, runs)
     result = EvalResult(
         config=cfg.as_dict(),
@@ -272,6 +279,7 @@ def run_evaluation(
                 lab: str(r.checkpoint) for lab, r in zip(runs.labels, runs.gonets, strict=True)
             },
             "graspnet": str(runs.graspnet.checkpoint),
+            "graspnet_seeds": [str(r.checkpoint) for r in runs.graspnet_seeds],
             "evaluator": str(runs.evaluator.checkpoint),
         },
         methods=methods,
@@ -280,7 +288,8 @@ def run_evaluation(
     indices = select_objects(store, cfg.objects)
     workers = resolve_workers(cfg.workers, len(indices))
     if workers == 1:
-        ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator, means)
+        ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator, means,
+                       runs.graspnet_seeds)  # fmt: skip
         for done, i in enumerate(indices, 1):
             out = _object_outcome(ctx, store, i, lookup)
             _merge(result, acc, out)
@@ -358,6 +367,7 @@ class _Context:
     graspnet: LoadedRun
     evaluator: LoadedRun
     means: dict[str, BinMeans] = field(default_factory=dict)  # per GoNet label
+    graspnet_seeds: Sequence[LoadedRun] = ()
 
 
 # --- worker processes -------------------------------------------------------------------------
@@ -370,7 +380,8 @@ def _init_worker(cfg: EvalConfig, means: dict[str, BinMeans] | None = None) -> N
     global _WORKER
     torch.set_num_threads(1)
     runs = _load_runs(cfg)
-    ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator, means or {})
+    ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator, means or {},
+                   runs.graspnet_seeds)  # fmt: skip
     _WORKER = (ctx, open_store(cfg.store))
 
 
@@ -474,23 +485,29 @@ def _evaluate_view(
                    targets, uniq)  # fmt: skip
 
     refine = cfg.refine_steps > 0
-    # GraspNet once per view, reused by every filtered variant
-    gseed = seed_for(Stream.EVAL_GRASPNET, cfg.seed, i, v)
-    g = sample_grasps(ctx.graspnet, points, np.zeros(n, dtype=np.int64), seed=gseed)
     every = np.ones(n, dtype=bool)
-    g_scores = score_grasps(ctx.evaluator, points, g["poses"], gseed)
-    g_success = verdicts(g["poses"], every)
-    record("graspnet", g["poses"], every, g_success, g_scores, gt, [])
-    if refine:
-        g_r = refined(g["poses"], every, gseed)
-        gr_scores = score_grasps(ctx.evaluator, points, g_r, gseed)
-        gr_success = verdicts(g_r, every)
-        record("graspnet+refine", g_r, every, gr_success, gr_scores, gt, [])
+    # each GraspNet run once per view, reused by every filtered variant
+    gruns = [ctx.graspnet, *ctx.graspnet_seeds]
+    gn = []  # (suffix, poses, scores, success, refined poses, their scores, their success)
+    for j, (suffix, grun) in enumerate(zip(graspnet_suffixes(len(gruns)), gruns, strict=True)):
+        keys = (i, v) if j == 0 else (i, v, j)  # the first run's draws as before seeds existed
+        gseed = seed_for(Stream.EVAL_GRASPNET, cfg.seed, *keys)
+        g = sample_grasps(grun, points, np.zeros(n, dtype=np.int64), seed=gseed)["poses"]
+        g_scores = score_grasps(ctx.evaluator, points, g, gseed)
+        g_success = verdicts(g, every)
+        record(f"graspnet{suffix}", g, every, g_success, g_scores, gt, [])
+        g_r = gr_scores = gr_success = None
+        if refine:
+            g_r = refined(g, every, gseed)
+            gr_scores = score_grasps(ctx.evaluator, points, g_r, gseed)
+            gr_success = verdicts(g_r, every)
+            record(f"graspnet{suffix}+refine", g_r, every, gr_success, gr_scores, gt, [])
+        gn.append((suffix, g, g_scores, g_success, g_r, gr_scores, gr_success))
 
     for k, (run, lab) in enumerate(zip(ctx.gonets, ctx.labels, strict=True)):
         spec = run.spec
-        g_flat = spec.flat(spec.label_poses(g["poses"]))
-        gr_flat = spec.flat(spec.label_poses(g_r)) if refine else None
+        flats = [(spec.flat(spec.label_poses(x[1])),
+                  spec.flat(spec.label_poses(x[4])) if refine else None) for x in gn]  # fmt: skip
         for s_i, strategy in enumerate(STRATEGIES):
             seed = seed_for(Stream.EVAL_GONET, cfg.seed, i, v, k, s_i)
             asked = method_bins(spec, points, strategy, n, gravity, np.random.default_rng(seed))
@@ -499,13 +516,16 @@ def _evaluate_view(
             targets = gt[M.coverage_targets(gt, uniq, spec)]
             constrained(f"gonet[{lab}]/{strategy}", spec, res["poses"], asked, targets,
                         uniq.tolist(), seed)  # fmt: skip
-            g_kept = M.in_asked_bins(g_flat, uniq)
-            record(f"graspnet[{lab}]/{strategy}", g["poses"], g_kept, g_success, g_scores,
-                   targets, uniq.tolist())  # fmt: skip
-            if refine:
-                gr_kept = g_kept & M.in_asked_bins(gr_flat, uniq)
-                record(f"graspnet[{lab}]/{strategy}+refine", g_r, gr_kept, gr_success,
-                       gr_scores, targets, uniq.tolist())  # fmt: skip
+            for (sfx, g, g_scores, g_success, g_r, gr_scores, gr_success), (g_flat, gr_flat) in zip(
+                gn, flats, strict=True
+            ):
+                g_kept = M.in_asked_bins(g_flat, uniq)
+                record(f"graspnet{sfx}[{lab}]/{strategy}", g, g_kept, g_success, g_scores,
+                       targets, uniq.tolist())  # fmt: skip
+                if refine:
+                    gr_kept = g_kept & M.in_asked_bins(gr_flat, uniq)
+                    record(f"graspnet{sfx}[{lab}]/{strategy}+refine", g_r, gr_kept, gr_success,
+                           gr_scores, targets, uniq.tolist())  # fmt: skip
             if lab in ctx.means:
                 constrained(f"bin-mean[{lab}]/{strategy}", spec,
                             bin_mean_grasps(ctx.means[lab], points, asked), asked, targets,

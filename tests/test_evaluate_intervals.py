@@ -1,0 +1,116 @@
+"""`acbins.evaluate.intervals` and `.claims`: bootstrap intervals, pooling, verdicts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from acbins.evaluate import claims as C
+from acbins.evaluate import methods as Mth
+from acbins.evaluate.intervals import bootstrap_mean, paired_bootstrap, verdict
+from acbins.evaluate.run import EvalResult
+
+
+def test_the_95_interval_covers_a_known_mean_about_95_percent_of_the_time():
+    rng = np.random.default_rng(0)
+    hits, n = 0, 300
+    for _ in range(n):
+        x = rng.normal(0.3, 0.1, size=40)
+        ci = bootstrap_mean(x, rng, n_boot=400)
+        hits += ci["lo"] <= 0.3 <= ci["hi"]
+    # percentile bootstrap at n=40 under-covers slightly; 300 trials: +-2.5 points
+    assert 0.88 <= hits / n <= 0.99
+
+
+def test_pairing_removes_the_objects_shared_difficulty():
+    rng = np.random.default_rng(1)
+    base = rng.uniform(0.1, 0.9, size=30)  # objects differ a lot in difficulty
+    a = base + 0.05 + rng.normal(0, 0.01, size=30)
+    b = base
+    paired = paired_bootstrap(a, b, np.random.default_rng(2))
+    assert paired["estimate"] == pytest.approx(a.mean() - b.mean())
+    assert paired["lo"] > 0.03 and paired["hi"] < 0.07  # narrow: the shared spread cancels
+    # the unpaired intervals of each mean are much wider than the paired difference's
+    one = bootstrap_mean(a, np.random.default_rng(3))
+    assert one["hi"] - one["lo"] > 5 * (paired["hi"] - paired["lo"])
+    assert verdict(paired["lo"], paired["hi"], 0.0) == "holds"
+    assert verdict(paired["lo"], paired["hi"], 0.10) == "does not hold"
+    ratio = paired_bootstrap(a, b, np.random.default_rng(2), stat="ratio")
+    assert ratio["estimate"] == pytest.approx(a.mean() / b.mean()) and ratio["lo"] > 1.0
+
+
+def test_seeds_widen_the_interval_and_non_finite_objects_drop_out():
+    rng = np.random.default_rng(4)
+    x = rng.normal(0.5, 0.05, size=20)
+    one = bootstrap_mean(x, np.random.default_rng(5))
+    seeds = np.stack([x - 0.1, x, x + 0.1])  # seed-to-seed shifts of 10 points
+    many = bootstrap_mean(seeds, np.random.default_rng(5))
+    assert many["estimate"] == pytest.approx(one["estimate"])
+    assert many["hi"] - many["lo"] > 2 * (one["hi"] - one["lo"])
+    y = x.copy()
+    y[3] = np.nan
+    assert bootstrap_mean(y, np.random.default_rng(5))["objects"] == 19
+    with pytest.raises(ValueError, match="same objects"):
+        paired_bootstrap(x, x[:5], rng)
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi", "margin", "want"),
+    [(0.01, 0.2, 0.0, "holds"), (0.0, 0.2, 0.0, "holds"), (-0.2, -0.01, 0.0, "does not hold"),
+     (-0.1, 0.1, 0.0, "inconclusive"), (0.05, 0.12, 0.10, "inconclusive"),
+     (float("nan"), 0.1, 0.0, "inconclusive")],
+)  # fmt: skip
+def test_verdicts(lo, hi, margin, want):
+    assert verdict(lo, hi, margin) == want
+
+
+def test_seed_groups_pool_runs_of_one_resolution_and_graspnet_seeds():
+    assert C.seed_group("gonet[y8p4#2]/pca") == "gonet[y8p4]/pca"
+    assert C.seed_group("graspnet#3[y8p4#2]/random+refine") == "graspnet[y8p4]/random+refine"
+    ms = Mth.method_names(["y8p4", "y8p4#2"], graspnets=["", "#2"])
+    g = C.groups(ms)
+    assert g["gonet[y8p4]/pca"] == ["gonet[y8p4]/pca", "gonet[y8p4#2]/pca"]
+    assert g["graspnet"] == ["graspnet", "graspnet#2"]
+    assert len(g["graspnet[y8p4]/pca"]) == 4  # each GraspNet seed filtered to each GoNet's bins
+
+
+def _result(gap: float, n_obj: int = 12) -> EvalResult:
+    """GoNet (two seeds) beats GraspNet's top-k by ``gap`` on every object, keeps 99%."""
+    labels = ["y8p4", "y8p4#2"]
+    methods = Mth.method_names(labels, baselines=True)
+    rng = np.random.default_rng(0)
+    base = rng.uniform(0.2, 0.6, size=n_obj)
+    objs = [f"o{k}" for k in range(n_obj)]
+    po = {m: {o: {"topk_success": base[j], "ratio_kept": 0.1, "coverage": 0.3, "auc": 0.1}
+              for j, o in enumerate(objs)} for m in methods}  # fmt: skip
+    for m in methods:
+        if m.startswith("gonet"):
+            for j, o in enumerate(objs):
+                po[m][o].update(topk_success=base[j] + gap + rng.normal(0, 0.005),
+                                ratio_kept=0.99)  # fmt: skip
+    runs = {"gonet": {lab: lab for lab in labels}, "graspnet": "g", "evaluator": "e"}
+    return EvalResult(config={"seed": 0}, runs=runs, methods=methods, per_object=po)
+
+
+def test_claims_give_verdicts_from_their_intervals():
+    rows = {r["key"]: r for r in C.claims(_result(0.08))}
+    assert rows["gonet_vs_graspnet"]["verdict"] == "holds"
+    assert rows["gonet_vs_graspnet"]["seeds_a"] == 2 and rows["gonet_vs_graspnet"]["seeds_b"] == 1
+    assert rows["aim_in_bin"]["verdict"] == "holds"  # 99% on every object
+    assert rows["aim_vs_bin_mean"]["verdict"] == "does not hold"  # +8, margin 10 points
+    assert rows["pca_vs_random"]["verdict"] == "inconclusive"  # identical methods: ~0
+    assert rows["aim_coverage"]["estimate"] == pytest.approx(1.0)
+    assert "refined_vs_graspnet" not in rows  # no refined rows in this result
+    lines = "\n".join(C.markdown(list(rows.values())))
+    assert "**holds**" in lines and "**does not hold**" in lines and "**inconclusive**" in lines
+    rows = {r["key"]: r for r in C.claims(_result(-0.08))}
+    assert rows["gonet_vs_graspnet"]["verdict"] == "does not hold"
+
+
+def test_pooled_intervals_cover_every_pooled_method():
+    res = _result(0.05)
+    pooled = C.pooled_intervals(res)
+    assert set(pooled) == set(C.groups(res.methods))
+    p = pooled["gonet[y8p4]/pca"]["topk_success"]
+    assert p["seeds"] == 2 and p["lo"] <= p["estimate"] <= p["hi"]
+    assert "| gonet[y8p4]/pca | 2 |" in "\n".join(C.pooled_markdown(pooled))
