@@ -4,7 +4,9 @@ One optimiser step (forward, control-point + KL loss, backward, Adam) on synthet
 clouds of 1024 points and random grasps with their bins, so that it measures the model, not
 the store reader. Grasps per step differ per row (the paper size is too slow on a CPU for
 8 views x 64 grasps); throughput is close to linear in grasps per step. Run as
-``python benchmarks/bench_train.py [--device cuda]`` for a GPU row.
+``python benchmarks/bench_train.py [--device cuda]`` for a GPU row; on CUDA each row is timed
+in float32 and with bfloat16 autocast (``acbins train --amp``: the forward pass autocast, the
+losses in float32, as :class:`acbins.model.train.Trainer` does).
 """
 
 from __future__ import annotations
@@ -14,9 +16,15 @@ import sys
 import numpy as np
 
 N_POINTS = 1024
-# (preset, views per step, grasps per view, timed steps)
-CPU_ROWS = (("paper", 2, 8, 2), ("cpu-small", 8, 16, 5))
-GPU_ROWS = (("paper", 8, 64, 10), ("cpu-small", 8, 16, 10))
+NO_GPU = (
+    "No GPU row: no GPU was available to the session that prepared the CUDA path (issue 13, "
+    "2026-12-16). `python benchmarks/bench_train.py --device cuda` times the paper preset (8 "
+    "views x 64 grasps) and cpu-small in fp32 and with bfloat16 autocast (`acbins train --amp`)."
+)
+# (preset, views per step, grasps per view, timed steps, amp)
+CPU_ROWS = (("paper", 2, 8, 2, False), ("cpu-small", 8, 16, 5, False))
+GPU_ROWS = (("paper", 8, 64, 10, False), ("paper", 8, 64, 10, True),
+            ("cpu-small", 8, 16, 10, False), ("cpu-small", 8, 16, 10, True))  # fmt: skip
 
 
 def _batch(views: int, grasps: int, device: str, seed: int = 0):
@@ -36,8 +44,11 @@ def _batch(views: int, grasps: int, device: str, seed: int = 0):
     return xyz.to(device), g7.to(device), labels.to(device)
 
 
-def measure(preset: str, views: int, grasps: int, steps: int, device: str = "cpu") -> float:
-    """Median seconds of one GoNet training step at ``preset`` (after one warm-up step)."""
+def measure(
+    preset: str, views: int, grasps: int, steps: int, device: str = "cpu", amp: bool = False
+) -> float:
+    """Median seconds of one GoNet training step at ``preset`` (after one warm-up step);
+    ``amp``: bfloat16 autocast of the forward pass (CUDA only; disabled elsewhere)."""
     import torch
 
     from acbins.bins import BinSpec
@@ -52,9 +63,12 @@ def measure(preset: str, views: int, grasps: int, steps: int, device: str = "cpu
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     xyz, g7, labels = _batch(views, grasps, device)
 
+    on = amp and device.startswith("cuda")
+
     def step() -> None:
-        pred, mu, logvar = net(xyz, g7, labels)
-        loss, _ = cvae_loss(pred, g7, mu, logvar)
+        with torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=on):
+            pred, mu, logvar = net(xyz, g7, labels)
+        loss, _ = cvae_loss(pred.float(), g7, mu.float(), logvar.float())
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -77,14 +91,18 @@ def run(device: str = "cpu") -> list[str]:
         f"data loading) on {where}; median after a warm-up step. Grasps/s = views x grasps "
         "per step / median step time. `acbins train --preset paper|cpu-small`.",
         "",
-        "| preset | views x grasps | timed steps | s/step | grasps/s |",
-        "|---|---:|---:|---:|---:|",
+        "| preset | precision | views x grasps | timed steps | s/step | grasps/s |",
+        "|---|---|---:|---:|---:|---:|",
     ]
-    for preset, views, grasps, steps in rows:
-        s = measure(preset, views, grasps, steps, device)
-        out.append(
-            f"| {preset} | {views} x {grasps} | {steps} | {s:.3f} | {views * grasps / s:,.1f} |"
-        )
+    if device.startswith("cuda"):
+        out[2:2] = [f"GPU: {torch.cuda.get_device_name(0)}.", ""]
+    else:
+        out[2:2] = [NO_GPU, ""]
+    for preset, views, grasps, steps, amp in rows:
+        s = measure(preset, views, grasps, steps, device, amp)
+        prec = "bf16 autocast" if amp else "fp32"
+        out.append(f"| {preset} | {prec} | {views} x {grasps} | {steps} | {s:.3f} | "
+                   f"{views * grasps / s:,.1f} |")  # fmt: skip
     return [*out, ""]
 
 

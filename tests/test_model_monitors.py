@@ -119,8 +119,9 @@ def test_held_out_sampling_judges_fixed_views_with_the_oracle(store):
 
 def _cfg(store: Path, out: Path, **kw) -> TrainConfig:
     return TrainConfig(store=str(store), model="gonet", out=str(out), epochs=kw.pop("epochs", 2),
-                       batch_size=2, grasps=8, lr=1e-3, device="cpu", monitor_views=3,
-                       monitor_samples=8, **kw)  # fmt: skip
+                       batch_size=2, grasps=8, lr=1e-3, device="cpu",
+                       monitor_views=kw.pop("monitor_views", 3), monitor_samples=8,
+                       **kw)  # fmt: skip
 
 
 def _trainer(cfg: TrainConfig, **kw) -> Trainer:
@@ -169,3 +170,22 @@ def test_training_refuses_a_bad_schedule_and_auc_without_a_monitor(store, tmp_pa
     with pytest.raises(TrainError, match="sample monitor"):
         _trainer(_cfg(store, tmp_path / "b", select="sample_auc"))
     assert _trainer(_cfg(store, tmp_path / "c")).select == "loss"
+
+
+def test_amp_is_a_disabled_autocast_on_the_cpu(store, tmp_path):
+    a = _trainer(_cfg(store, tmp_path / "a", epochs=1, monitor_views=0))
+    b = _trainer(_cfg(store, tmp_path / "b", epochs=1, monitor_views=0, amp=True))
+    assert b.cfg.amp and not b._autocast()._enabled  # asked for, but off on the CPU
+    ra, rb = a.fit(max_steps=3), b.fit(max_steps=3)
+    assert ra["loss"] == rb["loss"]  # same steps, same numbers: nothing was autocast
+
+
+def test_bench_train_times_the_amp_path_on_the_cpu():
+    import sys
+
+    from conftest import ROOT
+
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.bench_train import measure
+
+    assert measure("cpu-small", 1, 2, 1, "cpu", amp=True) > 0
