@@ -114,3 +114,17 @@ def test_pooled_intervals_cover_every_pooled_method():
     p = pooled["gonet[y8p4]/pca"]["topk_success"]
     assert p["seeds"] == 2 and p["lo"] <= p["estimate"] <= p["hi"]
     assert "| gonet[y8p4]/pca | 2 |" in "\n".join(C.pooled_markdown(pooled))
+
+
+def test_only_runs_that_differ_in_the_seed_pool():
+    base = {"model": "gonet", "ny": 8, "np": 4, "kl_schedule": "constant", "seed": 0, "out": "a"}
+    labels = ["y8p4", "y8p4#2", "y8p4#3", "y4p2"]
+    configs = [base, base | {"seed": 1, "out": "b"}, base | {"kl_schedule": "warmup"},
+               base | {"ny": 4, "np": 2}]  # fmt: skip
+    mapping = C.seed_groups(labels, configs)
+    assert mapping == {"y8p4": "y8p4", "y8p4#2": "y8p4", "y8p4#3": "y8p4#3", "y4p2": "y4p2"}
+    g = C.groups(Mth.method_names(labels, graspnets=["", "#2"]), mapping)
+    assert g["gonet[y8p4]/pca"] == ["gonet[y8p4]/pca", "gonet[y8p4#2]/pca"]
+    assert g["gonet[y8p4#3]/pca"] == ["gonet[y8p4#3]/pca"]  # another model, not a seed
+    assert set(g["graspnet[y8p4]/pca"]) == {"graspnet[y8p4]/pca", "graspnet[y8p4#2]/pca",
+                                            "graspnet#2[y8p4]/pca", "graspnet#2[y8p4#2]/pca"}

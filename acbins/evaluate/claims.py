@@ -5,9 +5,12 @@ the claim says is ``>= margin``; :mod:`acbins.evaluate.intervals` gives the pair
 bootstrap 95% interval (objects resampled, each method's training seeds resampled) and the
 verdict (``holds`` only when the whole interval clears the margin).
 
-Methods are pooled over training seeds: runs of one resolution given twice (``y8p4``,
-``y8p4#2``: :func:`acbins.evaluate.methods.run_labels`) and repeated ``--graspnet`` runs
-(``graspnet``, ``graspnet#2``) are seeds of one model (:func:`seed_group`).
+Methods are pooled over training seeds: GoNet runs whose training settings differ only in the
+seed (and where they ran: :data:`SEED_FREE`) are seeds of one model, named by the first one's
+label (``y8p4``, ``y8p4#2`` -> ``y8p4``; the runner records the mapping as
+``runs["seed_groups"]``, :func:`seed_groups`); a run of the same resolution with other settings
+stays its own model. Repeated ``--graspnet`` runs (``graspnet``, ``graspnet#2``) are seeds of
+one GraspNet (the runner refuses them when they differ in more than the seed).
 
 The paper's claims are compared on the paper's own metric (REFERENCES.md): **top-k success**
 (best 20 of 400 by the evaluator) for the success claims, the ratio kept for the bin claim,
@@ -27,6 +30,10 @@ from acbins.evaluate.intervals import bootstrap_mean, paired_bootstrap, verdict
 from acbins.seeds import Stream, rng_for
 
 _SEED = re.compile(r"#\d+")
+_GRASPNET_SEED = re.compile(r"^graspnet#\d+")
+_LABEL = re.compile(r"\[([^\]]+)\]")
+# training settings that do not make another model: the seed, and where / how it ran
+SEED_FREE = ("seed", "out", "store", "device", "workers", "log_every")
 POOLED_METRICS = ("ratio_kept", "success", "topk_success", "topk_success_physics", "coverage",
                   "auc")  # fmt: skip
 
@@ -62,16 +69,40 @@ CLAIMS = (
 )  # fmt: skip
 
 
-def seed_group(method: str) -> str:
-    """The pooled name of a method: training-seed suffixes (``#2``...) removed."""
-    return _SEED.sub("", method)
+def seed_key(train_config: dict[str, Any]) -> str:
+    """What makes two runs the same model: their training settings but :data:`SEED_FREE`."""
+    import json
+
+    return json.dumps({k: v for k, v in sorted(train_config.items()) if k not in SEED_FREE},
+                      sort_keys=True, default=str)  # fmt: skip
 
 
-def groups(methods: Sequence[str]) -> dict[str, list[str]]:
+def seed_groups(labels: Sequence[str], configs: Sequence[dict[str, Any]]) -> dict[str, str]:
+    """GoNet run label -> the label of its model (the first run with the same resolution and
+    :func:`seed_key`)."""
+    first: dict[tuple[str, str], str] = {}
+    out = {}
+    for lab, cfg in zip(labels, configs, strict=True):
+        key = (lab.split("#", 1)[0], seed_key(cfg))
+        out[lab] = first.setdefault(key, lab)
+    return out
+
+
+def seed_group(method: str, mapping: dict[str, str] | None = None) -> str:
+    """The pooled name of a method: a GraspNet seed's ``#n`` removed, and its GoNet label
+    replaced by its model's (``mapping``: :func:`seed_groups`; without one every ``#n`` label
+    suffix is taken for a seed)."""
+    method = _GRASPNET_SEED.sub("graspnet", method)
+    if mapping is None:
+        return _SEED.sub("", method)
+    return _LABEL.sub(lambda m: f"[{mapping.get(m.group(1), m.group(1))}]", method, count=1)
+
+
+def groups(methods: Sequence[str], mapping: dict[str, str] | None = None) -> dict[str, list[str]]:
     """Pooled name -> its methods (one per training seed), in table order."""
     out: dict[str, list[str]] = {}
     for m in methods:
-        out.setdefault(seed_group(m), []).append(m)
+        out.setdefault(seed_group(m, mapping), []).append(m)
     return out
 
 
@@ -94,7 +125,7 @@ def pooled_intervals(result: Any, seed: int = 0) -> dict[str, dict[str, dict[str
     with its bootstrap 95% interval and the number of seeds."""
     objs = sorted({o for m in result.per_object.values() for o in m})
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for g, members in groups(result.methods).items():
+    for g, members in groups(result.methods, result.runs.get("seed_groups")).items():
         out[g] = {}
         for metric in POOLED_METRICS:
             a = values(result.per_object, members, metric, objs)
@@ -109,8 +140,10 @@ def claims(result: Any, seed: int = 0) -> list[dict[str, Any]]:
     """Every claim of :data:`CLAIMS` that the result's methods allow, per pooled GoNet
     resolution: estimate, 95% interval, objects, seeds per side and verdict."""
     objs = sorted({o for m in result.per_object.values() for o in m})
-    pooled = groups(result.methods)
-    labels = list(dict.fromkeys(seed_group(lab) for lab in result.runs.get("gonet", {})))
+    mapping = result.runs.get("seed_groups")
+    pooled = groups(result.methods, mapping)
+    gonet = list(result.runs.get("gonet", {}))
+    labels = list(dict.fromkeys(mapping[lab] if mapping else _SEED.sub("", lab) for lab in gonet))
     rows = []
     for lab in labels:
         for key, text, metric, a, b, stat, margin, source in CLAIMS:
@@ -201,5 +234,6 @@ def pooled_markdown(pooled: dict[str, dict[str, dict[str, float]]]) -> list[str]
     return lines
 
 
-__all__ = ["CLAIMS", "POOLED_METRICS", "claims", "groups", "markdown", "pooled_intervals",
-           "pooled_markdown", "seed_group", "values"]  # fmt: skip
+__all__ = ["CLAIMS", "POOLED_METRICS", "SEED_FREE", "claims", "groups", "markdown",
+           "pooled_intervals", "pooled_markdown", "seed_group", "seed_groups", "seed_key",
+           "values"]  # fmt: skip

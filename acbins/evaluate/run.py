@@ -63,6 +63,7 @@ from acbins import se3
 from acbins.evaluate import metrics as M
 from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
 from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, geometric_grasps
+from acbins.evaluate.claims import seed_groups, seed_key
 from acbins.evaluate.judges import Judges, check_judge, make_judges
 from acbins.evaluate.methods import (
     STRATEGIES,
@@ -75,6 +76,7 @@ from acbins.evaluate.methods import (
 )
 from acbins.evaluate.refine import METHODS as REFINE_METHODS
 from acbins.evaluate.refine import refine_poses
+from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
 from acbins.model.negatives import find_mesh
@@ -196,6 +198,11 @@ class _Runs:
     graspnet_seeds: list[LoadedRun] = field(default_factory=list)
 
 
+def _train_config(run: LoadedRun) -> dict[str, Any]:
+    """The training settings recorded in a run's checkpoint (empty for older runs)."""
+    return dict(checkpoint.load(run.checkpoint).meta.get("train_config") or {})
+
+
 def _load_runs(cfg: EvalConfig) -> _Runs:
     gonets = [load_run(p, cfg.device) for p in cfg.gonet]
     for r in gonets:
@@ -206,6 +213,13 @@ def _load_runs(cfg: EvalConfig) -> _Runs:
         if not (isinstance(graspnet.model, GraspCVAE) and graspnet.model.spec is None):
             raise ValueError(f"{graspnet.checkpoint} is not a GraspNet (unconstrained) run")
     graspnet = graspnets[0]
+    keys = {seed_key(_train_config(r)) for r in graspnets}
+    if len(keys) > 1:
+        raise ValueError(
+            "the --graspnet runs are pooled as training seeds of one model, but their training "
+            "settings differ in more than the seed: "
+            + ", ".join(str(r.checkpoint) for r in graspnets)
+        )
     evaluator = load_run(cfg.evaluator, cfg.device)
     if not isinstance(evaluator.model, GraspEvaluator):
         raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
@@ -280,6 +294,7 @@ def run_evaluation(
             },
             "graspnet": str(runs.graspnet.checkpoint),
             "graspnet_seeds": [str(r.checkpoint) for r in runs.graspnet_seeds],
+            "seed_groups": seed_groups(runs.labels, [_train_config(r) for r in runs.gonets]),
             "evaluator": str(runs.evaluator.checkpoint),
         },
         methods=methods,
