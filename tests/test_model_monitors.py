@@ -189,3 +189,25 @@ def test_bench_train_times_the_amp_path_on_the_cpu():
     from benchmarks.bench_train import measure
 
     assert measure("cpu-small", 1, 2, 1, "cpu", amp=True) > 0
+
+
+def test_train_cli_takes_the_schedule_options_and_refuses_bad_ones(store, tmp_path):
+    import typer
+    from typer.testing import CliRunner
+
+    from acbins.cli.train import train
+
+    app = typer.Typer()
+    app.command("train")(train)
+    app.command("noop")(lambda: None)
+    base = ["train", str(store), "--preset", "cpu-small", "--device", "cpu", "--epochs", "1"]
+    bad = CliRunner().invoke(app, [*base, "--kl-schedule", "warmup", "--out", str(tmp_path / "a")])
+    assert bad.exit_code == 2 and "kl-warmup" in bad.output
+    ok = CliRunner().invoke(app, [*base, "--kl-schedule", "cyclical", "--kl-cycle", "10",
+                                  "--free-bits", "0.2", "--out", str(tmp_path / "b")])  # fmt: skip
+    assert ok.exit_code == 0, ok.output
+    assert "no held-out mesh reachable" in ok.output  # the factory store has no source folder
+    rows = [r for r in read_metrics(tmp_path / "b" / "metrics.jsonl") if r["kind"] == "epoch"]
+    assert rows[0]["best_by"] == "loss" and len(rows[0]["val_kl_per_dim"]) == 4
+    cfg = __import__("json").loads((tmp_path / "b" / "config.json").read_text())["train"]
+    assert cfg["kl_schedule"] == "cyclical" and cfg["free_bits"] == 0.2
