@@ -112,7 +112,8 @@ def values(per_object: dict[str, dict[str, dict[str, float]]], members: Sequence
     rows = []
     for m in members:
         po = per_object.get(m, {})
-        rows.append([float(po.get(o, {}).get(metric, math.nan)) for o in objects])
+        got = [po.get(o, {}).get(metric) for o in objects]  # None: NaN in a report.json
+        rows.append([math.nan if x is None else float(x) for x in got])
     return np.asarray(rows, dtype=np.float64).reshape(len(members), len(objects))
 
 
