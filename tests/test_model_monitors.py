@@ -144,10 +144,22 @@ def test_epochs_log_the_monitors_and_best_is_chosen_by_the_sample_auc(store, tmp
         assert len(r["val_kl_per_dim"]) == 4 and 0 <= r["val_active_units"] <= 4
         assert r["val_spread_cm"] >= 0 and r["val_spread_deg"] >= 0
         assert 0 <= r["val_sample_coverage"] <= 1 and r["best_by"] == "sample_auc"
-    # best.pt is the epoch with the highest held-out AUC (the first one on ties)
-    aucs = [r["val_sample_auc"] for r in rows]
-    best = int(np.argmax(aucs))
-    assert [r["is_best"] for r in rows][best] and t.best == pytest.approx(-aucs[best])
+    # best.pt: the highest held-out AUC among the epochs that keep enough in bin, else the
+    # highest in-bin ratio
+    score = [-r["val_sample_auc"] if r["val_sample_in_bin"] >= 0.9 else 1 - r["val_sample_in_bin"]
+             for r in rows]  # fmt: skip
+    best = int(np.argmin(score))
+    assert [r["is_best"] for r in rows][best] and t.best == pytest.approx(score[best])
+
+
+def test_auc_selection_needs_the_in_bin_ratio(store, tmp_path):
+    t = _trainer(_cfg(store, tmp_path / "r", select="loss"))
+    t.cfg = t.cfg.__class__(**{**t.cfg.as_dict(), "select": "sample_auc"})
+    good = {"sample_auc": 0.02, "sample_in_bin": 0.95}
+    ungated = {"sample_auc": 0.5, "sample_in_bin": 0.3}
+    assert t._score(good) == pytest.approx(-0.02)
+    assert t._score(ungated) == pytest.approx(0.7) and t._score(ungated) > t._score(good)
+    assert t._score({"sample_auc": 0.5, "sample_in_bin": 0.5}) < t._score(ungated)
 
 
 def test_point_order_shuffle_permutes_the_valid_points_only(store):

@@ -98,6 +98,7 @@ class TrainConfig:
     free_bits: float = 0.0  # nats per latent dimension (0: none, as in the papers)
     point_order: str = "shuffle"  # stored | shuffle: each view's point order (acbins.data)
     select: str = "auto"  # best.pt by: loss | sample_auc | auto
+    select_min_in_bin: float = 0.9  # sample_auc: only checkpoints keeping this much in bin
     monitor_views: int = 8  # held-out views of the latent monitors (0: none)
     monitor_samples: int = 32  # samples per view and bin of the spread monitor
     amp: bool = False  # CUDA: bfloat16 autocast of the forward pass
@@ -488,10 +489,17 @@ class Trainer:
         return "sample_auc" if cvae and self.sample_monitor is not None else "loss"
 
     def _score(self, val: dict[str, Any]) -> float:
-        """Lower is better: the validation loss, or minus the held-out sample AUC."""
+        """Lower is better: the validation loss, or minus the held-out sample AUC. By AUC a
+        checkpoint whose monitored samples land in the asked bin less often than
+        ``select_min_in_bin`` is not eligible (the AUC counts kept samples only, so an
+        untrained sampler can score well on the few it keeps): it scores ``1 - in_bin``, worse
+        than any eligible one, so best.pt still follows the in-bin ratio until one is."""
         if self.select == "sample_auc":
-            auc = val.get("sample_auc", math.nan)
-            return -float(auc) if math.isfinite(auc) else math.inf
+            auc = float(val.get("sample_auc", math.nan))
+            kept = float(val.get("sample_in_bin", 1.0))
+            if not math.isfinite(auc):
+                return math.inf
+            return -auc if kept >= self.cfg.select_min_in_bin else 1.0 - kept
         return float(val["loss"])
 
     def _loader(
