@@ -99,6 +99,14 @@ def train(
             "are reachable, else loss).",
         ),
     ] = "auto",
+    select_min_in_bin: Annotated[
+        float,
+        typer.Option(
+            "--select-min-in-bin", min=0.0, max=1.0,
+            help="sample_auc: a checkpoint is eligible only when this fraction of its "
+            "monitored samples lands in the asked bin.",
+        ),
+    ] = 0.9,
     monitor_views: Annotated[
         int,
         typer.Option(
@@ -150,6 +158,7 @@ def train(
         epochs=epochs, batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight,
         kl_warmup=kl_warmup, kl_schedule=kl_schedule, kl_cycle=kl_cycle, kl_ramp=kl_ramp,
         free_bits=free_bits, point_order=point_order, select=select,
+        select_min_in_bin=select_min_in_bin,
         monitor_views=monitor_views, amp=amp,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
