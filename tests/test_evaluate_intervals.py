@@ -128,3 +128,25 @@ def test_only_runs_that_differ_in_the_seed_pool():
     assert g["gonet[y8p4#3]/pca"] == ["gonet[y8p4#3]/pca"]  # another model, not a seed
     assert set(g["graspnet[y8p4]/pca"]) == {"graspnet[y8p4]/pca", "graspnet[y8p4#2]/pca",
                                             "graspnet#2[y8p4]/pca", "graspnet#2[y8p4#2]/pca"}
+
+
+def test_claims_from_an_existing_report_json(tmp_path, capsys):
+    import json
+    import sys
+
+    from conftest import ROOT
+
+    from acbins.evaluate.report import jsonable
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from claims_from_report import main
+
+    res = _result(0.08)
+    doc = jsonable(res.as_dict())
+    doc["runs"].pop("seed_groups", None)  # an older report: every GoNet run its own model
+    (tmp_path / "report.json").write_text(json.dumps(doc))
+    assert main([str(tmp_path / "report.json"), "--out", str(tmp_path / "c.md")]) == 0
+    text = (tmp_path / "c.md").read_text()
+    assert "`y8p4#2`" in text and "**holds**" in text  # two models here, not two seeds
+    (tmp_path / "bad.json").write_text("{}")
+    assert main([str(tmp_path / "bad.json")]) == 2
