@@ -38,7 +38,8 @@ POOLED_METRICS = ("ratio_kept", "success", "topk_success", "topk_success_physics
                   "auc")  # fmt: skip
 
 # (key, text, metric, method a, method b (None: a level), stat, margin, source)
-# methods are templates: {L} the pooled GoNet resolution
+# methods are templates: {L} the pooled GoNet model's label, {B} its resolution's first label
+# (where the non-learned baselines run: once per resolution)
 CLAIMS = (
     ("pca_vs_random", "GoNet: PCA bins above a random bin (top-k success)", "topk_success",
      "gonet[{L}]/pca", "gonet[{L}]/random", "diff", 0.0,
@@ -57,9 +58,9 @@ CLAIMS = (
     ("aim_coverage", "aim: GoNet's coverage at least 80% of GraspNet filtered to its bins",
      "coverage", "gonet[{L}]/pca", "graspnet[{L}]/pca", "ratio", 0.8, "issue 13"),
     ("aim_vs_bin_mean", "aim: GoNet's top-k success 10+ points above the per-bin mean grasp",
-     "topk_success", "gonet[{L}]/pca", "bin-mean[{L}]/pca", "diff", 0.10, "issue 13"),
+     "topk_success", "gonet[{L}]/pca", "bin-mean[{B}]/pca", "diff", 0.10, "issue 13"),
     ("aim_vs_geometric", "aim: GoNet's top-k success 10+ points above the geometric baseline",
-     "topk_success", "gonet[{L}]/pca", "geometric[{L}]/pca", "diff", 0.10, "issue 13"),
+     "topk_success", "gonet[{L}]/pca", "geometric[{B}]/pca", "diff", 0.10, "issue 13"),
     ("refined_vs_graspnet", "refined: GoNet (PCA) above GraspNet, both refined (top-k success)",
      "topk_success", "gonet[{L}]/pca+refine", "graspnet+refine", "diff", 0.0,
      "paper, simulation: about +8 points (6-DOF GraspNet refines)"),
@@ -148,7 +149,8 @@ def claims(result: Any, seed: int = 0) -> list[dict[str, Any]]:
     rows = []
     for lab in labels:
         for key, text, metric, a, b, stat, margin, source in CLAIMS:
-            ma, mb = a.format(L=lab), None if b is None else b.format(L=lab)
+            first = lab.split("#", 1)[0]
+            ma, mb = a.format(L=lab, B=first), None if b is None else b.format(L=lab, B=first)
             if ma not in pooled or (mb is not None and mb not in pooled):
                 continue
             va = values(result.per_object, pooled[ma], metric, objs)

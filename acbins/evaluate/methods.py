@@ -102,8 +102,9 @@ def method_names(
     out = [f"gonet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
     out += [f"graspnet{g}" for g in graspnets]
     out += [f"graspnet{g}[{lab}]/{s}" for g in graspnets for lab in labels for s in STRATEGIES]
-    if baselines:
-        out += [f"{b}[{lab}]/{s}" for b in BASELINES for lab in labels for s in STRATEGIES]
+    if baselines:  # once per resolution: under its first run's label (no "#n")
+        firsts = [lab for lab in labels if "#" not in lab]
+        out += [f"{b}[{lab}]/{s}" for b in BASELINES for lab in firsts for s in STRATEGIES]
     if refined:
         out += [f"{m}+refine" for m in list(out)]
     return out

@@ -30,11 +30,12 @@ bin (:func:`acbins.evaluate.metrics.coverage_targets`). Top-k success uses a see
 best-scored kept ones.
 
 Issue 13 adds, each optional: the non-learned baselines ``bin-mean[R]/S`` and
-``geometric[R]/S`` (:mod:`acbins.evaluate.baselines`; asked the same bins as ``gonet[R]/S``,
-kept when they land in them), refinement of every method's kept samples by the evaluator
-(:mod:`acbins.evaluate.refine`; rows ``...+refine``; a refined sample that leaves its asked
-bin(s) is dropped), and the judge (:mod:`acbins.evaluate.judges`: ``oracle``, ``physics``, or
-``both``: the physics judge also judges every trial's top-k grasps, ``topk_success_physics``).
+``geometric[R]/S`` (:mod:`acbins.evaluate.baselines`; once per resolution, under its first
+run's label, asked the same bins as that ``gonet[R]/S``, kept when they land in them),
+refinement of every method's kept samples by the evaluator (:mod:`acbins.evaluate.refine`;
+rows ``...+refine``; a refined sample that leaves its asked bin(s) is dropped), and the judge
+(:mod:`acbins.evaluate.judges`: ``oracle``, ``physics``, or ``both``: the physics judge also
+judges every trial's top-k grasps, ``topk_success_physics``).
 
 Metrics are computed per trial (object, view, method), averaged over an object's views, then
 over objects (coverage over the trials that have targets). Everything is seeded by
@@ -320,15 +321,16 @@ def run_evaluation(
 
 
 def _fit_means(cfg: EvalConfig, store: Store, runs: _Runs) -> dict[str, BinMeans]:
-    """The per-bin mean grasps of every GoNet resolution, fitted once on the train split."""
+    """The per-bin mean grasps of every GoNet resolution, fitted once on the train split,
+    keyed by the label of the resolution's first run (the labels the baselines run under)."""
     if not cfg.baselines:
         return {}
-    fitted: dict[str, BinMeans] = {}
-    out = {}
+    out: dict[str, BinMeans] = {}
     for lab, run in zip(runs.labels, runs.gonets, strict=True):
-        if run.spec.name not in fitted:
-            fitted[run.spec.name] = fit_bin_means(store, run.spec, seed=cfg.seed)
-        out[lab] = fitted[run.spec.name]
+        # once per resolution, under its first run's label (the baselines do not depend on
+        # the GoNet run; more runs of one resolution would only repeat them)
+        if not any(m.spec == run.spec for m in out.values()):
+            out[lab] = fit_bin_means(store, run.spec, seed=cfg.seed)
     return out
 
 
