@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     lines += C.markdown(C.claims(res, seed))
     if args.compare:
         lines += ["", "## Comparisons asked on the command line", "",
-                  "| a | b | metric | a - b | 95% interval | objects | verdict (a - b >= 0) |",
+                  "| a | b | metric | a - b | 95% interval | objects | verdict (a - b > 0) |",
                   "|---|---|---|---|---|---|---|"]  # fmt: skip
         objs = sorted({o for m in res.per_object.values() for o in m})
         pooled = C.groups(res.methods, res.runs.get("seed_groups"))
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             ci = paired_bootstrap(va, vb, rng_for(Stream.BOOTSTRAP, seed, "compare", a, b, metric))
             lines.append(f"| {a} | {b} | {metric} | {ci['estimate']:+.4f} | [{ci['lo']:+.4f}, "
                          f"{ci['hi']:+.4f}] | {ci['objects']} | "
-                         f"{verdict(ci['lo'], ci['hi'], 0.0)} |")  # fmt: skip
+                         f"{verdict(ci['lo'], ci['hi'], 0.0, strict=True)} |")  # fmt: skip
     text = "\n".join(lines) + "\n"
     if args.out is not None:
         args.out.write_text(text)

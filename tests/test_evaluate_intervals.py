@@ -64,6 +64,13 @@ def test_verdicts(lo, hi, margin, want):
     assert verdict(lo, hi, margin) == want
 
 
+def test_a_tie_does_not_make_an_above_claim_hold():
+    assert verdict(0.0, 0.0, 0.0) == "holds"  # "at least": a tie satisfies it
+    assert verdict(0.0, 0.0, 0.0, strict=True) == "does not hold"  # "above": it does not
+    assert verdict(0.0, 0.1, 0.0, strict=True) == "inconclusive"
+    assert verdict(0.01, 0.1, 0.0, strict=True) == "holds"
+
+
 def test_seed_groups_pool_runs_of_one_resolution_and_graspnet_seeds():
     assert C.seed_group("gonet[y8p4#2]/pca") == "gonet[y8p4]/pca"
     assert C.seed_group("graspnet#3[y8p4#2]/random+refine") == "graspnet[y8p4]/random+refine"

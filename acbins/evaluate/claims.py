@@ -37,7 +37,8 @@ SEED_FREE = ("seed", "out", "store", "device", "workers", "log_every")
 POOLED_METRICS = ("ratio_kept", "success", "topk_success", "topk_success_physics", "coverage",
                   "auc")  # fmt: skip
 
-# (key, text, metric, method a, method b (None: a level), stat, margin, source)
+# (key, text, metric, method a, method b (None: a level), stat, margin, source); keys in
+# STRICT are "above" claims (a - b > margin), the others "at least" (>=)
 # methods are templates: {L} the pooled GoNet model's label, {B} its resolution's first label
 # (where the non-learned baselines run: once per resolution)
 CLAIMS = (
@@ -68,6 +69,10 @@ CLAIMS = (
      "topk_success_physics", "gonet[{L}]/pca", "graspnet", "diff", 0.0,
      "paper, simulation: about +8 points"),
 )  # fmt: skip
+
+
+STRICT = ("pca_vs_random", "gonet_vs_graspnet", "kept_vs_filtered", "refined_vs_graspnet",
+          "physics_vs_graspnet")  # fmt: skip
 
 
 def seed_key(train_config: dict[str, Any]) -> str:
@@ -168,7 +173,8 @@ def claims(result: Any, seed: int = 0) -> list[dict[str, Any]]:
                 "key": key, "resolution": lab, "claim": text, "metric": metric, "a": ma,
                 "b": mb, "stat": stat, "margin": margin, "source": source,
                 "seeds_a": len(pooled[ma]), "seeds_b": 0 if mb is None else len(pooled[mb]),
-                **ci, "verdict": verdict(ci["lo"], ci["hi"], margin),
+                "strict": key in STRICT,
+                **ci, "verdict": verdict(ci["lo"], ci["hi"], margin, key in STRICT),
             })  # fmt: skip
     return rows
 
@@ -189,11 +195,13 @@ def markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
         "",
         "## Claims, with per-object paired bootstrap 95% intervals",
         "",
-        "Each claim is `a - b >= margin` (a ratio `a / b`, or a level of `a`), on the metric of "
-        "the paper's own protocol (top-k: the evaluator's best 20 of 400 samples). The interval "
-        "resamples the held-out objects (paired: both methods the same objects) and each "
-        "method's training seeds. **holds**: the whole interval clears the margin; **does not "
-        "hold**: it lies wholly below; else **inconclusive**.",
+        "Each claim is `a - b > margin` (\"above\") or `a - b >= margin` (\"at least\"; a "
+        "ratio `a / b`, or a level of `a`), on the metric of the paper's own protocol (top-k: "
+        "the evaluator's best 20 of 400 samples). The interval resamples the held-out objects "
+        "(paired: both methods the same objects) and each method's training seeds. **holds**: "
+        "the whole interval clears the margin (for \"above\", lies strictly above it); **does "
+        "not hold**: it lies wholly below (for \"above\", at or below); else "
+        "**inconclusive**.",
         "",
         "| claim | GoNet | metric | estimate | 95% interval | margin | objects | seeds (a/b) | "
         "verdict | source |",

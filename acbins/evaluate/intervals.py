@@ -9,9 +9,11 @@ interval); the statistic is the mean over the drawn seeds and objects. **Paired*
 methods of a comparison use the same drawn objects, so per-object differences (an easy object
 is easy for both) cancel. Intervals are percentile intervals at 95%.
 
-Verdicts (:func:`verdict`) on a claim ``statistic >= margin``: ``holds`` when the whole interval
-lies at or above the margin, ``does not hold`` when it lies wholly below, else
-``inconclusive``. Nothing is called held on a point estimate alone.
+Verdicts (:func:`verdict`) on a claim ``statistic >= margin`` ("at least"): ``holds`` when the
+whole interval lies at or above the margin, ``does not hold`` when it lies wholly below, else
+``inconclusive``; on a strict claim ``statistic > margin`` ("above") the margin itself counts
+against it (an interval ``[0, 0]`` does not make "above" hold). Nothing is called held on a
+point estimate alone.
 """
 
 from __future__ import annotations
@@ -93,14 +95,15 @@ def paired_bootstrap(a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
     return {**_interval(est, boot, level), "objects": n_obj}
 
 
-def verdict(lo: float, hi: float, margin: float) -> str:
-    """``holds`` / ``does not hold`` / ``inconclusive`` for the claim ``value >= margin`` given
-    its interval ``[lo, hi]`` (see the module docstring); ``inconclusive`` without one."""
+def verdict(lo: float, hi: float, margin: float, strict: bool = False) -> str:
+    """``holds`` / ``does not hold`` / ``inconclusive`` for the claim ``value >= margin``
+    (``strict``: ``value > margin``, an "above" claim, which a tie does not satisfy) given its
+    interval ``[lo, hi]`` (see the module docstring); ``inconclusive`` without one."""
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return "inconclusive"
-    if lo >= margin:
+    if lo > margin or (lo == margin and not strict):
         return "holds"
-    if hi < margin:
+    if hi < margin or (hi == margin and strict):
         return "does not hold"
     return "inconclusive"
 
