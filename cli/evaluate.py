@@ -16,7 +16,14 @@ def evaluate(
         list[Path],
         typer.Option("--gonet", help="A GoNet run folder; repeat for a resolution ablation."),
     ],
-    graspnet: Annotated[Path, typer.Option("--graspnet", help="The GraspNet (baseline) run.")],
+    graspnet: Annotated[
+        list[Path],
+        typer.Option(
+            "--graspnet",
+            help="The GraspNet (baseline) run; repeat for more training seeds (rows graspnet#2"
+            " ..., pooled in the claims).",
+        ),
+    ],
     evaluator: Annotated[
         Path, typer.Option("--evaluator", help="The evaluator run that scores every sample.")
     ],
@@ -43,6 +50,33 @@ def evaluate(
             help="Processes over objects (0: one per core); the report is the same for any N.",
         ),
     ] = 1,
+    baselines: Annotated[
+        bool,
+        typer.Option(
+            "--baselines/--no-baselines",
+            help="Also evaluate the non-learned baselines: the per-bin mean grasp (fitted on the "
+            "train split) and the geometric one (bin centre direction at the cloud centroid).",
+        ),
+    ] = True,
+    judge: Annotated[
+        str,
+        typer.Option(
+            "--judge",
+            help="oracle (every sample), physics (the MuJoCo judge of acbins.sim, every kept "
+            "sample) or both (the oracle, and physics on every trial's top-k grasps).",
+        ),
+    ] = "oracle",
+    refine_steps: Annotated[
+        int,
+        typer.Option(
+            "--refine-steps", min=0,
+            help="Refine every method's kept samples with the evaluator for N steps and report "
+            "them as extra '+refine' rows (0: no refinement).",
+        ),
+    ] = 0,
+    refine: Annotated[
+        str, typer.Option("--refine", help="Refinement: gradient (capped steps) or metropolis.")
+    ] = "gradient",
 ) -> None:
     """Compare GoNet (PCA, random, top-down, top-down + PCA bins) with GraspNet (unconstrained
     and filtered to GoNet's bins): ratio kept, coverage, success, success-over-coverage AUC and
@@ -54,7 +88,8 @@ def evaluate(
     cfg = EvalConfig(
         store=str(store),
         gonet=tuple(str(p) for p in gonet),
-        graspnet=str(graspnet),
+        graspnet=str(graspnet[0]),
+        graspnet_seeds=tuple(str(p) for p in graspnet[1:]),
         evaluator=str(evaluator),
         objects=objects,
         views=views,
@@ -62,6 +97,10 @@ def evaluate(
         seed=seed,
         device=device,
         workers=workers,
+        baselines=baselines,
+        judge=judge,
+        refine_steps=refine_steps,
+        refine=refine,
     )
     with progress_bar() as bar:
         task = bar.add_task("objects", total=None)
