@@ -6,15 +6,17 @@ judges of one object from its mesh:
 
 * ``oracle``: :class:`acbins.grasps.oracle.GraspOracle` on the full mesh (collision, contact,
   friction cone) judges every sample; what labelled the built-in data.
-* ``physics``: the physics judge (MuJoCo, :mod:`acbins.sim`, being built) judges every kept
-  sample. About 50 grasps/s a core (REFERENCES.md): for small runs.
+* ``physics``: the physics judge (Acronym's shake test in MuJoCo, :class:`acbins.sim.PhysicsJudge`,
+  its scene built once per object) judges every kept sample. About 80 grasps/s a core
+  (BENCHMARKS.md): for small runs.
 * ``both``: the oracle judges every sample, and the physics judge *also* judges the top-k
   grasps of every trial (at most ``topk`` each), reported beside the oracle's top-k success as
   ``topk_success_physics``.
 
-The physics judge is found at :data:`PHYSICS_JUDGE` (module, function): a function
-``f(mesh: trimesh.Trimesh, poses: np.ndarray (N, 4, 4), object frame) -> np.ndarray (N,) bool``.
-Until that module exists, asking for it is refused with a clear error (exit code 2).
+The physics judge is found at :data:`PHYSICS_JUDGE` (module, class): a class built from the
+mesh whose ``judge(poses)`` returns a result with a ``success`` array; a test may instead pass
+a plain function ``f(mesh, poses) -> bool (N,)``. Where MuJoCo or CoACD cannot be imported,
+asking for it is refused with a clear error (exit code 2).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -29,8 +32,8 @@ import trimesh
 from acbins.grasps.oracle import GraspOracle
 
 JUDGES = ("oracle", "physics", "both")
-# where the physics judge lives (the physics issue): change here when it lands elsewhere
-PHYSICS_JUDGE = ("acbins.sim", "judge_grasps")
+# where the physics judge lives: a class made from the mesh, with judge(poses).success
+PHYSICS_JUDGE = ("acbins.sim.judge", "PhysicsJudge")
 
 Judge = Callable[[np.ndarray], np.ndarray]
 
@@ -40,16 +43,27 @@ class JudgeUnavailable(ValueError):
 
 
 def physics_function() -> Callable[[trimesh.Trimesh, np.ndarray], np.ndarray]:
-    """The physics judge's function (see :data:`PHYSICS_JUDGE`), or :class:`JudgeUnavailable`."""
+    """``f(mesh, poses) -> success (N,)`` of the physics judge (see :data:`PHYSICS_JUDGE`),
+    building one judge per mesh and reusing it (its scene costs ~0.3 s, a grasp ~13 ms), or
+    :class:`JudgeUnavailable`."""
     module, name = PHYSICS_JUDGE
     try:
-        fn = getattr(importlib.import_module(module), name)
+        cls = getattr(importlib.import_module(module), name)
     except (ImportError, AttributeError) as e:
         raise JudgeUnavailable(
-            f"--judge physics/both needs the physics judge {module}.{name} (the MuJoCo judge "
-            f"of the physics issue), which is not available: {e}"
+            f"--judge physics/both needs the physics judge {module}.{name} (MuJoCo and CoACD), "
+            f"which cannot be imported here: {e}"
         ) from None
-    return fn
+    made: dict[int, Any] = {}
+
+    def judge(mesh: trimesh.Trimesh, poses: np.ndarray) -> np.ndarray:
+        key = id(mesh)
+        if key not in made:
+            made.clear()  # one object at a time: keep only the current mesh's scene
+            made[key] = (mesh, cls(mesh))
+        return np.asarray(made[key][1].judge(poses).success, dtype=bool)
+
+    return judge
 
 
 @dataclass
