@@ -9,6 +9,11 @@ from typing import Annotated
 
 import typer
 
+from acbins.cli.console import NpOption, NyOption
+from acbins.model.config import TrainConfig
+
+_D = TrainConfig(store="")  # the defaults of the options below: one home, the config type
+
 
 class Preset(StrEnum):
     paper = "paper"
@@ -23,13 +28,13 @@ class Kind(StrEnum):
 
 def train(
     store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to train from.")],
-    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind.gonet,
+    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     out: Annotated[
         Path, typer.Option("--out", help="Run folder: metrics.jsonl, loss.png, last/best.pt.")
-    ] = Path("run"),
-    ny: Annotated[int, typer.Option("--ny", min=1, help="Yaw bins (GoNet's condition).")] = 8,
-    np_: Annotated[int, typer.Option("--np", min=1, help="Pitch bins.")] = 4,
-    epochs: Annotated[int, typer.Option("--epochs", min=1)] = 10,
+    ] = Path(_D.out),
+    ny: NyOption = _D.bins.ny,
+    np_: NpOption = _D.bins.np,
+    epochs: Annotated[int, typer.Option("--epochs", min=1)] = _D.epochs,
     time_limit: Annotated[
         float | None,
         typer.Option(
@@ -47,7 +52,7 @@ def train(
             "no BatchNorm, lr 1e-3, 8 views x 16 grasps; see docs/learning.md). The options "
             "below override it.",
         ),
-    ] = Preset.paper,
+    ] = Preset(_D.preset),
     batch_size: Annotated[
         int | None, typer.Option("--batch-size", min=1, help="Views per step (paper: 8).")
     ] = None,
@@ -55,14 +60,14 @@ def train(
         int | None, typer.Option("--grasps", min=1, help="Grasps per view (paper: 64).")
     ] = None,
     lr: Annotated[float | None, typer.Option("--lr", help="Adam learning rate (2e-4).")] = None,
-    kl_weight: Annotated[float, typer.Option("--kl-weight", help="KL weight eta.")] = 0.01,
+    kl_weight: Annotated[float, typer.Option("--kl-weight", help="KL weight eta.")] = _D.kl_weight,
     kl_warmup: Annotated[
         int,
         typer.Option(
             "--kl-warmup", min=0,
             help="Steps over which eta ramps from 0 (0: constant, as in the papers).",
         ),
-    ] = 0,
+    ] = _D.kl_warmup,
     kl_schedule: Annotated[
         str,
         typer.Option(
@@ -70,18 +75,20 @@ def train(
             help="constant (the papers': eta always), warmup (linear from 0 over --kl-warmup "
             "steps) or cyclical (ramps over --kl-ramp of every --kl-cycle steps).",
         ),
-    ] = "constant",
-    kl_cycle: Annotated[int, typer.Option("--kl-cycle", min=0, help="Cyclical: steps.")] = 0,
+    ] = _D.kl_schedule,
+    kl_cycle: Annotated[int, typer.Option("--kl-cycle", min=0, help="Cyclical: steps.")] = (
+        _D.kl_cycle
+    ),
     kl_ramp: Annotated[
         float, typer.Option("--kl-ramp", help="Cyclical: fraction of a cycle spent ramping.")
-    ] = 0.5,
+    ] = _D.kl_ramp,
     free_bits: Annotated[
         float,
         typer.Option(
             "--free-bits", min=0.0,
             help="Nats per latent dimension below which KL is not penalised (0: none).",
         ),
-    ] = 0.0,
+    ] = _D.free_bits,
     point_order: Annotated[
         str,
         typer.Option(
@@ -89,7 +96,7 @@ def train(
             help="shuffle (each view's points in a seeded random order, as evaluation feeds "
             "them) or stored (the store's farthest-point order).",
         ),
-    ] = "shuffle",
+    ] = _D.point_order,
     select: Annotated[
         str,
         typer.Option(
@@ -98,7 +105,7 @@ def train(
             "the oracle), loss, or auto (sample_auc for GoNet/GraspNet when the store's meshes "
             "are reachable, else loss).",
         ),
-    ] = "auto",
+    ] = _D.select,
     select_min_in_bin: Annotated[
         float,
         typer.Option(
@@ -106,14 +113,14 @@ def train(
             help="sample_auc: a checkpoint is eligible only when this fraction of its "
             "monitored samples lands in the asked bin.",
         ),
-    ] = 0.9,
+    ] = _D.select_min_in_bin,
     monitor_views: Annotated[
         int,
         typer.Option(
             "--monitor-views", min=0,
             help="Held-out views of the per-epoch monitors (latent, spread, oracle). 0: none.",
         ),
-    ] = 8,
+    ] = _D.monitor_views,
     monitor_evaluator: Annotated[
         Path | None,
         typer.Option(
@@ -124,14 +131,16 @@ def train(
     ] = None,
     amp: Annotated[
         bool, typer.Option("--amp", help="CUDA: bfloat16 autocast (ignored on the CPU).")
-    ] = False,
+    ] = _D.amp,
     width: Annotated[
         float | None,
         typer.Option("--width", help="PointNet++ channel factor (paper: 1, cpu-small: 0.25)."),
     ] = None,
-    device: Annotated[str, typer.Option("--device", help="auto, cpu or cuda.")] = "auto",
-    workers: Annotated[int, typer.Option("--workers", min=0, help="DataLoader workers.")] = 0,
-    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
+    device: Annotated[str, typer.Option("--device", help="auto, cpu or cuda.")] = _D.device,
+    workers: Annotated[int, typer.Option("--workers", min=0, help="DataLoader workers.")] = (
+        _D.workers
+    ),
+    seed: Annotated[int, typer.Option("--seed", min=0)] = _D.seed,
     hard_negatives: Annotated[
         int,
         typer.Option(
@@ -139,7 +148,7 @@ def train(
             help="Evaluator: perturbed successful grasps per view, labelled by the oracle on "
             "the object's mesh (found through the store's source folder). 0: none.",
         ),
-    ] = 32,
+    ] = _D.hard_negatives,
     resume: Annotated[
         bool, typer.Option("--resume", help="Continue the run in --out exactly where it stopped.")
     ] = False,
@@ -150,11 +159,12 @@ def train(
     """
     import torch
 
-    from acbins.cli.console import console, progress_bar
+    from acbins.cli.console import bin_spec_option, console, progress_bar
     from acbins.model.train import Trainer, TrainError, defaults_text, preset_config
 
     cfg = preset_config(
-        preset.value, store=str(store), model=model.value, out=str(out), ny=ny, np=np_,
+        preset.value, store=str(store), model=model.value, out=str(out),
+        bins=bin_spec_option(ny, np_),
         epochs=epochs, batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight,
         kl_warmup=kl_warmup, kl_schedule=kl_schedule, kl_cycle=kl_cycle, kl_ramp=kl_ramp,
         free_bits=free_bits, point_order=point_order, select=select,

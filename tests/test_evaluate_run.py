@@ -48,7 +48,7 @@ def setup(tmp_path_factory) -> dict[str, Path]:
              ("ev", "evaluator", None, None))  # fmt: skip
     for name, kind, ny, np_ in kinds:
         cfg = TrainConfig(
-            store=str(fs.path), model=kind, out=str(root / name), ny=ny or 8, np=np_ or 4,
+            store=str(fs.path), model=kind, out=str(root / name), bins=BinSpec(ny or 8, np_ or 4),
             batch_size=2, grasps=8, device="cpu", hard_negatives=0,
         )  # fmt: skip
         t = Trainer(cfg, model_config=ModelConfig(kind, ny, np_, backbone=TINY), log=lambda s: 0)

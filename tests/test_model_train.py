@@ -65,7 +65,7 @@ def test_resume_gives_identical_next_steps(store, tmp_path):
 
 def test_refusals(store, tmp_path):
     with pytest.raises(TrainError, match="no labels y16p8"):
-        _trainer(store, tmp_path / "r", ny=16, np=8)
+        _trainer(store, tmp_path / "r", bins=BinSpec(16, 8))
     _trainer(store, tmp_path / "r", epochs=1).fit()
     with pytest.raises(TrainError, match="already here"):
         _trainer(store, tmp_path / "r")

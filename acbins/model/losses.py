@@ -14,9 +14,9 @@ from __future__ import annotations
 import torch
 
 from acbins.conventions import CONTROL_POINTS
+from acbins.model.config import KL_WEIGHT
 from acbins.model.klschedule import kl_objective
 
-KL_WEIGHT = 0.01  # 6-DOF GraspNet and GoNet: constant KL weight
 # the rolled gripper's control points are the original ones with the two fingers swapped
 _SYMMETRIC_ORDER = (0, 1, 3, 2, 5, 4)
 

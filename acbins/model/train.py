@@ -40,7 +40,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -53,9 +53,9 @@ from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
 from acbins.errors import AcbinsError
 from acbins.model import checkpoint
+from acbins.model.config import TrainConfig
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
-from acbins.model.klschedule import KLSchedule
-from acbins.model.losses import KL_WEIGHT, cvae_loss, evaluator_loss
+from acbins.model.losses import cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.monitors import bin_spread, latent_usage, monitor_batch
 from acbins.model.negatives import HardNegatives, MeshLookup
@@ -68,53 +68,6 @@ from acbins.store.reader import Store, open_store
 
 class TrainError(AcbinsError):
     """A training run that cannot start: wrong store, labels or run folder."""
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Settings of one training run (lengths in metres, as everywhere)."""
-
-    store: str
-    model: str = "gonet"  # gonet | graspnet | evaluator
-    out: str = "run"
-    ny: int = 8
-    np: int = 4
-    epochs: int = 10
-    batch_size: int = 8  # views per step
-    grasps: int = 64  # grasps per view (evaluator: positives + negatives)
-    lr: float = 2e-4
-    kl_weight: float = KL_WEIGHT
-    kl_warmup: int = 0  # steps over which the KL weight ramps from 0 to kl_weight (0: constant)
-    width: float | None = None  # PointNet++ channel factor; None: the preset's
-    device: str = "auto"
-    workers: int = 0
-    seed: int = 0
-    log_every: int = 1
-    hard_negatives: int = 32  # evaluator: oracle-labelled perturbed grasps per view (0: none)
-    preset: str = "paper"  # model sizes: a key of PRESETS
-    baselines: bool = True  # CVAEs: fit and log the mean-grasp baselines at start
-    kl_schedule: str = "constant"  # constant | warmup | cyclical (acbins.model.klschedule)
-    kl_cycle: int = 0  # cyclical: steps per cycle
-    kl_ramp: float = 0.5  # cyclical: fraction of a cycle the weight ramps over
-    free_bits: float = 0.0  # nats per latent dimension (0: none, as in the papers)
-    point_order: str = "shuffle"  # stored | shuffle: each view's point order (acbins.data)
-    select: str = "auto"  # best.pt by: loss | sample_auc | auto
-    select_min_in_bin: float = 0.9  # sample_auc: only checkpoints keeping this much in bin
-    monitor_views: int = 8  # held-out views of the latent monitors (0: none)
-    monitor_samples: int = 32  # samples per view and bin of the spread monitor
-    amp: bool = False  # CUDA: bfloat16 autocast of the forward pass
-
-    @property
-    def kl(self) -> KLSchedule:
-        return KLSchedule(self.kl_schedule, self.kl_weight, self.kl_warmup, self.kl_cycle,
-                          self.kl_ramp, self.free_bits)  # fmt: skip
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @property
-    def spec(self) -> BinSpec:
-        return BinSpec(self.ny, self.np)
 
 
 @dataclass(frozen=True)
@@ -221,7 +174,8 @@ def check_store(store: Store, cfg: TrainConfig) -> None:
         have = store.label_specs()
         if cfg.spec.name not in have:
             raise TrainError(
-                f"{store.path}: no labels {cfg.spec.name} (--ny {cfg.ny} --np {cfg.np}); the "
+                f"{store.path}: no labels {cfg.spec.name} (--ny {cfg.spec.ny} --np "
+                f"{cfg.spec.np}); the "
                 f"store has {', '.join(have) or 'no labels'}: label it first or pick those"
             )
     split = store.objects.split[store.done]

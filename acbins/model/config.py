@@ -1,0 +1,63 @@
+"""The settings of one training run (``acbins train``), without importing torch: the CLI reads
+its defaults from here, so ``acbins --help`` stays fast."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+from acbins.bins import BinSpec
+
+if TYPE_CHECKING:
+    from acbins.model.klschedule import KLSchedule
+
+KL_WEIGHT = 0.01  # 6-DOF GraspNet and GoNet: constant KL weight
+DEFAULT_BINS = BinSpec(8, 4)  # GoNet's real-world resolution (8 yaw x 4 pitch)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of one training run (lengths in metres, as everywhere)."""
+
+    store: str
+    model: str = "gonet"  # gonet | graspnet | evaluator
+    out: str = "run"
+    bins: BinSpec = DEFAULT_BINS  # GoNet's condition; the labels every model reads
+    epochs: int = 10
+    batch_size: int = 8  # views per step
+    grasps: int = 64  # grasps per view (evaluator: positives + negatives)
+    lr: float = 2e-4
+    kl_weight: float = KL_WEIGHT
+    kl_warmup: int = 0  # steps over which the KL weight ramps from 0 to kl_weight (0: constant)
+    width: float | None = None  # PointNet++ channel factor; None: the preset's
+    device: str = "auto"
+    workers: int = 0
+    seed: int = 0
+    log_every: int = 1
+    hard_negatives: int = 32  # evaluator: oracle-labelled perturbed grasps per view (0: none)
+    preset: str = "paper"  # model sizes: a key of PRESETS
+    baselines: bool = True  # CVAEs: fit and log the mean-grasp baselines at start
+    kl_schedule: str = "constant"  # constant | warmup | cyclical (acbins.model.klschedule)
+    kl_cycle: int = 0  # cyclical: steps per cycle
+    kl_ramp: float = 0.5  # cyclical: fraction of a cycle the weight ramps over
+    free_bits: float = 0.0  # nats per latent dimension (0: none, as in the papers)
+    point_order: str = "shuffle"  # stored | shuffle: each view's point order (acbins.data)
+    select: str = "auto"  # best.pt by: loss | sample_auc | auto
+    select_min_in_bin: float = 0.9  # sample_auc: only checkpoints keeping this much in bin
+    monitor_views: int = 8  # held-out views of the latent monitors (0: none)
+    monitor_samples: int = 32  # samples per view and bin of the spread monitor
+    amp: bool = False  # CUDA: bfloat16 autocast of the forward pass
+
+    @property
+    def kl(self) -> KLSchedule:
+        from acbins.model.klschedule import KLSchedule  # torch: only when training
+
+        return KLSchedule(self.kl_schedule, self.kl_weight, self.kl_warmup, self.kl_cycle,
+                          self.kl_ramp, self.free_bits)  # fmt: skip
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @property
+    def spec(self) -> BinSpec:
+        return self.bins
