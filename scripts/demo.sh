@@ -13,9 +13,11 @@ step() { echo; echo "== $*"; }
 step "synth: $OBJECTS built-in objects, 2000 oracle-labelled grasps each"
 $ACBINS synth "$OUT/source" --objects "$OBJECTS" --seed 0
 
-step "check-labels: the oracle against the real Acronym mug's FleX labels"
+step "check-labels: the oracle, then the physics judge (first 200 grasps), against the real Acronym mug's FleX labels"
 if [ -d "$SAMPLE/grasps" ]; then
   $ACBINS check-labels "$SAMPLE"
+  # CoACD cuts the mug once (1.5-2.5 min here), then its pieces are cached by the mesh's digest
+  $ACBINS check-labels "$SAMPLE" --judge physics --max-grasps 200
 else
   echo "(skipped: $SAMPLE is absent)"
 fi
@@ -37,7 +39,12 @@ $ACBINS stats "$OUT/dataset.zarr" --ny 8 --np 4 --plot "$OUT/stats.png"
 $ACBINS stats "$OUT/dataset.zarr" --ny 8 --np 4 --json > "$OUT/stats.json"
 
 step "show: one view of the first object"
-$ACBINS show "$OUT/dataset.zarr" --object 0 --view 0 --ny 8 --np 4 --out "$OUT/view-0-0.png"
+$ACBINS show "$OUT/dataset.zarr" --object 0 --view 0 --ny 8 --np 4 --out "$OUT/view-0-0.png" \
+  --html "$OUT/object-0.html"
+
+step "curate: hold out whole categories, export the views as WebDataset shards"
+$ACBINS split "$OUT/dataset.zarr" --out "$OUT/by-category.zarr" --by category --test 0.2 --seed 0
+$ACBINS export "$OUT/dataset.zarr" --format webdataset --out "$OUT/webdataset" --ny 8 --np 4
 
 step "train: each model for about a minute on the CPU (--preset cpu-small, --time-limit)"
 for run in "gonet 90" "graspnet 60" "evaluator 60"; do

@@ -57,7 +57,7 @@ def one_line(text: str) -> bool:
 def read_only(path: Path):
     """``path`` and everything under it refuse writes: the kernel's immutable attribute when
     root (permission bits do not stop root), else the permission bits; skips the test where
-    neither works. (As tests/test_reliability_store.py makes its read-only disks.)"""
+    neither works (the read-only disks of the fault and reliability suites)."""
     if os.geteuid() == 0:
         if shutil.which("chattr") is None:
             pytest.skip("running as root and no chattr: nothing here makes a folder read-only")

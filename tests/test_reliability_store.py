@@ -17,7 +17,6 @@ No hook in the library: the real writer, records and zarr code meet the real err
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import resource
 import shutil
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from faults_helpers import read_only
 from pipeline_helpers import make_source
 from reliability_helpers import acbins_cmd, assert_same_store, cli_env, store_arrays
 from typer.testing import CliRunner
@@ -112,31 +112,6 @@ def test_a_second_render_on_a_store_in_use_is_refused_naming_the_holder(source, 
 
 
 # --- read-only disks --------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def read_only(path: Path):
-    """``path`` and everything under it refuse writes, for root too where the file system has
-    the immutable attribute; skips the test where nothing here can make it so."""
-    if os.geteuid() == 0:
-        if shutil.which("chattr") is None:
-            pytest.skip("running as root and no chattr: nothing here makes a folder read-only")
-        undo = ["chattr", "-R", "-i", str(path)]
-        on = subprocess.run(["chattr", "-R", "+i", str(path)], capture_output=True, text=True)
-        if on.returncode != 0:
-            subprocess.run(undo, capture_output=True)
-            pytest.skip(f"cannot make a folder read-only as root here: {on.stderr.strip()}")
-    else:
-        subprocess.run(["chmod", "-R", "a-w", str(path)], check=True)
-        undo = ["chmod", "-R", "u+w", str(path)]
-    try:
-        probe = path / ".probe"
-        with pytest.raises(OSError) as e:
-            probe.write_bytes(b"x")
-        assert e.value.errno in (errno.EPERM, errno.EACCES, errno.EROFS)
-        yield
-    finally:
-        subprocess.run(undo, check=True)
 
 
 def test_a_read_only_disk_refuses_the_run_and_leaves_the_store_as_it_was(

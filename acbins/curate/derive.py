@@ -58,6 +58,7 @@ from acbins.store.schema import (
 from acbins.store.shards import ShardFile
 from acbins.store.table import read_column
 from acbins.store.validate import CORE
+from acbins.store.writer import create_array
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -369,16 +370,7 @@ def _build(
     if missing:  # an older parent without an array later versions added: create it empty
         root = zarr.open_group(LocalStore(tmp), mode="r+")
         for s in missing:
-            root.create_array(
-                s.name,
-                shape=s.shape,
-                dtype=s.dtype,
-                chunks=s.chunks,
-                shards=s.shards,
-                compressors=s.compressor,
-                fill_value=s.fill_value,
-                dimension_names=s.dimension_names,
-            )
+            create_array(root, s)  # the writer's codecs (crc32c included), not a copy
 
     # -- shard files: linked (or copied); rewritten where views are dropped ---------------------
     placer = _Placer()

@@ -25,11 +25,11 @@ from acbins.store.schema import DoneRecord, LabelSpec
 from acbins.store.shards import ShardFile
 from acbins.store.writer import (
     _check_index,
-    _create,
     _now,
     _object_id,
     _open_array,
     _zstore,
+    create_array,
     first_difference,
 )
 
@@ -69,7 +69,7 @@ def create_labels(path: str | Path, spec_name: str, attrs: dict[str, Any] | None
         if existing.shape != aspec.shape:
             raise StoreMismatch(path, f"labels.{spec_name}.shape", existing.shape, aspec.shape)
     else:
-        arr = _create(zarr.open_group(_zstore(path), mode="r+"), aspec)
+        arr = create_array(zarr.open_group(_zstore(path), mode="r+"), aspec)
         arr.attrs.update(want)
     for kind in (layout.DONE, layout.FAILURES):
         records.ensure_group(path, layout.record_dir(kind, spec_name))

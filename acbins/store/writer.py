@@ -65,7 +65,8 @@ def _zstore(path: Path, read_only: bool = False) -> LocalStore:
     return LocalStore(path, read_only=read_only)
 
 
-def _create(group: zarr.Group, spec: layout.ArraySpec) -> zarr.Array:
+def create_array(group: zarr.Group, spec: layout.ArraySpec) -> zarr.Array:
+    """The array ``spec`` describes, in ``group``, with its codecs (crc32c included)."""
     return group.create_array(
         spec.name,
         shape=spec.shape,
@@ -234,7 +235,7 @@ def _build(path: Path, attrs: RootAttrs, table: list[ObjectEntry]) -> None:
     c = attrs.counts
     root = zarr.create_group(_zstore(path), attributes=attrs.model_dump(mode="json"))
     for spec in layout.object_arrays(c.objects):
-        arr = _create(root, spec)
+        arr = create_array(root, spec)
         if not c.objects:
             continue
         if spec.name == layout.OBJECT_SEED:
@@ -243,7 +244,7 @@ def _build(path: Path, attrs: RootAttrs, table: list[ObjectEntry]) -> None:
         col = [getattr(e, spec.name.split("/")[1]) for e in table]
         arr[:] = np.array(col, dtype=np.dtypes.StringDType() if spec.dtype is str else "f8")
     for spec in layout.data_arrays(c.objects, c.views, c.grasps, c.points):
-        _create(root, spec)
+        create_array(root, spec)
     root.create_group("labels")
     for kind in (layout.DONE, layout.FAILURES):
         records.ensure_group(path, f"{kind}/labels")
