@@ -18,6 +18,8 @@ Streams (:class:`Stream`) name what is drawn; a stream's keys follow its name:
 * training: the grasps drawn per view and epoch, the item order per epoch, hard negatives, the
   order of each view's points per epoch, the held-out monitors' views and samples.
 * synth: the built-in shapes and their grasps; pictures (``acbins show``): the grasps drawn.
+* curate: ``acbins select``'s re-selection of an object's G grasps after a grasp filter (keyed
+  by the store's root seed and the object id).
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ class Stream(StrEnum):
     SYNTH_SHAPE = "synth/shape"
     SYNTH_GRASPS = "synth/grasps"
     PICTURE = "show/grasps"
+    CURATE_GRASPS = "curate/grasps"  # select's re-selection of G grasps after a grasp filter
 
 
 def derive_seed(root_seed: int, *keys: str | int) -> int:

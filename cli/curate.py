@@ -117,13 +117,30 @@ def select(
             help="LO,HI: keep objects whose fraction of successful grasps is in [LO, HI]."
         ),
     ] = None,
+    judges: Annotated[
+        str | None,
+        typer.Option(
+            help="A,B: two or more quality names of the source's grasp files (e.g. "
+            "flex,mujoco, acbins relabel's judge beside FleX's), read from the store's source "
+            "folder; use with --disagree."
+        ),
+    ] = None,
+    disagree: Annotated[
+        str | None,
+        typer.Option(
+            help="exclude: keep only the grasps on which the --judges agree; keep: only those "
+            "on which they disagree. Each object's grasps are re-selected from the kept ones."
+        ),
+    ] = None,
     workers: Workers = None,
     scheduler: Scheduler = None,
     json_: Json = False,
 ) -> None:
-    """A new store holding a subset of STORE's objects and views; shard files are hard-linked
-    (copied across file systems), views dropped by a view filter are emptied (points cleared,
-    n_points 0) in a rewrite of only that object's shards. Labels are kept."""
+    """A new store holding a subset of STORE's objects, views and grasps; shard files are
+    hard-linked (copied across file systems), views dropped by a view filter are emptied
+    (points cleared, n_points 0) and grasps dropped by a grasp filter re-selected from the kept
+    ones, in a rewrite of only that object's shards. Labels are kept. STORE's lock is held
+    while it is read."""
     from acbins.cli.console import bin_spec_option
     from acbins.curate.operations import SelectFilters, select_store
     from acbins.errors import AcbinsError
@@ -138,6 +155,8 @@ def select(
         min_bins=min_bins,
         bins=bin_spec_option(ny, np_).name if min_bins is not None else None,
         success=_success_range(success),
+        judges=tuple(judges.split(",")) if judges is not None else None,
+        disagree=disagree,
     )
     try:
         with curate_mapper(workers, scheduler) as mapper:

@@ -6,10 +6,12 @@ writing each array's ``zarr.json`` with the new object count (the parent's metad
 unchanged: same codecs and chunks, so its shard files stay valid) and placing the parent's
 shard file of object ``i`` at the new index ``j``: a hard link on the same file system (no
 data copied; a 1000-object select takes seconds), a copy across file systems. Only what
-changes is written: ``objects/split`` of a split, and the ``views/points`` and
-``views/n_points`` shards of an object whose views a filter drops (:func:`rewrite_views`, one
-task per object, run through the caller's ``mapper``). Done and failure records are copied
-with the new index (the arrays' hash in a done-record is recomputed where they changed).
+changes is written: ``objects/split`` of a split, the ``views/points`` and
+``views/n_points`` shards of an object whose views a filter drops, and every per-grasp shard
+(``grasps/*``, ``views/grasps``, ``labels/*``) of an object whose grasps a filter re-selects
+(:func:`rewrite_views`, one task per object, run through the caller's ``mapper``). Done and
+failure records are copied with the new index (the arrays' hash in a done-record, and a
+rewritten label resolution's, is recomputed where they changed).
 Data and label shards are placed only for objects whose done-record commits them.
 
 Hard links share their file with the parent. That is safe because acbins never rewrites a
@@ -103,14 +105,23 @@ class DeriveSummary:
 
 @dataclass(frozen=True)
 class RewriteTask:
-    """Empty the views of parent object ``index`` where ``keep`` is False, into object
-    ``new_index`` of the store being built at ``out``."""
+    """Empty the views of parent object ``index`` where ``keep`` is False and, with ``grasps``
+    (G parent grasp slots, repeats allowed), re-index its grasps to those slots, into object
+    ``new_index`` of the store being built at ``out``; ``labels``: the label resolutions
+    committed for the object (re-indexed with its grasps)."""
 
     parent: str
     index: int
     out: str
     new_index: int
     keep: tuple[bool, ...]
+    grasps: tuple[int, ...] | None = None
+    labels: tuple[str, ...] = ()
+
+
+# what a grasp re-selection rewrites: per-grasp arrays, object rows (axis 0) or view rows (axis 1)
+GRASP_ROWS = ("grasps/pose", "grasps/success", "grasps/source_index")
+GRASP_COLUMNS = ("views/grasps",)
 
 
 def _read(root: Path, name: str, i: int, n_views: int) -> np.ndarray:
@@ -138,28 +149,51 @@ def _shard_rel(name: str, ndim: int, i: int) -> str:
     return "/".join([name, "c", str(int(i))] + ["0"] * (ndim - 1))
 
 
-def rewrite_views(task: RewriteTask) -> str:
-    """Write object ``task.new_index``'s ``views/points`` (dropped views cleared) and
-    ``views/n_points`` (0 for dropped views) shards; returns the done-record hash of its
-    arrays as the writer computes it. Runs in a worker: takes paths, reads one object."""
+def rewrite_views(task: RewriteTask) -> tuple[str, dict[str, str]]:
+    """Write object ``task.new_index``'s changed shards: ``views/points`` (dropped views
+    cleared) and ``views/n_points`` (0 for dropped views) when a view is dropped; with
+    ``task.grasps``, every per-grasp array (``grasps/pose``, ``grasps/success``,
+    ``grasps/source_index``, ``views/grasps`` and ``labels/*``) at those parent slots (labels
+    re-indexed: the same values the label kernel computes from the re-indexed camera-frame
+    grasps). Returns the done-record hash of its arrays as the writer computes it, and each
+    rewritten label resolution's hash as the labeller computes it. Runs in a worker: takes
+    paths, reads one object."""
     src, out = Path(task.parent), Path(task.out)
     n_views = len(task.keep)
     keep = np.asarray(task.keep, dtype=bool)
     data = {n: _read(src, n, task.index, n_views) for n in CORE}
-    points = data["views/points"].copy()
-    points[~keep] = 0.0
-    n_points = np.where(keep, data["views/n_points"], 0).astype(data["views/n_points"].dtype)
-    data["views/points"], data["views/n_points"] = points, n_points
-    _write(out, "views/points", task.new_index, points)
-    _write(out, "views/n_points", task.new_index, n_points)
-    hashed = [data[n] for n in CORE]
+    later = {}
     for name in LATER:
         meta = src / name / "zarr.json"
         if meta.is_file():
             ndim = len(json.loads(meta.read_bytes())["shape"])
             if (src / _shard_rel(name, ndim, task.index)).is_file():
-                hashed.append(_read(src, name, task.index, n_views))
-    return integrity.data_digest(hashed)
+                later[name] = _read(src, name, task.index, n_views)
+    if not keep.all():
+        points = data["views/points"].copy()
+        points[~keep] = 0.0
+        n_points = np.where(keep, data["views/n_points"], 0).astype(data["views/n_points"].dtype)
+        data["views/points"], data["views/n_points"] = points, n_points
+        _write(out, "views/points", task.new_index, points)
+        _write(out, "views/n_points", task.new_index, n_points)
+    label_digests: dict[str, str] = {}
+    if task.grasps is not None:
+        rows = np.asarray(task.grasps, dtype=np.int64)
+        for name in GRASP_ROWS:
+            arrays = later if name in LATER else data
+            if name in arrays:
+                arrays[name] = np.ascontiguousarray(arrays[name][rows])
+                _write(out, name, task.new_index, arrays[name][None])
+        for name in GRASP_COLUMNS:
+            data[name] = np.ascontiguousarray(data[name][:, rows])
+            _write(out, name, task.new_index, data[name])
+        for spec in task.labels:
+            name = f"labels/{spec}"
+            lab = np.ascontiguousarray(_read(src, name, task.index, n_views)[:, rows])
+            _write(out, name, task.new_index, lab)
+            label_digests[spec] = integrity.data_digest([lab])
+    hashed = [data[n] for n in CORE] + list(later.values())
+    return integrity.data_digest(hashed), label_digests
 
 
 class _Placer:
@@ -234,21 +268,24 @@ def derive_store(
     labels: Sequence[str],
     split: np.ndarray | None = None,
     views: dict[int, np.ndarray] | None = None,
+    grasps: dict[int, np.ndarray] | None = None,
     notes: Sequence[str] = (),
     mapper: Mapper | None = None,
     lineage_path: str | Path | None = None,
 ) -> DeriveSummary:
     """Build the store ``out`` holding ``picks`` (in that order) of ``parents`` and the label
     resolutions ``labels``; ``split`` (one entry per pick) replaces ``objects/split``;
-    ``views`` maps a pick's position to its (V,) kept views (others: all kept). Records the
-    lineage step ``operation`` with ``options`` and ``notes``. ``out`` must not exist (the
-    caller checked it); ``lineage_path``: the path recorded for a single parent, if not its
-    own (an in-place split records the store it replaces). Parents must share settings and
+    ``views`` maps a pick's position to its (V,) kept views (others: all kept); ``grasps``
+    maps a pick's position to the (G,) parent grasp slots it holds (others: as they are).
+    Records the lineage step ``operation`` with ``options`` and ``notes``. ``out`` must not
+    exist (the caller checked it); ``lineage_path``: the path recorded for a single parent, if
+    not its own (an in-place split records the store it replaces). Parents must share settings and
     array layouts (:mod:`acbins.curate.merge` checks that for several)."""
     t0 = time.perf_counter()
     out = Path(out).absolute()
     mapper = mapper or local_mapper
     views = dict(views or {})
+    grasps = dict(grasps or {})
     first = parents[0]
     V = first.n_views
     now = datetime.now(UTC)
@@ -309,7 +346,7 @@ def derive_store(
     tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.creating")
     summary = DeriveSummary(out, len(picks), notes=list(notes), step=step)
     try:
-        _build(tmp, attrs, parents, done, picks, labels, split, views, mapper, summary)
+        _build(tmp, attrs, parents, done, picks, labels, split, views, grasps, mapper, summary)
         os.rename(tmp, out)
     except OSError as e:
         if is_store_write_error(e):
@@ -335,6 +372,7 @@ def _build(
     labels: Sequence[str],
     split: np.ndarray | None,
     views: dict[int, np.ndarray],
+    grasps: dict[int, np.ndarray],
     mapper: Mapper,
     summary: DeriveSummary,
 ) -> None:
@@ -375,7 +413,9 @@ def _build(
     # -- shard files: linked (or copied); rewritten where views are dropped ---------------------
     placer = _Placer()
     linked_names = [n for n in names if not (split is not None and n == "objects/split")]
-    rewritten_names = {"views/points", "views/n_points"}
+    view_names = {"views/points", "views/n_points"}
+    grasp_names = {*GRASP_ROWS, *GRASP_COLUMNS}
+    committed: dict[int, tuple[str, ...]] = {}  # pick position -> its committed label specs
     object_names = [n for n in linked_names if n.startswith("objects/")]
     data_names = [n for n in linked_names if n.startswith(("grasps/", "views/"))]
     label_names = [n for n in linked_names if n.startswith("labels/")]
@@ -386,7 +426,7 @@ def _build(
         chosen = list(object_names)
         if done[pk.parent][pk.index]:
             chosen += data_names
-            chosen += [
+            have = [
                 n
                 for n in label_names
                 if os.path.isfile(
@@ -395,8 +435,12 @@ def _build(
                     )
                 )
             ]
+            chosen += have
+            committed[j] = tuple(n[7:] for n in have)
         for name in chosen:
-            if j in views and name in rewritten_names:
+            if j in views and name in view_names:
+                continue  # written by the rewrite
+            if j in grasps and (name in grasp_names or name.startswith("labels/")):
                 continue
             rel_src = _shard_rel(name, ndim[name], pk.index)
             s = os.path.join(src, rel_src)
@@ -407,18 +451,23 @@ def _build(
         arr = zarr.open_array(LocalStore(tmp), path="objects/split", mode="r+")
         arr[:] = np.array([str(x) for x in split], dtype=np.dtypes.StringDType())
 
+    all_views = (True,) * V
     tasks = [
         RewriteTask(
             str(parents[picks[j].parent].path),
             picks[j].index,
             str(tmp),
             j,
-            tuple(bool(x) for x in keep),
+            tuple(bool(x) for x in views[j]) if j in views else all_views,
+            tuple(int(g) for g in grasps[j]) if j in grasps else None,
+            committed.get(j, ()) if j in grasps else (),
         )
-        for j, keep in sorted(views.items())
+        for j in sorted(set(views) | set(grasps))
         if done[picks[j].parent][picks[j].index]
     ]
-    digests = dict(zip((t.new_index for t in tasks), mapper(rewrite_views, tasks), strict=True))
+    results = dict(zip((t.new_index for t in tasks), mapper(rewrite_views, tasks), strict=True))
+    digests = {j: r[0] for j, r in results.items()}
+    label_digests = {j: r[1] for j, r in results.items()}
     summary.rewritten = len(digests)
 
     # -- records, with the new index -----------------------------------------------------------
@@ -433,6 +482,8 @@ def _build(
                 except FileNotFoundError:
                     continue
                 rec = dict(doc["attributes"], index=j)
+                if kind == layout.DONE and spec is not None and spec in label_digests.get(j, {}):
+                    rec["sha256"] = label_digests[j][spec]
                 if kind == layout.DONE and spec is None and j in digests:
                     rec["sha256"] = digests[j]
                     if rec.get("files"):  # format 1.3: the rewritten shards' sizes and crc32c

@@ -48,6 +48,7 @@ from acbins.curate.errors import CurateError
 from acbins.curate.output import check_output
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
 from acbins.store.lineage import store_identity
+from acbins.store.lock import store_lock
 from acbins.store.reader import Store
 
 FORMATS: tuple[str, ...] = ("webdataset", "parquet")
@@ -285,6 +286,21 @@ def export_store(
         raise CurateError(f"objects per shard must be >= 1, got {objects_per_shard}")
     st = Store(store)
     out = check_output(out, [st.path])
+    with store_lock(st.path):  # no render, label or in-place split changes it mid-export
+        return _export(Store(st.path), out, format, specs, objects_per_shard, include_empty,
+                       mapper, t0)
+
+
+def _export(
+    st: Store,
+    out: Path,
+    format: str,
+    specs: Sequence[str] | None,
+    objects_per_shard: int,
+    include_empty: bool,
+    mapper: Mapper | None,
+    t0: float,
+) -> ExportSummary:
     have = st.label_specs()
     specs = list(have if specs is None else specs)
     missing = [s for s in specs if s not in have]

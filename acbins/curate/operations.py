@@ -5,24 +5,43 @@ anything is written; each new store is built beside its place and renamed in
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import uuid
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from acbins.bins import BinSpec
+from acbins.curate import judges as jd
 from acbins.curate import select as sel
-from acbins.curate.derive import DeriveSummary, Mapper, Pick, derive_store
+from acbins.curate.derive import DeriveSummary, Mapper, Pick, derive_store, local_mapper
 from acbins.curate.errors import CurateError
 from acbins.curate.merge import plan_merge
 from acbins.curate.output import check_output
 from acbins.curate.split import make_split
+from acbins.seeds import Stream, rng_for
+from acbins.store.errors import StoreError
 from acbins.store.lock import store_lock
 from acbins.store.reader import Store
 from acbins.store.table import read_column
+
+
+@contextlib.contextmanager
+def parents_locked(paths: Sequence[str | Path]) -> Iterator[None]:
+    """Hold the writer lock (:func:`acbins.store.lock.store_lock`) of every store in
+    ``paths`` while a derived store is read from them, so no render, label or in-place split
+    changes a parent mid-read; taken in sorted order of the resolved paths (two runs never
+    wait on each other crosswise). The lock is exclusive (the lock module has no shared
+    readers), so two curation runs on one parent also refuse each other
+    (:class:`~acbins.store.errors.StoreLocked`, naming the holder)."""
+    with contextlib.ExitStack() as stack:
+        for p in sorted({Path(p).resolve() for p in paths}):
+            stack.enter_context(store_lock(p))
+        yield
 
 
 @dataclass
@@ -33,7 +52,11 @@ class SelectFilters:
     drop objects whose render failed; ``min_points``: keep views with at least this many
     points; ``min_bins`` with ``bins`` (a labelled resolution, e.g. ``y8p4``): keep views
     whose successful grasps fall in at least this many bins; ``success``: keep objects whose
-    fraction of successful grasps lies in ``[lo, hi]``."""
+    fraction of successful grasps lies in ``[lo, hi]``; ``judges`` (two or more quality names
+    of the source's grasp files, e.g. ``("flex", "mujoco")``) with ``disagree``: keep only the
+    grasps on which they agree (``exclude``) or only those on which they disagree (``keep``);
+    each object's G grasps are then re-selected from the kept ones
+    (:func:`acbins.curate.select.resample_grasps`)."""
 
     ids: list[str] = field(default_factory=list)
     categories: list[str] = field(default_factory=list)
@@ -43,6 +66,8 @@ class SelectFilters:
     min_bins: int | None = None
     bins: str | None = None
     success: tuple[float, float] | None = None
+    judges: tuple[str, ...] | None = None
+    disagree: str | None = None
 
     def given(self) -> dict[str, object]:
         """The filters that were given, JSON-ready (the lineage step's options)."""
@@ -54,9 +79,10 @@ class SelectFilters:
         return out
 
 
-def selection_of(store: Store, f: SelectFilters) -> sel.Selection:
-    """The objects and views of ``store`` that the filters keep (reads the object table,
-    ``views/n_points``, ``grasps/success`` and, for ``min_bins``, the labels)."""
+def selection_of(store: Store, f: SelectFilters, mapper: Mapper | None = None) -> sel.Selection:
+    """The objects, views and grasps of ``store`` that the filters keep (reads the object
+    table, ``views/n_points``, ``grasps/success``, for ``min_bins`` the labels, and for
+    ``judges`` the source's grasp files, one ``mapper`` task per object)."""
     t = store.objects
     done = store.done
     O, V, G = store.n_objects, store.n_views, store.n_grasps  # noqa: E741
@@ -97,7 +123,52 @@ def selection_of(store: Store, f: SelectFilters) -> sel.Selection:
             lab = store.labels(f.bins, int(i))
             m[i] = sel.bins_with_success(lab, success[i], spec) >= f.min_bins
         view.append(m)
-    return sel.selection(obj, view, done, f.given())
+    grasp: list[np.ndarray] = []
+    if (f.judges is None) != (f.disagree is None):
+        raise CurateError("--judges and --disagree go together (e.g. --judges flex,mujoco "
+                          "--disagree exclude)")
+    if f.judges is not None:
+        names = jd.parse_judges(f.judges)
+        if f.disagree not in jd.DISAGREE:
+            raise CurateError(f"--disagree must be one of {jd.DISAGREE}, got {f.disagree!r}")
+        pre = np.ones(O, dtype=bool)
+        for m in obj:
+            pre &= m
+        labels = jd.judge_grasps(store, names, pre, mapper or local_mapper)
+        grasp.append(jd.agreement_mask(labels, O, G, f.disagree))
+    return sel.selection(obj, view, done, f.given(), grasp)
+
+
+def grasp_picks(store: Store, s: sel.Selection) -> dict[int, np.ndarray]:
+    """Object index -> the (G,) stored grasp slots it keeps, for each kept object of which a
+    grasp filter dropped some (re-selected from the ``curate/grasps`` stream of the store's
+    seed and the object id)."""
+    if s.grasps is None:
+        return {}
+    O, G = store.n_objects, store.n_grasps  # noqa: E741
+    try:
+        source_index = read_column(store.path, "grasps/source_index").reshape(O, G)
+    except StoreError:
+        source_index = None  # format 1.0: slots are taken as distinct
+    seed = store.attrs.settings.seed
+    out = {}
+    for i in np.flatnonzero(s.objects & ~s.grasps.all(axis=1)):
+        rng = rng_for(Stream.CURATE_GRASPS, seed, str(store.objects.id[i]))
+        si = None if source_index is None else source_index[i]
+        out[int(i)] = sel.resample_grasps(s.grasps[i], si, G, rng)
+    return out
+
+
+def _grasp_note(store: Store, s: sel.Selection, picks: dict[int, np.ndarray]) -> list[str]:
+    if s.grasps is None:
+        return []
+    kept = s.objects & store.done
+    n_kept = int(s.grasps[kept].sum())
+    return [
+        f"grasp filter: {n_kept} of {int(kept.sum()) * store.n_grasps} stored grasps of the "
+        f"kept objects passed; {len(picks)} objects had their {store.n_grasps} grasps "
+        "re-selected from the passing ones (repeated to fill)"
+    ]
 
 
 def select_store(
@@ -107,23 +178,28 @@ def select_store(
     :mod:`acbins.curate.select`), with its lineage step."""
     st = Store(store)
     out = check_output(out, [st.path])
-    s = selection_of(st, filters)
-    kept = np.flatnonzero(s.objects)
-    picks = [Pick(0, int(i)) for i in kept]
-    views = None
-    if s.views is not None:
+    with parents_locked([st.path]):
+        st = Store(st.path)  # what the lock now protects
+        s = selection_of(st, filters, mapper)
+        kept = np.flatnonzero(s.objects)
+        picks = [Pick(0, int(i)) for i in kept]
         rows = {int(i): j for j, i in enumerate(kept)}
-        views = {rows[int(i)]: s.views[i] for i in s.rewritten()}
-    return derive_store(
-        out,
-        [st],
-        picks,
-        operation="select",
-        options=s.filters,
-        labels=st.label_specs(),
-        views=views,
-        mapper=mapper,
-    )
+        views = None
+        if s.views is not None:
+            views = {rows[int(i)]: s.views[i] for i in s.rewritten()}
+        chosen = grasp_picks(st, s)
+        return derive_store(
+            out,
+            [st],
+            picks,
+            operation="select",
+            options=s.filters,
+            labels=st.label_specs(),
+            views=views,
+            grasps={rows[i]: g for i, g in chosen.items()},
+            notes=_grasp_note(st, s, chosen),
+            mapper=mapper,
+        )
 
 
 def split_store(
@@ -144,9 +220,10 @@ def split_store(
     labels = st.label_specs()
     if out is not None:
         out = check_output(out, [st.path])
-        return derive_store(
-            out, [st], picks, operation="split", options=options, labels=labels, split=split
-        )
+        with parents_locked([st.path]):
+            return derive_store(
+                out, [st], picks, operation="split", options=options, labels=labels, split=split
+            )
     with store_lock(st.path):
         st = Store(st.path)  # what the lock now protects
         new = st.path.with_name(f".{st.path.name}.{uuid.uuid4().hex}.split")
@@ -182,14 +259,16 @@ def merge_stores(
     lineage step."""
     sts = [Store(p) for p in stores]
     out = check_output(out, [s.path for s in sts])
-    plan = plan_merge(sts)
-    return derive_store(
-        out,
-        sts,
-        plan.picks,
-        operation="merge",
-        options={"inputs": [str(s.path) for s in sts]},
-        labels=plan.labels,
-        notes=plan.notes,
-        mapper=mapper,
-    )
+    with parents_locked([s.path for s in sts]):  # one lock per store, even if given twice
+        sts = [Store(s.path) for s in sts]  # what the locks now protect
+        plan = plan_merge(sts)  # refuses a store given twice
+        return derive_store(
+            out,
+            sts,
+            plan.picks,
+            operation="merge",
+            options={"inputs": [str(s.path) for s in sts]},
+            labels=plan.labels,
+            notes=plan.notes,
+            mapper=mapper,
+        )

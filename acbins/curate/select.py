@@ -6,6 +6,11 @@ A store keeps V views per object (the layout's shard is V rows), so a view filte
 shorten one object's views: a view it drops is *emptied* (its points cleared and ``n_points``
 set to 0; its camera pose and camera-frame grasps stay), which every reader already skips, as
 it skips a view that missed the object. An object left with no kept view is dropped.
+
+Likewise a store keeps G grasps per object, so a grasp filter (``(O, G)`` over the stored grasp
+slots) *re-selects* G grasps from the kept ones (:func:`resample_grasps`), repeating them to
+fill as the render stage does when a source file holds fewer than G; an object left with no
+kept grasp is dropped.
 """
 
 from __future__ import annotations
@@ -130,6 +135,7 @@ class Selection:
     objects: np.ndarray
     views: np.ndarray | None = None
     filters: dict[str, object] = field(default_factory=dict)
+    grasps: np.ndarray | None = None  # (O, G) bool over the stored grasp slots, or None
 
     def rewritten(self) -> np.ndarray:
         """Indices of kept objects some of whose views are dropped (their shards are
@@ -144,13 +150,21 @@ def selection(
     view_masks: Sequence[np.ndarray],
     done: np.ndarray,
     filters: dict[str, object],
+    grasp_masks: Sequence[np.ndarray] = (),
 ) -> Selection:
-    """Combine filters (all must hold): object masks (O,) and view masks (O, V). With a view
-    filter, views of objects that are not done are never kept, and objects left with no kept
-    view are dropped. Refuses (:class:`CurateError`) a selection that keeps nothing."""
+    """Combine filters (all must hold): object masks (O,), view masks (O, V) and grasp masks
+    (O, G). With a view or grasp filter, views and grasps of objects that are not done are
+    never kept, and objects left with no kept view or no kept grasp are dropped. Refuses
+    (:class:`CurateError`) a selection that keeps nothing."""
     keep = np.ones(len(done), dtype=bool)
     for m in object_masks:
         keep &= m
+    grasps = None
+    if grasp_masks:
+        grasps = np.asarray(done, dtype=bool)[:, None] & keep[:, None]
+        for m in grasp_masks:
+            grasps = grasps & np.asarray(m, dtype=bool)
+        keep &= grasps.any(axis=1)
     views = None
     if view_masks:
         views = np.asarray(done, dtype=bool)[:, None] & keep[:, None]
@@ -158,7 +172,34 @@ def selection(
             views = views & m
         keep &= views.any(axis=1)
         views &= keep[:, None]
+    if grasps is not None:
+        grasps &= keep[:, None]
     if not keep.any():
         given = ", ".join(f"{k}={v!r}" for k, v in filters.items()) or "none"
         raise CurateError(f"the filters keep no object (filters: {given}); nothing was written")
-    return Selection(keep, views, dict(filters))
+    return Selection(keep, views, dict(filters), grasps)
+
+
+def resample_grasps(
+    kept: np.ndarray, source_index: np.ndarray | None, n_grasps: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(G,) int: the stored grasp slots an object holds after a grasp filter. ``kept`` (G,)
+    bool marks the slots the filter keeps; slots that repeat a source row (``source_index``
+    (G,), -1 where unrecorded: then slots are taken as distinct) count once. With all G
+    distinct slots kept, the slots are returned unchanged (no rewrite); otherwise the K
+    distinct kept slots, each once, in a random order, then again in a new random order, ...
+    until G (every kept grasp appears once before any appears twice, as the render stage
+    fills)."""
+    slots = np.flatnonzero(np.asarray(kept, dtype=bool))
+    if slots.size == 0:
+        raise ValueError("no grasp is kept")
+    if source_index is not None:
+        si = np.asarray(source_index)[slots]
+        recorded = si >= 0
+        _, first = np.unique(si[recorded], return_index=True)
+        slots = np.sort(np.concatenate([slots[recorded][first], slots[~recorded]]))
+    if slots.size == n_grasps:
+        return slots
+    rounds = -(-n_grasps // slots.size)
+    order = np.concatenate([rng.permutation(slots.size) for _ in range(rounds)])[:n_grasps]
+    return slots[order]
