@@ -88,7 +88,7 @@ def judged(tmp_path):
 
 
 def _source_index(st: S.Store, i: int) -> np.ndarray:
-    return read_column(st.path, "grasps/source_index").reshape(st.n_objects, G)[i]
+    return read_column(st.path, "grasps/source_index").reshape(st.n_objects, st.n_grasps)[i]
 
 
 def _check_reselected(old: S.Store, i: int, new: S.Store, j: int, rows_wanted: set[int]) -> None:
@@ -233,3 +233,44 @@ def test_curation_takes_the_parents_lock(judged, tmp_path):
     export_store(judged.path, tmp_path / "e", format="webdataset")
     assert not lock_path(judged.path).exists() and not lock_path(other.path).exists()
     _valid(tmp_path / "m.zarr")
+
+
+@pytest.mark.cluster
+def test_judges_on_a_rendered_store(client, tmp_path):
+    """End to end: a rendered store (30 source grasps filled to G = 40 by repeats) of a source
+    with a second quality, labelled, then select --judges on the Dask engine: the kept grasps
+    are exactly the stored ones on which FleX and mujoco agree, and the store validates."""
+    from pipeline_helpers import make_source
+
+    from acbins.pipeline.engine import client_mapper
+    from acbins.pipeline.label import run_label
+    from acbins.pipeline.render import run_render
+    from acbins.sources.acronym import read_grasp_file, read_quality
+
+    src = make_source(tmp_path / "src", n_grasps=30)
+    rng = np.random.default_rng(1)
+    for f in sorted((src / "grasps").glob("*.h5")):
+        flex = read_grasp_file(f).success
+        with h5py.File(f, "a") as h:
+            flip = rng.random(flex.size) < 0.3
+            h["grasps/qualities/mujoco/object_in_gripper"] = (flex ^ flip).astype(np.int8)
+    store = tmp_path / "r.zarr"
+    settings = dict(views=3, grasps=40, points=64, width=64, height=64, seed=2)
+    assert run_render(src, store, settings, client=client).done == 3
+    run_label(store, 4, 2, client=client)
+    out = tmp_path / "agree.zarr"
+    select_store(store, out, SelectFilters(judges=("flex", "mujoco"), disagree="exclude"),
+                 mapper=client_mapper(client, "judges-test"))
+    old, new = S.open(store), S.open(out)
+    files = {p.name[:-3]: p for p in (src / "grasps").glob("*.h5")}
+    for j in range(new.n_objects):
+        i = old.objects.index(new.objects.id[j])
+        gf = read_grasp_file(files[str(new.objects.id[j])])
+        agree = read_quality(gf, "flex") == read_quality(gf, "mujoco")
+        si_old, si_new = _source_index(old, i), _source_index(new, j)
+        assert len(set(si_old.tolist())) == 30  # the render repeated 10 of them
+        assert set(si_new.tolist()) == {int(r) for r in si_old if agree[r]}
+        np.testing.assert_array_equal(new.grasps(j).success, gf.success[si_new])
+        np.testing.assert_array_equal(new.labels("y4p2", j),
+                                      compute_labels(new.views(j).grasps7, BinSpec(4, 2)))
+    _valid(out)
