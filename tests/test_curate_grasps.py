@@ -182,6 +182,37 @@ def test_judges_keep_disagreeing_grasps_only(judged, tmp_path):
     _valid(s.path)
 
 
+def test_judges_with_a_view_filter_rewrite_both_in_one_object(judged, tmp_path):
+    old = judged.open()
+    out = tmp_path / "both.zarr"
+    s = select_store(judged.path, out, SelectFilters(min_points=55, judges=("flex", "mujoco"),
+                                                     disagree="exclude"))
+    new = S.open(out)
+    assert new.objects.id.tolist() == [old.objects.id[i] for i in (0, 1, 3)]
+    assert s.rewritten == 3  # 0 and 1: grasps and views; 3: views only
+    for j, i in enumerate((0, 1, 3)):
+        np.testing.assert_array_equal(new.views(j).n_points, [64, 57, 0, 0])
+        slots = [int(np.flatnonzero(_source_index(old, i) == r)[0])
+                 for r in _source_index(new, j)]
+        np.testing.assert_array_equal(new.views(j).grasps7, old.views(i).grasps7[:, slots])
+        np.testing.assert_array_equal(new.views(j).points[:2], old.views(i).points[:2])
+    assert sorted(set(slots)) == list(range(G))  # object 3: every grasp kept, in place
+    _valid(out)
+
+
+def test_judges_need_source_rows(tmp_path):
+    fs = make_store(tmp_path / "old.zarr", n_objects=2, source_index=False)
+    _set_source(fs.path, tmp_path, 2)
+    (tmp_path / "grasps").mkdir()
+    for e in fs.objects:
+        write_grasp_file(tmp_path / "grasps" / f"{e.id}.h5", np.tile(np.eye(4), (3, 1, 1)),
+                         np.ones(3, bool), "meshes/m.obj", e.scale)
+    with pytest.raises(CurateError, match="no recorded grasps/source_index"):
+        select_store(fs.path, tmp_path / "x.zarr",
+                     SelectFilters(judges=("flex", "mujoco"), disagree="keep"))
+    _nothing_written(tmp_path / "x.zarr")
+
+
 def test_judges_refusals(judged, tmp_path):
     out = tmp_path / "x.zarr"
 
