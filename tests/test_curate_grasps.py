@@ -155,6 +155,8 @@ def test_judges_exclude_reselects_agreeing_grasps(judged, tmp_path):
     assert step.options == {"judges": ["flex", "mujoco"], "disagree": "exclude"}
     assert any("grasp filter" in n and "2 objects" in n for n in step.notes)
     _valid(out)
+    r = runner.invoke(app, ["validate", str(out)])
+    assert r.exit_code == 0, r.output
     # deterministic: the same command gives the same grasps
     again = select_store(judged.path, tmp_path / "again.zarr",
                          SelectFilters(judges=("flex", "mujoco"), disagree="exclude"))
