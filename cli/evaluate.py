@@ -77,6 +77,14 @@ def evaluate(
     refine: Annotated[
         str, typer.Option("--refine", help="Refinement: gradient (capped steps) or metropolis.")
     ] = "gradient",
+    save_samples: Annotated[
+        bool,
+        typer.Option(
+            "--save-samples",
+            help="Also write every trial's samples (poses, kept, success, scores, asked bins) "
+            "under OUT/samples/, for `acbins view STORE --evaluation OUT`.",
+        ),
+    ] = False,
 ) -> None:
     """Compare GoNet (PCA, random, top-down, top-down + PCA bins) with GraspNet (unconstrained
     and filtered to GoNet's bins): ratio kept, coverage, success, success-over-coverage AUC and
@@ -101,6 +109,7 @@ def evaluate(
         judge=judge,
         refine_steps=refine_steps,
         refine=refine,
+        save_samples=save_samples,
     )
     with progress_bar() as bar:
         task = bar.add_task("objects", total=None)

@@ -203,15 +203,30 @@ def _same(a: R.EvalResult, b: R.EvalResult) -> None:
         assert json.dumps(getattr(a, key)) == json.dumps(getattr(b, key)), key
 
 
+def _same_samples(a: R.EvalResult, b: R.EvalResult) -> None:
+    assert [o for o, _ in a.samples] == [o for o, _ in b.samples]
+    for (_, ta), (_, tb) in zip(a.samples, b.samples, strict=True):
+        assert len(ta) == len(tb)
+        for x, y in zip(ta, tb, strict=True):
+            assert (x.method, x.index, x.view, x.trial) == (y.method, y.index, y.view, y.trial)
+            for k in ("poses", "kept", "success", "scores", "asked", "asked_bins"):
+                np.testing.assert_array_equal(getattr(x, k), getattr(y, k), err_msg=k)
+
+
 # 7-11 s on one busy core: each spawned worker imports torch and loads the runs
 @pytest.mark.slow
 def test_two_workers_give_the_one_worker_result(setup, sourced):
-    one = R.run_evaluation(_cfg(setup, store=sourced, objects="all", views=1, samples=30))
+    one = R.run_evaluation(
+        _cfg(setup, store=sourced, objects="all", views=1, samples=30, save_samples=True)
+    )
     seen = []
     two = R.run_evaluation(
-        _cfg(setup, store=sourced, objects="all", views=1, samples=30, workers=2),
+        _cfg(setup, store=sourced, objects="all", views=1, samples=30, workers=2,
+             save_samples=True),
         progress=lambda done, total, oid: seen.append((done, total, oid)),
-    )
+    )  # fmt: skip
+    _same_samples(one, two)  # the saved samples too, merged in object order
+    assert sum(len(t) for _, t in two.samples) == len(two.trials)
     # object 0's grasp file is missing: skipped by the default lookup in both paths
     assert list(one.skipped) == ["Mug_0000abababababababab_0.01"] and len(one.objects) == 5
     assert len(one.trials) == 5 * len(one.methods)
@@ -257,6 +272,9 @@ def test_evaluate_cli_workers_and_ablation(tmp_path, monkeypatch):
     assert "## Resolution ablation" in (out / "report.md").read_text()
     assert CliRunner().invoke(app, args).exit_code == 0 and seen[-1].workers == 1  # default
     assert CliRunner().invoke(app, [*args, "--workers", "-1"]).exit_code == 2
+    assert not seen[-1].save_samples  # off by default
+    assert CliRunner().invoke(app, [*args, "--save-samples"]).exit_code == 0
+    assert seen[-1].save_samples
 
 
 # --- resolution ablation ----------------------------------------------------------------------
@@ -312,3 +330,45 @@ def test_ablation_section_iff_two_gonet_runs(tmp_path):
     paths = write_report(one, tmp_path / "one")
     assert "ablation" not in paths and not (tmp_path / "one" / "ablation.png").exists()
     assert json.loads(paths["json"].read_text())["ablation"] is None
+
+
+# --- saved samples (--save-samples) -----------------------------------------------------------
+def test_saved_samples_round_trip_and_leave_the_numbers_alone(setup, tmp_path):
+    from acbins.evaluate.samples import open_samples
+
+    plain = R.run_evaluation(_cfg(setup, views=1, samples=30, baselines=True), mesh_lookup=sphere)
+    saved = R.run_evaluation(
+        _cfg(setup, views=1, samples=30, baselines=True, save_samples=True), mesh_lookup=sphere
+    )
+    _same(plain, saved)  # identical numbers with and without the option
+    assert plain.samples == [] and not (tmp_path / "plain" / "samples").exists()
+    write_report(plain, tmp_path / "plain")
+    assert open_samples(tmp_path / "plain") is None  # a report without samples says so
+    paths = write_report(saved, tmp_path / "rep")
+    doc = json.loads(paths["json"].read_text())
+    assert doc["config"]["save_samples"] is True and "samples" not in doc
+    got = open_samples(paths["json"])
+    assert got is not None and len(got) == len(doc["trials"]) == len(saved.trials)
+    memory = [t for _, ts in saved.samples for t in ts]
+    assert [t.trial for t in memory] == list(range(len(doc["trials"])))
+    specs = {"y8p4": BinSpec(8, 4), "y4p2": BinSpec(4, 2)}
+    for row, tr in enumerate(doc["trials"]):
+        t = got.get(row)
+        assert (t.method, t.index, t.view, t.trial) == (tr["method"], tr["index"], tr["view"], row)
+        assert t.poses.shape == (30, 4, 4) and t.poses.dtype == np.float32
+        for k in ("poses", "kept", "success", "scores", "asked", "asked_bins"):
+            np.testing.assert_array_equal(getattr(t, k), getattr(memory[row], k), err_msg=k)
+        assert int(t.kept.sum()) == tr["kept"] and t.asked_bins.tolist() == tr["asked"]
+        assert np.array_equal(t.success == -1, ~t.kept)  # judged exactly where kept
+        if t.kept.any():
+            assert np.mean(t.success[t.kept]) == pytest.approx(tr["success"])
+        assert np.isfinite(t.scores[t.kept]).all()
+        if "/" in tr["method"] and not tr["method"].startswith("graspnet"):
+            # one asked bin per sample; kept when the sample lands there
+            spec = specs[tr["method"].split("[", 1)[1][:4]]
+            assert (t.asked >= 0).all() and set(np.unique(t.asked)) == set(tr["asked"])
+            reached = spec.flat(spec.label_poses(t.poses.astype(np.float64)))
+            assert np.array_equal(reached == t.asked, t.kept)
+        else:
+            assert (t.asked == -1).all()
+    assert got.get(len(doc["trials"])) is None

@@ -28,6 +28,7 @@ from acbins.bins import GROUND_TRUTH, BinSpec
 from acbins.evaluate import claims as C
 from acbins.evaluate.methods import STRATEGIES
 from acbins.evaluate.run import EvalResult
+from acbins.evaluate.samples import write_samples
 
 ORACLE_NOTE = (
     "Success is decided by the acbins grasp oracle (acbins.grasps.oracle.GraspOracle: "
@@ -387,8 +388,9 @@ def _arr(x: list[float | None]) -> np.ndarray:
 
 
 def write_report(result: EvalResult, out_dir: str | Path) -> dict[str, Path]:
-    """Write ``report.md``, ``report.json`` and the PNGs into ``out_dir`` (created); returns
-    their paths by name."""
+    """Write ``report.md``, ``report.json`` and the PNGs into ``out_dir`` (created), and the
+    saved samples (``samples/``, :mod:`acbins.evaluate.samples`) when the result has them;
+    returns their paths by name."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     doc = {"note": ORACLE_NOTE, "paper": {"numbers": PAPER_NUMBERS, "source": PAPER_CITATION},
@@ -400,6 +402,8 @@ def write_report(result: EvalResult, out_dir: str | Path) -> dict[str, Path]:
     paths["md"].write_text(markdown(result))
     for p in _plots(result, out):
         paths[p.stem] = p
+    if result.samples:  # --save-samples: samples/index.json and one .npz per object
+        paths["samples"] = write_samples(out, result.samples)
     return paths
 
 

@@ -53,7 +53,7 @@ import multiprocessing
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -77,6 +77,7 @@ from acbins.evaluate.methods import (
 )
 from acbins.evaluate.refine import METHODS as REFINE_METHODS
 from acbins.evaluate.refine import refine_poses
+from acbins.evaluate.samples import TrialSamples
 from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
@@ -114,6 +115,7 @@ class EvalConfig:
     refine_steps: int = 0  # evaluator refinement steps of every kept sample (0: none)
     refine: str = "gradient"  # gradient | metropolis (acbins.evaluate.refine)
     graspnet_seeds: tuple[str, ...] = ()  # more GraspNet runs (other training seeds): #2, #3...
+    save_samples: bool = False  # keep every trial's samples (acbins.evaluate.samples)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -138,9 +140,13 @@ class EvalResult:
     bins: dict[str, dict[str, list[list[int]]]] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
     objects: list[str] = field(default_factory=list)
+    # with save_samples: (object id, its trials' samples) in object order; not in as_dict
+    samples: list[tuple[str, list[TrialSamples]]] = field(default_factory=list, repr=False)
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(replace(self, samples=[]))
+        del d["samples"]
+        return d
 
 
 def select_objects(store: Store, which: str) -> list[int]:
@@ -238,6 +244,7 @@ class _ObjectOutcome:
     trials: list[dict[str, Any]] = field(default_factory=list)
     curves: list[tuple[str, np.ndarray, np.ndarray]] = field(default_factory=list)
     bins: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    samples: list[TrialSamples] = field(default_factory=list)  # one per trial, with save_samples
 
 
 def _merge(result: EvalResult, acc: Accumulator, out: _ObjectOutcome) -> None:
@@ -246,6 +253,10 @@ def _merge(result: EvalResult, acc: Accumulator, out: _ObjectOutcome) -> None:
         result.skipped[out.oid] = out.skipped
         return
     result.objects.append(out.oid)
+    if out.samples:  # trial k of the object is the k-th row it adds to the report
+        for k, s in enumerate(out.samples):
+            s.trial = len(result.trials) + k
+        result.samples.append((out.oid, out.samples))
     result.trials.extend(out.trials)
     for m, precision, coverage in out.curves:
         acc.add_curve(m, precision, coverage)
@@ -454,7 +465,8 @@ def _evaluate_view(
     in_sub = np.zeros(n, dtype=bool)
     in_sub[sub] = True
 
-    def record(method: str, samples, kept, success, scores, targets, asked) -> None:
+    def record(method: str, samples, kept, success, scores, targets, asked,
+               per_sample=None) -> None:  # fmt: skip
         row, curve = trial_metrics(
             targets, samples, kept, success, scores, sub, cfg.topk,
             cfg.max_distance, cfg.max_angle_deg,
@@ -468,6 +480,9 @@ def _evaluate_view(
         if method in out.bins:
             nb, sb = out.bins[method][0] + nb, out.bins[method][1] + sb
         out.bins[method] = (nb, sb)
+        if cfg.save_samples:
+            out.samples.append(TrialSamples.of(method, i, v, samples, kept, success, scores,
+                                               asked, per_sample))  # fmt: skip
 
     def verdicts(poses_cam: np.ndarray, mask: np.ndarray) -> np.ndarray:
         # the judges work in the object frame: G_obj = camera_pose @ G_cam
@@ -494,12 +509,12 @@ def _evaluate_view(
         """A method asked bin ``asked[j]`` of sample ``j``: kept when it lands there."""
         kept = spec.flat(spec.label_poses(poses)) == asked
         record(method, poses, kept, verdicts(poses, kept), scored(poses, kept, seed), targets,
-               uniq)  # fmt: skip
+               uniq, asked)  # fmt: skip
         if refine:
             r = refined(poses, kept, seed)
             kept_r = kept & (spec.flat(spec.label_poses(r)) == asked)
             record(f"{method}+refine", r, kept_r, verdicts(r, kept_r), scored(r, kept_r, seed),
-                   targets, uniq)  # fmt: skip
+                   targets, uniq, asked)  # fmt: skip
 
     refine = cfg.refine_steps > 0
     every = np.ones(n, dtype=bool)
