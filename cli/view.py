@@ -53,7 +53,10 @@ def view(
 
                 opts.sample_cloud = load_cloud(cloud)
         if evaluation is not None:
+            from acbins.evaluate.samples import open_samples
+
             opts.trials = S.load_trials(evaluation)
+            opts.trial_samples = open_samples(evaluation)  # None: the report saved none
     except AcbinsError as e:
         console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None

@@ -238,7 +238,8 @@ def test_viewer_filters_overlay_and_trials(fs, sample_file, tmp_path):
         assert sc is not None and sc.info.index == 0 and sc.view == 0
         n_ok = int(sc.success.sum())
         assert f"drawn {n_ok} " in v.g_info.content
-        assert v.drawn == {"cloud": len(sc.points), "grasps": n_ok, "mesh": 0, "sample": 12}
+        assert v.drawn == {"cloud": len(sc.points), "grasps": n_ok, "mesh": 0, "sample": 12,
+                       "trial": 0}  # fmt: skip
         v.g_cloud.value = False
         v.g_sample.value = False
         v.redraw()
@@ -349,3 +350,101 @@ def test_cli_refusals(fs, tmp_path):
     assert r.exit_code == 2 and "report.json" in r.output
     r = CliRunner().invoke(app, ["view", str(fs.path), "--cloud", str(tmp_path / "x.npz")])
     assert r.exit_code == 2 and "give --sample too" in r.output
+
+
+# --- an evaluation's saved samples (acbins evaluate --save-samples) ------------------------------
+def test_trial_drawing_classes_colours_and_counts():
+    poses = np.tile(np.eye(4), (5, 1, 1))
+    poses[:, 0, 3] = np.arange(5)
+    kept = np.array([1, 1, 0, 1, 0], dtype=bool)
+    success = np.array([1, 0, -1, 1, -1], dtype=np.int8)  # as saved: -1 where not kept
+    d = S.trial_drawing(poses, kept, success)
+    assert d.classes.tolist() == [0, 1, 2, 0, 2] and d.counts.tolist() == [2, 1, 2]
+    np.testing.assert_array_equal(d.colours[0], S.GOOD_RGB)
+    np.testing.assert_array_equal(d.colours[1], S.BAD_RGB)
+    np.testing.assert_array_equal(d.colours[2], S.REJECTED_RGB)
+    np.testing.assert_array_equal(d.poses, poses)
+    assert d.summary() == "2 kept, succeeded (green), 1 kept, failed (red), 2 rejected (orange)"
+    # without the rejected ones: the kept alone are drawn, the counts still count all
+    k = S.trial_drawing(poses, kept, success, rejected=False)
+    assert k.poses[:, 0, 3].tolist() == [0, 1, 3] and k.counts.tolist() == [2, 1, 2]
+    # a bool success of a rejected sample does not make it succeed
+    b = S.trial_drawing(poses, kept, np.ones(5, dtype=bool), max_count=2, seed=1)
+    assert len(b.poses) == 2 and b.counts.tolist() == [3, 0, 2]
+
+
+def write_saved_samples(fs, path, n=10):
+    """The report of :func:`write_report_json` (objects 0, 1 of ``fs``) with saved samples:
+    ``n`` samples per trial near the view's cloud, every third rejected, every other kept
+    one failed, written with acbins.evaluate.samples."""
+    from acbins.evaluate.samples import TrialSamples, write_samples
+
+    rows = write_report_json(path, ids=[fs.objects[0].id, fs.objects[1].id])
+    objects = []
+    for r in rows:
+        i, v = r["index"], r["view"]
+        d = fs.data[i]
+        centre = d["points"][v][: d["n_points"][v]].mean(axis=0)
+        poses = np.tile(np.eye(4), (n, 1, 1))
+        poses[:, :3, 3] = centre + np.linspace(-0.02, 0.02, n)[:, None]
+        kept = np.arange(n) % 3 != 2
+        ok = np.arange(n) % 2 == 0
+        t = TrialSamples.of(r["method"], i, v, poses, kept, ok, np.linspace(0, 1, n), [5, 9])
+        t.trial = len(objects)
+        objects.append((fs.objects[i].id, [t]))
+    write_samples(path, objects)
+    kept = np.arange(n) % 3 != 2
+    ok = np.arange(n) % 2 == 0
+    return [int((kept & ok).sum()), int((kept & ~ok).sum()), int((~kept).sum())]
+
+
+def test_viewer_draws_a_trials_saved_samples(fs, tmp_path):
+    from acbins.evaluate.samples import open_samples
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    counts = write_saved_samples(fs, tmp_path / "rep")
+    opts = ViewerOptions(SPEC, max_count=100, trials=S.load_trials(tmp_path / "rep"),
+                         trial_samples=open_samples(tmp_path / "rep"))  # fmt: skip
+    v = DatasetViewer(fs.path, opts, port=_port(), log=lambda s: None)
+    try:
+        assert "green kept and succeeded" in v.g_trial_note.content
+        assert v.drawn["trial"] == 0 and v.drawn["grasps"] > 0  # nothing stepped to yet
+        v.g_trial.value = 1
+        v._goto_trial()
+        assert v.scene.info.index == 1 and v.scene.view == 1
+        assert v.drawn["trial"] == 10 and v.drawn["grasps"] == 0  # the trial's samples alone
+        want = (f"{counts[0]} kept, succeeded (green), {counts[1]} kept, failed (red), "
+                f"{counts[2]} rejected (orange); drawn 10")  # fmt: skip
+        assert want in v.g_trial_counts.content
+        v.g_rejected.value = False
+        v.redraw()
+        assert v.drawn["trial"] == counts[0] + counts[1]
+        v.g_dataset.value = True
+        v.redraw()
+        assert v.drawn["grasps"] > 0 and v.drawn["trial"] == counts[0] + counts[1]
+        v.g_view.value = 0  # another view: the trial's samples belong to view 1
+        v.redraw()
+        assert v.drawn["trial"] == 0 and "drawn on its own view" in v.g_trial_counts.content
+        v.g_trial.value = 0
+        v._goto_trial()
+        assert v.scene.info.index == 0 and v.drawn["trial"] == counts[0] + counts[1]
+    finally:
+        v.close()
+
+
+def test_viewer_says_when_a_report_has_no_saved_samples(fs, tmp_path):
+    from acbins.evaluate.samples import open_samples
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    write_report_json(tmp_path / "rep", ids=[fs.objects[0].id, fs.objects[1].id])
+    assert open_samples(tmp_path / "rep") is None
+    opts = ViewerOptions(SPEC, trials=S.load_trials(tmp_path / "rep"))
+    v = DatasetViewer(fs.path, opts, port=_port(), log=lambda s: None)
+    try:
+        assert "no saved samples" in v.g_trial_note.content and v.g_trial_show is None
+        v.g_trial.value = 1
+        v._goto_trial()  # today's behaviour: the trial's view, its asked bins starred
+        assert v.scene.view == 1 and v.drawn["trial"] == 0 and v.drawn["grasps"] > 0
+        assert v.g_grid.content.count("*<") == 2
+    finally:
+        v.close()

@@ -9,7 +9,9 @@ its tip. Colours: a bin's colour is :func:`acbins.viz.show.bin_colors`' (hue = y
 pitch bin), the same as ``acbins show``'s PNG; by success, green succeeds and red fails.
 
 Also here: reading an ``acbins sample`` output (.npz) and the trials of an ``acbins evaluate``
-report (``report.json``; it holds per-trial metrics and asked bins, not the samples).
+report (``report.json``; it holds per-trial metrics and asked bins; the samples themselves are
+in ``samples/`` when the run had ``--save-samples``, see :mod:`acbins.evaluate.samples`), and
+what a trial's saved samples draw: :func:`trial_drawing`.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ ColourBy = Literal["bin", "success"]
 
 GOOD_RGB = np.array([0.10, 0.70, 0.25])  # a successful grasp / a sample kept in its bin
 BAD_RGB = np.array([0.85, 0.15, 0.15])  # a failed grasp / a sample outside its asked bin
+REJECTED_RGB = np.array([0.95, 0.62, 0.10])  # an evaluation sample outside its asked bin(s)
 # wireframe: pairs of indices into [6 control points, finger-base midpoint (index 6)]
 WIRE_SEGMENTS = ((0, 6), (2, 3), (2, 4), (3, 5))
 
@@ -291,6 +294,7 @@ class Trial:
     view: int
     asked: tuple[int, ...]
     metrics: dict[str, Any]
+    row: int = -1  # its row in report.json["trials"] (the key of its saved samples)
 
     @property
     def spec_name(self) -> str | None:
@@ -329,11 +333,69 @@ def load_trials(report: str | Path) -> list[Trial]:
                 int(r["view"]),
                 tuple(int(b) for b in (r.get("asked") or [])),
                 {k: v for k, v in r.items() if k not in ("method", "object", "index", "view")},
+                row,
             )
-            for r in rows
+            for row, r in enumerate(rows)
         ]
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise SourceError(path, f"not an acbins evaluate report: {e!r}") from None
     if not trials:
         raise SourceError(path, "the report holds no trials")
     return trials
+
+
+# --- an evaluation trial's saved samples --------------------------------------------------------
+SAMPLE_CLASSES = ("kept, succeeded", "kept, failed", "rejected")  # index = class of a sample
+SAMPLE_CLASS_RGB = np.stack([GOOD_RGB, BAD_RGB, REJECTED_RGB])
+
+
+@dataclass(frozen=True)
+class TrialDrawing:
+    """What one evaluation trial's samples draw, in its view's camera frame (metres):
+    ``poses (k, 4, 4)``, their ``classes (k,)`` (indices into :data:`SAMPLE_CLASSES`) and RGB
+    ``colours (k, 3)`` in [0, 1]; ``counts (3,)`` counts every sample of the trial per class,
+    drawn or not."""
+
+    poses: np.ndarray
+    classes: np.ndarray
+    colours: np.ndarray
+    counts: np.ndarray
+
+    def summary(self) -> str:
+        """``"12 kept, succeeded (green), 3 kept, failed (red), 45 rejected (orange)"``."""
+        names = ("green", "red", "orange")
+        return ", ".join(f"{int(n)} {c} ({k})" for n, c, k in
+                         zip(self.counts, SAMPLE_CLASSES, names, strict=True))  # fmt: skip
+
+
+def sample_classes(kept: np.ndarray, success: np.ndarray) -> np.ndarray:
+    """Class ``(M,)`` of each sample: 0 kept and succeeded (``success == 1`` by the judge),
+    1 kept and failed, 2 rejected (not kept: outside its asked bin, never judged)."""
+    kept = np.asarray(kept, dtype=bool)
+    ok = np.asarray(success).astype(np.int64) == 1
+    return np.where(kept, np.where(ok, 0, 1), 2).astype(np.int64)
+
+
+def trial_drawing(
+    poses: np.ndarray,
+    kept: np.ndarray,
+    success: np.ndarray,
+    *,
+    rejected: bool = True,
+    max_count: int | None = None,
+    seed: int = 0,
+) -> TrialDrawing:
+    """The samples of one saved trial (camera-frame ``poses (M, 4, 4)``, ``kept (M,)``,
+    ``success (M,)`` 1/0/-1 or bool) to draw: the rejected ones only if ``rejected``, at most
+    ``max_count`` (a seeded random subset, sorted), coloured by class."""
+    cls = sample_classes(kept, success)
+    idx = np.flatnonzero(cls != 2) if not rejected else np.arange(len(cls))
+    if max_count is not None and len(idx) > max_count:
+        rng = np.random.default_rng(seed)
+        idx = np.sort(rng.choice(idx, size=max(int(max_count), 0), replace=False))
+    return TrialDrawing(
+        poses=np.asarray(poses, dtype=np.float64)[idx],
+        classes=cls[idx],
+        colours=SAMPLE_CLASS_RGB[cls[idx]],
+        counts=np.bincount(cls, minlength=3),
+    )

@@ -19,6 +19,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import trimesh
@@ -31,6 +32,22 @@ from acbins.viz import scene as S
 from acbins.viz.show import bin_colors
 
 MeshLookup = Callable[[int], trimesh.Trimesh | None]
+
+
+class SavedTrial(Protocol):
+    """One trial's saved samples (:class:`acbins.evaluate.samples.TrialSamples`): camera-frame
+    ``poses (M, 4, 4)``, ``kept (M,)``, ``success (M,)`` (1 / 0 judged, -1 not kept)."""
+
+    poses: np.ndarray
+    kept: np.ndarray
+    success: np.ndarray
+
+
+class SampleSource(Protocol):
+    """The saved samples of a report (:class:`acbins.evaluate.samples.SavedSamples`):
+    ``get(row)`` is the trial of ``report.json["trials"][row]``, None without one."""
+
+    def get(self, row: int) -> SavedTrial | None: ...
 Log = Callable[[str], None]
 
 POINT_SIZE = 0.002  # m: visible at 0.7-0.9 m viewing distance, small next to a 5 cm object
@@ -49,6 +66,7 @@ class ViewerOptions:
     sample: S.SampleSet | None = None
     sample_cloud: np.ndarray | None = None  # the cloud the sample was decoded for, camera frame
     trials: list[S.Trial] | None = None
+    trial_samples: SampleSource | None = None  # the report's saved samples, None without
 
 
 def _rgb255(c: np.ndarray) -> np.ndarray:
@@ -110,7 +128,8 @@ class DatasetViewer:
         self.store: Store | None = None
         self.infos: list[S.ObjectInfo] = []
         # what the scene holds now: points, grippers, mesh faces, sample grippers (for tests)
-        self.drawn: dict[str, int] = {"cloud": 0, "grasps": 0, "mesh": 0, "sample": 0}
+        self.drawn: dict[str, int] = {"cloud": 0, "grasps": 0, "mesh": 0, "sample": 0,
+                                      "trial": 0}  # fmt: skip
         try:
             self.store = open_store(self.path)
             self.infos = S.object_infos(self.store)
@@ -195,21 +214,68 @@ class DatasetViewer:
                 )  # fmt: skip
                 self.g_sample.on_update(lambda _e: self.redraw())
         self._trial_asked: tuple[int, ...] = ()
+        self._trial: S.Trial | None = None  # the trial stepped to, its saved samples
+        self._trial_saved: SavedTrial | None = None
         if self.opt.trials:
-            with gui.add_folder("evaluation"):
-                t = self.opt.trials
-                self.g_trial = gui.add_slider("trial", 0, max(len(t) - 1, 1), 1, 0,
-                                              disabled=len(t) < 2)  # fmt: skip
-                self.g_trial_info = gui.add_markdown("")
-                gui.add_markdown(
-                    "The report keeps each trial's metrics and asked bins, not its samples: "
-                    "stepping shows the trial's view, with its asked bins starred in the grid."
+            self._build_evaluation_gui()
+
+    def _build_evaluation_gui(self) -> None:
+        """Pick a method, then one of its trials (object, view); with saved samples draw them,
+        else say that the report has none."""
+        gui, t = self.server.gui, self.opt.trials
+        assert t
+        self._by_method: dict[str, list[int]] = {}  # method -> its trials' indices in t
+        for k, tr in enumerate(t):
+            self._by_method.setdefault(tr.method, []).append(k)
+        methods = list(self._by_method)
+        n = len(self._by_method[methods[0]])
+        with gui.add_folder("evaluation"):
+            self.g_method = gui.add_dropdown("method", methods, initial_value=methods[0])
+            self.g_trial = gui.add_slider("trial", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
+            self.g_trial_info = gui.add_markdown("")
+            self.g_trial_counts = gui.add_markdown("")
+            if self.opt.trial_samples is None:
+                self.g_trial_note = gui.add_markdown(
+                    "**This report has no saved samples** (written without `acbins evaluate "
+                    "--save-samples`, or before it existed): stepping shows the trial's view, "
+                    "with its asked bins starred in the grid."
                 )
-                self.g_trial.on_update(lambda _e: self._goto_trial())
+                self.g_trial_show = self.g_rejected = self.g_dataset = None
+            else:
+                self.g_trial_note = gui.add_markdown(
+                    "The trial's samples: green kept and succeeded (by the judge), red kept "
+                    "and failed, orange rejected (not in the asked bin)."
+                )
+                self.g_trial_show = gui.add_checkbox("trial samples", True)
+                self.g_rejected = gui.add_checkbox("rejected samples", True,
+                                                   hint="samples outside their asked bin(s)")
+                self.g_dataset = gui.add_checkbox(
+                    "dataset grasps too", False,
+                    hint="also the store's grasps of the view, beside the trial's samples",
+                )  # fmt: skip
+                for h in (self.g_trial_show, self.g_rejected, self.g_dataset):
+                    h.on_update(lambda _e: self.redraw())
+            self.g_method.on_update(lambda _e: self._pick_method())
+            self.g_trial.on_update(lambda _e: self._goto_trial())
+
+    def _pick_method(self) -> None:
+        n = len(self._by_method[self.g_method.value])
+        with self.server.atomic():
+            self.g_trial.max = max(n - 1, 1)
+            self.g_trial.disabled = n < 2
+            self.g_trial.value = min(int(self.g_trial.value), n - 1)
+        self._goto_trial()
 
     def _goto_trial(self) -> None:
         assert self.opt.trials is not None
-        tr = self.opt.trials[int(self.g_trial.value)]
+        trials = self._by_method[self.g_method.value]
+        tr = self.opt.trials[trials[min(int(self.g_trial.value), len(trials) - 1)]]
+        self._trial, self._trial_saved = tr, None
+        if self.opt.trial_samples is not None:
+            try:
+                self._trial_saved = self.opt.trial_samples.get(tr.row)
+            except AcbinsError as e:
+                self.report(str(e))
         text = f"{tr.object_id}, view {tr.view}: {tr.summary()}"
         # star the asked bins only where they are bins of the grid's resolution
         same = tr.spec_name == self.spec.name
@@ -257,7 +323,7 @@ class DatasetViewer:
             sc = S.view_scene(self.store, index, int(self.g_view.value), self.spec)
         except S.SceneError as e:
             self.scene = None
-            for name in ("/cloud", "/grasps", "/mesh", "/sample"):
+            for name in ("/cloud", "/grasps", "/mesh", "/sample", "/trial"):
                 self.server.scene.remove_by_name(name)
             self.drawn = dict.fromkeys(self.drawn, 0)
             self.g_grid.content = ""
@@ -280,6 +346,8 @@ class DatasetViewer:
             )  # fmt: skip
         else:
             sc_.remove_by_name("/cloud")
+        if self._trial_shown(sc) and not (self.g_dataset is not None and self.g_dataset.value):
+            idx = idx[:0]  # the trial's samples alone, unless asked for the dataset's too
         self.drawn["grasps"] = len(idx)
         self._draw_grasps("/grasps", sc.poses[idx],
                           S.grasp_colours(sc.flat[idx], sc.success[idx], self.spec,
@@ -295,6 +363,7 @@ class DatasetViewer:
             if self.g_mesh.value:
                 self.report(f"{self.path}: no mesh for {info.id} (source folder unreachable)")
         self._draw_sample(sc)
+        self._draw_trial(sc)
         sc_.add_frame("/camera", axes_length=0.05, axes_radius=0.002)
         self.g_grid.content = _grid_html(self.spec, sc.counts("success"), sel, self._trial_asked)
         n_ok = int(sc.success.sum())
@@ -338,3 +407,36 @@ class DatasetViewer:
                 "/sample/cloud", pts, (40, 90, 200), point_size=POINT_SIZE,
                 point_shape="circle", precision="float32",
             )  # fmt: skip
+
+    def _trial_shown(self, sc: S.ViewScene) -> bool:
+        """Whether the stepped-to trial has saved samples to draw on this scene (its view)."""
+        tr = self._trial
+        return (
+            tr is not None and self._trial_saved is not None and self.g_trial_show is not None
+            and bool(self.g_trial_show.value) and sc.info.id == tr.object_id and sc.view == tr.view
+        )  # fmt: skip
+
+    def _draw_trial(self, sc: S.ViewScene) -> None:
+        if not self.opt.trials:
+            return
+        tr, saved = self._trial, self._trial_saved
+        if not self._trial_shown(sc):
+            self.server.scene.remove_by_name("/trial")
+            if tr is not None and saved is not None and (sc.info.id, sc.view) != (
+                tr.object_id, tr.view
+            ):  # fmt: skip
+                self.g_trial_counts.content = (
+                    f"(the trial's samples are drawn on its own view: {html.escape(tr.object_id)}"
+                    f", view {tr.view})"
+                )
+            elif tr is not None and saved is None and self.opt.trial_samples is not None:
+                self.g_trial_counts.content = "this trial has no saved samples"
+            return
+        assert tr is not None and saved is not None and self.g_rejected is not None
+        d = S.trial_drawing(saved.poses, saved.kept, saved.success,
+                            rejected=bool(self.g_rejected.value))  # fmt: skip
+        self.drawn["trial"] = len(d.poses)
+        self._draw_grasps("/trial", d.poses, d.colours)
+        self.g_trial_counts.content = (
+            f"samples of {len(saved.kept)}: {d.summary()}; drawn {len(d.poses)}"
+        )
