@@ -335,6 +335,7 @@ def test_ablation_section_iff_two_gonet_runs(tmp_path):
 # --- saved samples (--save-samples) -----------------------------------------------------------
 def test_saved_samples_round_trip_and_leave_the_numbers_alone(setup, tmp_path):
     from acbins.evaluate.samples import open_samples
+    from acbins.viz.scene import trial_drawing
 
     plain = R.run_evaluation(_cfg(setup, views=1, samples=30, baselines=True), mesh_lookup=sphere)
     saved = R.run_evaluation(
@@ -363,6 +364,11 @@ def test_saved_samples_round_trip_and_leave_the_numbers_alone(setup, tmp_path):
         if t.kept.any():
             assert np.mean(t.success[t.kept]) == pytest.approx(tr["success"])
         assert np.isfinite(t.scores[t.kept]).all()
+        # what the viewer draws of it: the report's kept and success, rejected the rest
+        counts = trial_drawing(t.poses, t.kept, t.success).counts
+        assert counts[2] == tr["samples"] - tr["kept"] and counts[:2].sum() == tr["kept"]
+        if tr["kept"]:
+            assert counts[0] / tr["kept"] == pytest.approx(tr["success"])
         if "/" in tr["method"] and not tr["method"].startswith("graspnet"):
             # one asked bin per sample; kept when the sample lands there
             spec = specs[tr["method"].split("[", 1)[1][:4]]

@@ -277,3 +277,63 @@ def test_html_file_draws_offline_and_follows_view_and_bin(browser, small_store, 
         assert changed(second, third) > 0.001
         assert page.errors == [], page.errors
         assert requests == [f.as_uri()], f"the file fetched more than itself: {requests}"
+
+
+def write_evaluation(fs, out: Path, n: int = 40) -> None:
+    """An `acbins evaluate` output with saved samples: two methods, one trial each (object 0
+    view 1, object 1 view 2), ``n`` samples around the view's cloud in random orientations,
+    every third rejected, every other kept one failed."""
+    from scipy.spatial.transform import Rotation
+
+    from acbins.evaluate.samples import TrialSamples, write_samples
+
+    rows, objects = [], []
+    kept = np.arange(n) % 3 != 2
+    ok = np.arange(n) % 2 == 0
+    for k, (method, i, v) in enumerate((("gonet[y8p4]/pca", 0, 1), ("graspnet", 1, 2))):
+        rows.append({"method": method, "object": fs.objects[i].id, "index": i, "view": v,
+                     "asked": [5] if k == 0 else [], "samples": n, "kept": int(kept.sum()),
+                     "ratio_kept": float(kept.mean()), "success": float(ok[kept].mean()),
+                     "coverage": None})  # fmt: skip
+        d = fs.data[i]
+        pts = d["points"][v][: d["n_points"][v]]
+        poses = np.tile(np.eye(4), (n, 1, 1))
+        poses[:, :3, :3] = Rotation.random(n, random_state=k).as_matrix()
+        poses[:, :3, 3] = pts.mean(axis=0) + np.random.default_rng(k).normal(0, 0.02, (n, 3))
+        t = TrialSamples.of(method, i, v, poses, kept, ok, np.zeros(n), rows[-1]["asked"])
+        t.trial = k
+        objects.append((fs.objects[i].id, [t]))
+    out.mkdir(parents=True)
+    (out / "report.json").write_text(json.dumps({"trials": rows}))
+    write_samples(out, objects)
+
+
+@pytest.mark.slow  # 6-12 s: starts `acbins view`, a WebGL page and two redraws
+def test_view_steps_an_evaluations_saved_samples(browser, small_store, tmp_path):
+    write_evaluation(small_store, tmp_path / "rep")
+    with (
+        acbins_view(str(small_store.path), "--evaluation", str(tmp_path / "rep")) as (url, proc),
+        page_of(browser) as page,
+    ):
+        page.goto(url)
+        page.wait_for_selector("#acbins-bin-grid", timeout=30_000)
+        page.get_by_text("green kept and succeeded").wait_for(timeout=10_000)
+        page.get_by_text("view 0 of 4: 512 points").wait_for(timeout=10_000)
+        first = settled_shot(page, SCENE_CLIP)
+        # pick the second method: its trial (object 1, view 2) with its 40 samples
+        page.locator('input[role=combobox][value="gonet[y8p4]/pca"]').click()
+        page.get_by_role("option", name="graspnet", exact=True).click()
+        page.get_by_text("samples of 40: 13 kept, succeeded (green), 14 kept, failed (red), "
+                         "13 rejected (orange); drawn 40").wait_for(timeout=10_000)  # fmt: skip
+        page.get_by_text("view 2 of 4").wait_for(timeout=10_000)
+        second = settled_shot(page, SCENE_CLIP)
+        assert drawn_fraction(second) > 0.01, "the scene is blank"
+        assert changed(first, second) > 0.002, "the trial's samples changed nothing"
+        # hide the rejected ones: fewer grippers drawn
+        page.get_by_text("rejected samples", exact=True).click()
+        page.get_by_text("drawn 27").wait_for(timeout=10_000)
+        third = settled_shot(page, SCENE_CLIP)
+        assert changed(second, third) > 0.0005, "hiding the rejected samples changed nothing"
+        page.screenshot(path=tmp_path / "trial.png")
+        assert page.errors == [], page.errors
+    assert "error" not in proc.output, proc.output  # the samples were read without complaint
