@@ -7,7 +7,10 @@ is given (127.0.0.1 by default; reach it from a laptop with ``ssh -L``, see READ
 The scene is one view in its camera frame (OpenCV: x right, y down, z forward; metres; the
 camera is the small axes at the origin): the view's point cloud, optionally the object mesh
 moved into the camera frame, and the grasps as control-point wireframes coloured by bin or by
-success (:mod:`acbins.viz.scene` builds all of it). A store that cannot be opened (a newer
+success (:mod:`acbins.viz.scene` builds all of it). With an evaluation's trials it steps
+through them by method and trial; where the report saved its samples (``acbins evaluate
+--save-samples``) it draws the trial's samples on its view, coloured kept and succeeded / kept
+and failed / rejected. A store that cannot be opened (a newer
 format, not a store) or an object without data still serves a page, which says why, and the
 same message goes to ``log``.
 """
