@@ -187,13 +187,19 @@ def test_evaluate_cli(setup, tmp_path, monkeypatch):
         app,
         ["evaluate", str(setup["store"]), "--gonet", str(setup["g84"]), "--graspnet",
          str(setup["gn"]), "--evaluator", str(setup["ev"]), "--views", "1", "--samples", "20",
-         "--out", str(out)],
+         "--out", str(out), "--save-samples"],
     )  # fmt: skip
     assert res.exit_code == 0, res.output
     assert "oracle" in res.output
     assert "gonet[y8p4]/pca" in res.output  # method names printed as they are, not as markup
     doc = json.loads((out / "report.json").read_text())
     assert doc["config"]["samples"] == 20 and len(doc["objects"]) == 2
+    from acbins.evaluate.samples import open_samples
+
+    saved = open_samples(out)  # --save-samples wrote every trial's samples beside the report
+    assert saved is not None and len(saved) == len(doc["trials"])
+    assert sorted(p.name for p in (out / "samples").iterdir()) == [
+        "index.json", "object_00002.npz", "object_00005.npz"]  # fmt: skip
 
 
 # --- parallel over objects --------------------------------------------------------------------
@@ -337,9 +343,9 @@ def test_saved_samples_round_trip_and_leave_the_numbers_alone(setup, tmp_path):
     from acbins.evaluate.samples import open_samples
     from acbins.viz.scene import trial_drawing
 
-    plain = R.run_evaluation(_cfg(setup, views=1, samples=30, baselines=True), mesh_lookup=sphere)
+    plain = R.run_evaluation(_cfg(setup, views=1, samples=30), mesh_lookup=sphere)
     saved = R.run_evaluation(
-        _cfg(setup, views=1, samples=30, baselines=True, save_samples=True), mesh_lookup=sphere
+        _cfg(setup, views=1, samples=30, save_samples=True), mesh_lookup=sphere
     )
     _same(plain, saved)  # identical numbers with and without the option
     assert plain.samples == [] and not (tmp_path / "plain" / "samples").exists()
@@ -378,3 +384,26 @@ def test_saved_samples_round_trip_and_leave_the_numbers_alone(setup, tmp_path):
         else:
             assert (t.asked == -1).all()
     assert got.get(len(doc["trials"])) is None
+
+
+def test_saved_samples_refuse_other_files(tmp_path):
+    from acbins.errors import SourceError
+    from acbins.evaluate import samples as SS
+
+    t = SS.TrialSamples.of("graspnet", 3, 1, np.tile(np.eye(4), (4, 1, 1)),
+                           [1, 0, 1, 1], [1, 1, 0, 1], np.zeros(4), [])  # fmt: skip
+    t.trial = 7
+    index = SS.write_samples(tmp_path, [("obj", [t])])
+    back = SS.open_samples(tmp_path).get(7)
+    assert back.success.tolist() == [1, -1, 0, 1] and back.asked.tolist() == [-1] * 4
+    doc = json.loads(index.read_text())
+    index.write_text(json.dumps({**doc, "version": SS.VERSION + 1}))
+    with pytest.raises(SourceError, match=r"index\.json: version 2 is newer"):
+        SS.open_samples(tmp_path)
+    index.write_text(json.dumps({**doc, "format": "other"}))
+    with pytest.raises(SourceError, match="format 'other'"):
+        SS.open_samples(tmp_path / "report.json")
+    index.write_text(json.dumps(doc))
+    (tmp_path / "samples" / "object_00003.npz").write_text("not a zip")
+    with pytest.raises(SourceError, match=r"object_00003\.npz: cannot read"):
+        SS.open_samples(tmp_path).get(7)
