@@ -405,7 +405,8 @@ def test_viewer_draws_a_trials_saved_samples(fs, tmp_path):
     counts = write_saved_samples(fs, tmp_path / "rep")
     opts = ViewerOptions(SPEC, max_count=100, trials=S.load_trials(tmp_path / "rep"),
                          trial_samples=open_samples(tmp_path / "rep"))  # fmt: skip
-    v = DatasetViewer(fs.path, opts, port=_port(), log=lambda s: None)
+    logged: list[str] = []
+    v = DatasetViewer(fs.path, opts, port=_port(), log=logged.append)
     try:
         assert "green kept and succeeded" in v.g_trial_note.content
         assert v.drawn["trial"] == 0 and v.drawn["grasps"] > 0  # nothing stepped to yet
@@ -428,6 +429,15 @@ def test_viewer_draws_a_trials_saved_samples(fs, tmp_path):
         v.g_trial.value = 0
         v._goto_trial()
         assert v.scene.info.index == 0 and v.drawn["trial"] == counts[0] + counts[1]
+        # a broken samples file: the trial's view alone, and why in the page and the terminal
+        (tmp_path / "rep" / "samples" / "object_00001.npz").write_text("not a zip")
+        v.opt.trial_samples = open_samples(tmp_path / "rep")
+        v.g_trial.value = 1
+        v._goto_trial()
+        assert v.scene.view == 1 and v.drawn["trial"] == 0
+        assert "object_00001.npz: cannot read" in logged[-1]
+        assert "object_00001.npz: cannot read" in v._status.content
+        assert "samples cannot be read" in v.g_trial_counts.content
     finally:
         v.close()
 

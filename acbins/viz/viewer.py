@@ -219,6 +219,7 @@ class DatasetViewer:
         self._trial_asked: tuple[int, ...] = ()
         self._trial: S.Trial | None = None  # the trial stepped to, its saved samples
         self._trial_saved: SavedTrial | None = None
+        self._trial_unreadable: str | None = None
         if self.opt.trials:
             self._build_evaluation_gui()
 
@@ -274,11 +275,13 @@ class DatasetViewer:
         trials = self._by_method[self.g_method.value]
         tr = self.opt.trials[trials[min(int(self.g_trial.value), len(trials) - 1)]]
         self._trial, self._trial_saved = tr, None
+        # a broken samples file: said after the redraw (which clears the status line)
+        self._trial_unreadable = unreadable = None
         if self.opt.trial_samples is not None:
             try:
                 self._trial_saved = self.opt.trial_samples.get(tr.row)
             except AcbinsError as e:
-                self.report(str(e))
+                self._trial_unreadable = unreadable = str(e)
         text = f"{tr.object_id}, view {tr.view}: {tr.summary()}"
         # star the asked bins only where they are bins of the grid's resolution
         same = tr.spec_name == self.spec.name
@@ -295,6 +298,8 @@ class DatasetViewer:
                 self.g_object.value = by_id[tr.object_id].label
                 self.g_view.value = tr.view
             self.redraw()
+            if unreadable is not None:
+                self.report(unreadable)
         else:
             self.report(f"{self.path}: the evaluation's object {tr.object_id} is not here")
 
@@ -433,7 +438,10 @@ class DatasetViewer:
                     f", view {tr.view})"
                 )
             elif tr is not None and saved is None and self.opt.trial_samples is not None:
-                self.g_trial_counts.content = "this trial has no saved samples"
+                self.g_trial_counts.content = (
+                    "this trial's samples cannot be read (the reason is above)"
+                    if self._trial_unreadable else "this trial has no saved samples"
+                )  # fmt: skip
             return
         assert tr is not None and saved is not None and self.g_rejected is not None
         d = S.trial_drawing(saved.poses, saved.kept, saved.success,
