@@ -308,7 +308,7 @@ def write_evaluation(fs, out: Path, n: int = 40) -> None:
     write_samples(out, objects)
 
 
-@pytest.mark.slow  # 6-12 s: starts `acbins view`, a WebGL page and two redraws
+@pytest.mark.slow  # 13-19 s here: starts `acbins view`, a WebGL page and three redraws
 def test_view_steps_an_evaluations_saved_samples(browser, small_store, tmp_path):
     write_evaluation(small_store, tmp_path / "rep")
     with (
