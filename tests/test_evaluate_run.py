@@ -187,7 +187,7 @@ def test_evaluate_cli(setup, tmp_path, monkeypatch):
         app,
         ["evaluate", str(setup["store"]), "--gonet", str(setup["g84"]), "--graspnet",
          str(setup["gn"]), "--evaluator", str(setup["ev"]), "--views", "1", "--samples", "20",
-         "--out", str(out), "--save-samples"],
+         "--out", str(out), "--save-samples", "--refine-steps", "1"],
     )  # fmt: skip
     assert res.exit_code == 0, res.output
     assert "oracle" in res.output
@@ -200,6 +200,10 @@ def test_evaluate_cli(setup, tmp_path, monkeypatch):
     assert saved is not None and len(saved) == len(doc["trials"])
     assert sorted(p.name for p in (out / "samples").iterdir()) == [
         "index.json", "object_00002.npz", "object_00005.npz"]  # fmt: skip
+    rows = {r["method"]: k for k, r in enumerate(doc["trials"])}  # each method's last: one view
+    refined = saved.get(rows["gonet[y8p4]/pca+refine"])  # refined rows keep their asked bins
+    assert refined.method == "gonet[y8p4]/pca+refine" and (refined.asked >= 0).all()
+    assert set(refined.asked.tolist()) == set(doc["trials"][rows["gonet[y8p4]/pca"]]["asked"])
 
 
 # --- parallel over objects --------------------------------------------------------------------
