@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
@@ -114,19 +115,21 @@ def _kill_mid_task(cluster: DaskCluster, out: Path, proc: subprocess.Popen, mode
                 if key.startswith("acbins-render-")
             ]
             # a task the scheduler still lists may have written its done-record already (its
-            # result on the way): read the records after the listing, kill one not done yet
+            # result on the way): read the records after the listing and the worker's pid (a
+            # round trip), right before the kill, and kill one not done yet
+            pids, names = cluster.worker_pids(), cluster.worker_names()
             done = done_records(out)
             running = [(a, k) for a, k in running if int(k.rsplit("-", 1)[1]) not in done]
             if running:
                 addr, key = running[0]
-                pid = cluster.worker_pids()[addr]
-                name = cluster.worker_names()[addr]
+                pid, name = pids[addr], names[addr]
+                killed_at = datetime.now(UTC)
                 if mode == "process":
                     os.kill(pid, signal.SIGKILL)
                 else:
                     os.killpg(cluster.workers[name].pid, signal.SIGKILL)
                     cluster.workers[name].wait(30)
-                return int(key.rsplit("-", 1)[1]), pid, name
+                return int(key.rsplit("-", 1)[1]), pid, name, killed_at
         time.sleep(0.02)
     raise AssertionError("no render task was seen running")
 
@@ -143,7 +146,7 @@ def test_a_worker_killed_mid_run_loses_nothing(cluster, source, reference, tmp_p
         start_new_session=True,
     )
     try:
-        index, pid, name = _kill_mid_task(cluster, out, proc, mode)
+        index, pid, name, killed_at = _kill_mid_task(cluster, out, proc, mode)
         stdout, stderr = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
@@ -154,8 +157,11 @@ def test_a_worker_killed_mid_run_loses_nothing(cluster, source, reference, tmp_p
     assert (s["done"], s["failed"], s["skipped"]) == (N_OBJECTS, [], 0)
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
-    # the object whose task died with its worker was computed again, by another process
-    assert done_records(out)[index].pid != pid
+    # the object whose task died with its worker was computed again, by another process; or,
+    # in the microseconds between the last look at the records and the kill, its task finished
+    # (the record is then older than the kill): nothing was lost either way
+    rec = done_records(out)[index]
+    assert rec.pid != pid or rec.finished <= killed_at
     assert S.open(out).done.all()
     assert validate(out) == []
     assert_same_store(reference, out, skip=("labels/",))
