@@ -9,19 +9,21 @@ class AcbinsError(Exception):
     """Base class of the errors acbins raises on purpose."""
 
 
-class SourceError(AcbinsError, ValueError):
-    """A source file (grasp file, mesh) is missing, unreadable or holds invalid data.
-
-    ``str(err)`` is ``"<path>: <reason>"`` so a user sees at once which file and what.
-    """
+class PathError(AcbinsError, ValueError):
+    """An error about one file or folder: ``str(err)`` is ``"<path>: <reason>"``, so a user
+    sees at once which file and what is wrong with it. Picklable across Dask workers."""
 
     def __init__(self, path: str | Path, reason: str) -> None:
         self.path = str(path)
         self.reason = reason
         super().__init__(f"{self.path}: {reason}")
 
-    def __reduce__(self):  # keep it picklable across Dask workers
+    def __reduce__(self):
         return (type(self), (self.path, self.reason))
+
+
+class SourceError(PathError):
+    """A source file (grasp file, mesh) is missing, unreadable or holds invalid data."""
 
 
 def validation_message(err: Exception, names: dict[str, str] | None = None) -> str:

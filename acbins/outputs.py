@@ -32,20 +32,12 @@ import shutil
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from acbins.errors import AcbinsError
+from acbins.errors import PathError
 
 
-class OutputError(AcbinsError, ValueError):
+class OutputError(PathError):
     """An output was refused before anything was written: ``str(err)`` is
     ``"<path>: <reason>"``. The CLI prints it as one line, exit code 2."""
-
-    def __init__(self, path: str | Path, reason: str) -> None:
-        self.path = str(path)
-        self.reason = reason
-        super().__init__(f"{self.path}: {reason}")
-
-    def __reduce__(self):  # picklable across Dask workers
-        return (type(self), (self.path, self.reason))
 
 
 def resolved(path: str | Path) -> Path:

@@ -5,22 +5,14 @@ from __future__ import annotations
 import errno
 from pathlib import Path
 
-from acbins.errors import AcbinsError
+from acbins.errors import PathError
 
 
-class StoreError(AcbinsError, ValueError):
+class StoreError(PathError):
     """A store is missing, malformed, or asked to do something it cannot.
 
     ``str(err)`` is ``"<store path>: <reason>"``.
     """
-
-    def __init__(self, path: str | Path, reason: str) -> None:
-        self.path = str(path)
-        self.reason = reason
-        super().__init__(f"{self.path}: {reason}")
-
-    def __reduce__(self):  # picklable across Dask workers
-        return (type(self), (self.path, self.reason))
 
 
 class StoreMismatch(StoreError):
