@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 import acbins.store as S
 from acbins import se3
@@ -57,6 +58,18 @@ def success_of(i: int, n_grasps: int) -> np.ndarray:
     return (np.arange(n_grasps) + i) % 3 != 0
 
 
+def centre_of(i: int) -> np.ndarray:
+    """Object ``i``'s sphere centre (object frame, metres)."""
+    return np.array([0.01 * i, -0.02 * i, 0.05])
+
+
+def sphere(i: int) -> trimesh.Trimesh:
+    """Object ``i``'s mesh: a sphere of ``RADIUS`` at its centre (object frame)."""
+    m = trimesh.creation.icosphere(subdivisions=2, radius=RADIUS)
+    m.apply_translation(centre_of(i))
+    return m
+
+
 def n_points_of(n_views: int, n_points: int, empty: set[int]) -> np.ndarray:
     n = np.clip(n_points - 7 * np.arange(n_views), 0, n_points).astype(np.int32)
     n[sorted(v for v in empty if v < n_views)] = 0
@@ -68,7 +81,7 @@ def object_data(
 ) -> dict[str, np.ndarray]:
     """Consistent inputs of ``write_object`` for object ``i`` (float64, metres)."""
     rng = np.random.default_rng([seed, i])
-    centre = np.array([0.01 * i, -0.02 * i, 0.05])
+    centre = centre_of(i)
     dirs = rng.normal(size=(n_views, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     eye = centre + dirs * rng.uniform(0.7, 0.9, size=(n_views, 1))

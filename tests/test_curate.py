@@ -8,10 +8,10 @@ from __future__ import annotations
 import errno
 import json
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
+from curate_helpers import assert_nothing_written, assert_valid
 from store_factory import CATEGORIES, make_store, object_entry
 from typer.testing import CliRunner
 
@@ -29,16 +29,6 @@ from acbins.store.schema import parse_version
 from acbins.store.validate import validate
 
 runner = CliRunner()
-
-
-def _valid(path: Path) -> None:
-    defects = validate(path, sample=None)
-    assert defects == [], [str(d) for d in defects]
-
-
-def _nothing_written(out: Path) -> None:
-    assert not out.exists()
-    assert not [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.")]
 
 
 def _same_object(a: S.Store, i: int, b: S.Store, j: int) -> None:
@@ -76,7 +66,7 @@ def test_select_by_id_and_glob_links_shards(store, tmp_path):
     assert os.path.samefile(a, b)
     _same_object(old, 2, new, 1)
     assert new.done.tolist() == [True, True, False]  # object 5 (a Mug) was never rendered
-    _valid(out)
+    assert_valid(out)
 
 
 def test_malformed_glob_and_unmatched_id_are_refused(store, tmp_path):
@@ -85,7 +75,7 @@ def test_malformed_glob_and_unmatched_id_are_refused(store, tmp_path):
                      ("Nope_*", "matches no object")):
         with pytest.raises(CurateError, match=msg):
             select_store(store.path, out, SelectFilters(ids=[bad]))
-        _nothing_written(out)
+        assert_nothing_written(out)
 
 
 def test_select_by_category_and_split(store, tmp_path):
@@ -98,7 +88,7 @@ def test_select_by_category_and_split(store, tmp_path):
     assert table.id.tolist() == [e.id for e in store.objects if e.split == "test"]
     assert set(table.split.tolist()) == {"test"}
     for p in (s1.path, s2.path):
-        _valid(p)
+        assert_valid(p)
 
 
 def test_select_exclude_failed_keeps_pending(store, tmp_path):
@@ -112,8 +102,8 @@ def test_select_exclude_failed_keeps_pending(store, tmp_path):
     new = S.open(s.path)
     k = new.objects.index(store.objects[4].id)
     assert new.failures[k].id == store.objects[4].id and new.failures[k].index == k
-    _valid(tmp_path / "f.zarr")
-    _valid(tmp_path / "g.zarr")
+    assert_valid(tmp_path / "f.zarr")
+    assert_valid(tmp_path / "g.zarr")
 
 
 def test_select_min_points_empties_views_in_a_rewrite(store, tmp_path):
@@ -132,7 +122,7 @@ def test_select_min_points_empties_views_in_a_rewrite(store, tmp_path):
         assert not os.path.samefile(old.path / f"views/points/c/{j}/0/0",
                                     new.path / f"views/points/c/{j}/0/0")
     np.testing.assert_array_equal(old.views(1).n_points, [64, 57, 50, 43])  # parent untouched
-    _valid(out)
+    assert_valid(out)
     assert s.step.counts_after.views_with_points == 8
 
 
@@ -163,7 +153,7 @@ def test_select_min_bins(store, tmp_path):
     for j, (i, m) in enumerate(keep.items()):
         n = np.where(m, old.views(i).n_points, 0)
         np.testing.assert_array_equal(new.views(j).n_points, n)
-    _valid(out)
+    assert_valid(out)
     with pytest.raises(CurateError, match="no labels y16p8"):
         select_store(store.path, tmp_path / "c.zarr", SelectFilters(min_bins=1, bins="y16p8"))
 
@@ -173,7 +163,7 @@ def test_select_success_range(store, tmp_path):
     out = tmp_path / "r.zarr"
     select_store(store.path, out, SelectFilters(success=(0.66, 1.0)))
     assert S.open(out).objects.id.tolist() == [store.objects[1].id]
-    _valid(out)
+    assert_valid(out)
     with pytest.raises(CurateError, match="0 <= lo <= hi <= 1"):
         select_store(store.path, tmp_path / "x.zarr", SelectFilters(success=(0.8, 0.2)))
 
@@ -182,11 +172,11 @@ def test_filters_combine_and_keeping_nothing_is_refused(store, tmp_path):
     out = tmp_path / "n.zarr"
     with pytest.raises(CurateError, match="keep no object"):
         select_store(store.path, out, SelectFilters(categories=["Mug"], success=(0.9, 1.0)))
-    _nothing_written(out)
+    assert_nothing_written(out)
     r = runner.invoke(app, ["select", str(store.path), "--out", str(out), "--category", "Mug",
                             "--success", "0.9,1"])
     assert r.exit_code == 2 and "keep no object" in r.output
-    _nothing_written(out)
+    assert_nothing_written(out)
 
 
 def test_existing_output_is_refused(store, tmp_path):
@@ -206,7 +196,7 @@ def test_copy_when_links_are_refused(store, tmp_path, monkeypatch):
     monkeypatch.setattr(os, "link", no_link)
     s = select_store(store.path, tmp_path / "c.zarr", SelectFilters(split="train"))
     assert s.linked == 0 and s.copied > 0
-    _valid(s.path)
+    assert_valid(s.path)
     _same_object(store.open(), 0, S.open(s.path), 0)
 
 
@@ -218,7 +208,7 @@ def test_full_disk_leaves_nothing(store, tmp_path, monkeypatch):
     out = tmp_path / "full.zarr"
     with pytest.raises(StoreWriteError, match="nothing is left"):
         select_store(store.path, out, SelectFilters(split="train"))
-    _nothing_written(out)
+    assert_nothing_written(out)
 
 
 # --- split ------------------------------------------------------------------------------------
@@ -259,7 +249,7 @@ def test_split_store_new_and_in_place(tmp_path):
     test = set(cats[new.objects.split == "test"].tolist())
     train = set(cats[new.objects.split == "train"].tolist())
     assert test and train and not test & train and test | train == set(CATEGORIES)
-    _valid(out)
+    assert_valid(out)
     # in place: the same store path, a new split, one more lineage step
     before = store_identity(out)
     split_store(out, test=0.5, by="object", seed=2)
@@ -269,7 +259,7 @@ def test_split_store_new_and_in_place(tmp_path):
     assert [s.operation for s in steps] == ["split", "split"]
     assert steps[1].parents[0].path == str(out) and steps[1].parents[0].sha256 == before
     assert steps[1].options == {"test": 0.5, "by": "object", "seed": 2, "in_place": True}
-    _valid(out)
+    assert_valid(out)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert not lock_path(out).exists()  # the writer lock was taken and released
     r = runner.invoke(app, ["split", str(out), "--test", "0.2", "--by", "shape"])
@@ -297,7 +287,7 @@ def test_merge_keeps_duplicates_once_and_common_labels(store, tmp_path):
     _same_object(sa, 0, new, 0)
     _same_object(sb, 4, new, 4)
     _same_object(sb, 7, new, 7)
-    _valid(out)
+    assert_valid(out)
     step = new.attrs.lineage[-1]
     assert step.operation == "merge" and len(step.parents) == 2
     assert step.counts_before.objects == 14 and step.counts_after.objects == 8
@@ -316,7 +306,7 @@ def test_merge_refuses_other_settings_and_versions(store, tmp_path):
     (c.path / "zarr.json").write_text(json.dumps(doc))
     r = runner.invoke(app, ["merge", str(store.path), str(c.path), "--out", str(out)])
     assert r.exit_code == 2 and f"format_version is '{older}'" in r.output
-    _nothing_written(out)
+    assert_nothing_written(out)
 
 
 def test_merge_refuses_one_id_for_two_objects(store, tmp_path):
@@ -326,7 +316,7 @@ def test_merge_refuses_one_id_for_two_objects(store, tmp_path):
                    objects=[(e.id, e.category, "f" * 64, e.split, e.scale)])
     with pytest.raises(CurateError, match="names a different object"):
         merge_stores([store.path, other], tmp_path / "m.zarr")
-    _nothing_written(tmp_path / "m.zarr")
+    assert_nothing_written(tmp_path / "m.zarr")
 
 
 # --- lineage ----------------------------------------------------------------------------------
@@ -356,7 +346,7 @@ def test_lineage_round_trip_stats_and_validate(store, tmp_path):
         "select", "split", "merge"]
     text = runner.invoke(app, ["stats", str(c)]).output
     assert "lineage (3 steps)" in text and "merge" in text
-    _valid(c)
+    assert_valid(c)
     # a lineage that does not describe the store is a defect
     doc = json.loads((c / "zarr.json").read_text())
     doc["attributes"]["lineage"][-1]["counts_after"]["done"] += 1
@@ -386,7 +376,7 @@ def test_select_and_merge_on_the_dask_engine(store, tmp_path, client):
     local = select_store(store.path, tmp_path / "q.zarr", SelectFilters(min_points=55))
     for j in range(4):
         _same_object(S.open(local.path), j, S.open(out), j)
-    _valid(out)
+    assert_valid(out)
 
 
 def test_newer_minor_lineage_fields_are_dropped_on_read(store, tmp_path):
@@ -411,7 +401,7 @@ def test_rewriting_the_parent_leaves_a_linked_store_unchanged(store, tmp_path):
     np.testing.assert_array_equal(store.open().views(0).points, d["points"].astype(np.float32))
     for x, y in zip(S.open(out).views(0), before, strict=True):
         np.testing.assert_array_equal(x, y)
-    _valid(out)
+    assert_valid(out)
 
 
 def test_uncommitted_shards_are_not_linked(store, tmp_path):
@@ -424,7 +414,7 @@ def test_uncommitted_shards_are_not_linked(store, tmp_path):
     out = select_store(store.path, tmp_path / "u.zarr", SelectFilters(ids=["Mug_*"])).path
     assert not (out / "labels/y8p4/c/1/0/0").exists()  # object 5 is the second Mug
     assert (out / "labels/y8p4/c/0/0/0").exists()
-    _valid(out)
+    assert_valid(out)
 
 
 @pytest.mark.cluster
@@ -438,7 +428,7 @@ def test_cli_workers_run_a_local_cluster(store, tmp_path):
     assert r.exit_code == 0, r.output
     for j in range(4):
         _same_object(S.open(b), j, S.open(a), j)
-    _valid(a)
+    assert_valid(a)
 
 
 def test_in_place_split_on_a_full_disk_leaves_the_store_as_it_was(store, tmp_path, monkeypatch):
@@ -454,4 +444,4 @@ def test_in_place_split_on_a_full_disk_leaves_the_store_as_it_was(store, tmp_pat
     assert store_identity(store.path) == before
     assert store.open().objects.split.tolist() == split_before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.zarr"]
-    _valid(store.path)
+    assert_valid(store.path)

@@ -17,6 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from curate_helpers import assert_nothing_written, assert_valid
 from store_factory import make_store
 from typer.testing import CliRunner
 
@@ -32,21 +33,10 @@ from acbins.sources.acronym import write_grasp_file
 from acbins.store.errors import StoreLocked
 from acbins.store.lock import lock_path, store_lock
 from acbins.store.table import read_column
-from acbins.store.validate import validate
 
 runner = CliRunner()
 G = 20
 DISAGREE = {0: set(range(0, G, 4)), 1: {1, 2, 3}, 2: set(range(G)), 3: set()}
-
-
-def _valid(path: Path) -> None:
-    defects = validate(path, sample=None)
-    assert defects == [], [str(d) for d in defects]
-
-
-def _nothing_written(out: Path) -> None:
-    assert not out.exists()
-    assert not [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.")]
 
 
 def _write_source(root: Path, fs) -> Path:
@@ -154,7 +144,7 @@ def test_judges_exclude_reselects_agreeing_grasps(judged, tmp_path):
     step = new.attrs.lineage[-1]
     assert step.options == {"judges": ["flex", "mujoco"], "disagree": "exclude"}
     assert any("grasp filter" in n and "2 objects" in n for n in step.notes)
-    _valid(out)
+    assert_valid(out)
     r = runner.invoke(app, ["validate", str(out)])
     assert r.exit_code == 0, r.output
     # deterministic: the same command gives the same grasps
@@ -175,13 +165,13 @@ def test_judges_keep_disagreeing_grasps_only(judged, tmp_path):
     for j, i in enumerate((0, 1, 2)):
         rows = np.asarray(judged.data[i]["source_index"])
         _check_reselected(old, i, new, j, {int(rows[g]) for g in DISAGREE[i]})
-    _valid(out)
+    assert_valid(out)
     # combined with an object filter: only those objects' files are read
     s = select_store(judged.path, tmp_path / "one.zarr",
                      SelectFilters(ids=[old.objects.id[1]], judges=("flex", "mujoco"),
                                    disagree="keep"))
     assert S.open(s.path).n_objects == 1 and s.rewritten == 1
-    _valid(s.path)
+    assert_valid(s.path)
 
 
 def test_judges_with_a_view_filter_rewrite_both_in_one_object(judged, tmp_path):
@@ -199,7 +189,7 @@ def test_judges_with_a_view_filter_rewrite_both_in_one_object(judged, tmp_path):
         np.testing.assert_array_equal(new.views(j).grasps7, old.views(i).grasps7[:, slots])
         np.testing.assert_array_equal(new.views(j).points[:2], old.views(i).points[:2])
     assert sorted(set(slots)) == list(range(G))  # object 3: every grasp kept, in place
-    _valid(out)
+    assert_valid(out)
 
 
 def test_judges_need_source_rows(tmp_path):
@@ -212,7 +202,7 @@ def test_judges_need_source_rows(tmp_path):
     with pytest.raises(CurateError, match="no recorded grasps/source_index"):
         select_store(fs.path, tmp_path / "x.zarr",
                      SelectFilters(judges=("flex", "mujoco"), disagree="keep"))
-    _nothing_written(tmp_path / "x.zarr")
+    assert_nothing_written(tmp_path / "x.zarr")
 
 
 def test_judges_refusals(judged, tmp_path):
@@ -222,7 +212,7 @@ def test_judges_refusals(judged, tmp_path):
         r = runner.invoke(app, ["select", str(judged.path), "--out", str(out), *args])
         assert r.exit_code == 2, r.output
         assert msg in r.output, r.output
-        _nothing_written(out)
+        assert_nothing_written(out)
 
     refused(["--judges", "flex,physx", "--disagree", "keep"], "no quality 'physx'")
     refused(["--judges", "flex", "--disagree", "keep"], "two or more distinct")
@@ -259,13 +249,13 @@ def test_curation_takes_the_parents_lock(judged, tmp_path):
                                 "--split", "train"])
         assert r.exit_code == 2 and "in use" in r.output
         for name in ("s.zarr", "m.zarr", "t.zarr", "e", "c.zarr"):
-            _nothing_written(tmp_path / name)
+            assert_nothing_written(tmp_path / name)
     # released: the same calls run, and leave no lock behind
     select_store(judged.path, tmp_path / "s.zarr", SelectFilters(split="train"))
     merge_stores([other.path, judged.path], tmp_path / "m.zarr")
     export_store(judged.path, tmp_path / "e", format="webdataset")
     assert not lock_path(judged.path).exists() and not lock_path(other.path).exists()
-    _valid(tmp_path / "m.zarr")
+    assert_valid(tmp_path / "m.zarr")
 
 
 @pytest.mark.cluster
@@ -306,4 +296,4 @@ def test_judges_on_a_rendered_store(client, tmp_path):
         np.testing.assert_array_equal(new.grasps(j).success, gf.success[si_new])
         np.testing.assert_array_equal(new.labels("y4p2", j),
                                       compute_labels(new.views(j).grasps7, BinSpec(4, 2)))
-    _valid(out)
+    assert_valid(out)

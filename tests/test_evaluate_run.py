@@ -11,10 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import trimesh
 import typer
 from model_helpers import TINY
-from store_factory import RADIUS, labels_from_grasps7, make_store, object_data, object_entry
+from store_factory import labels_from_grasps7, make_store, object_data, object_entry, sphere
 from typer.testing import CliRunner
 
 import acbins.store as S
@@ -30,13 +29,6 @@ from acbins.model.train import TrainConfig, Trainer
 from acbins.sources.acronym import write_grasp_file
 
 torch.set_num_threads(1)
-
-
-def sphere(i: int) -> trimesh.Trimesh:
-    """Object ``i`` of the store factory: a sphere of RADIUS at its centre (object frame)."""
-    m = trimesh.creation.icosphere(subdivisions=2, radius=RADIUS)
-    m.apply_translation([0.01 * i, -0.02 * i, 0.05])
-    return m
 
 
 @pytest.fixture(scope="module")

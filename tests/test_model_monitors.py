@@ -9,9 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import trimesh
 from model_helpers import TINY
-from store_factory import RADIUS, make_store
+from store_factory import make_store, sphere
 
 from acbins.bins import BinSpec
 from acbins.data import ViewDataset
@@ -27,12 +26,6 @@ from acbins.model.monitors import (
 from acbins.model.train import TrainConfig, Trainer, TrainError, read_metrics
 
 torch.set_num_threads(1)
-
-
-def sphere(i: int) -> trimesh.Trimesh:
-    m = trimesh.creation.icosphere(subdivisions=2, radius=RADIUS)
-    m.apply_translation([0.01 * i, -0.02 * i, 0.05])
-    return m
 
 
 @pytest.fixture(scope="module")
