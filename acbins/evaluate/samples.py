@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from acbins.errors import SourceError
+from acbins.sources.npz import read_npz
 
 FORMAT = "acbins-evaluate-samples"
 VERSION = 1
@@ -128,16 +129,7 @@ def read_object(path: str | Path) -> list[TrialSamples]:
     """Every trial of one object's ``.npz``; :class:`SourceError` naming the file when it is
     not one."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in ARRAYS if k not in z]
-            if missing:
-                raise SourceError(path, f"not an evaluation samples file: no {', '.join(missing)}")
-            d = {k: z[k] for k in (*ARRAYS, "index")}
-    except (OSError, ValueError) as e:
-        if isinstance(e, SourceError):
-            raise
-        raise SourceError(path, f"cannot read the samples file: {e}") from None
+    d = read_npz(path, (*ARRAYS, "index"), "an evaluation samples file")
     off, aoff = d["offset"], d["asked_offset"]
     if (
         len(off) != len(d["trial"]) + 1

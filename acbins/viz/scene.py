@@ -29,6 +29,7 @@ from acbins import se3
 from acbins.bins import BinSpec
 from acbins.errors import AcbinsError, SourceError
 from acbins.gripper import control_points
+from acbins.sources.npz import read_npz
 from acbins.store.errors import StoreError
 from acbins.store.reader import Store
 from acbins.viz.show import bin_colors, view_labels
@@ -253,16 +254,7 @@ def load_sample(path: str | Path) -> SampleSet:
     """Read an ``acbins sample`` output; :class:`SourceError` naming the file when it is not
     one (unreadable, keys missing, shapes that disagree)."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in SAMPLE_KEYS if k not in z]
-            if missing:
-                raise SourceError(path, f"not an acbins sample output: no {', '.join(missing)}")
-            d = {k: z[k] for k in SAMPLE_KEYS}
-    except (OSError, ValueError) as e:
-        if isinstance(e, SourceError):
-            raise
-        raise SourceError(path, f"cannot read the sample file: {e}") from None
+    d = read_npz(path, SAMPLE_KEYS, "an acbins sample output")
     try:
         spec = BinSpec.parse(str(d["spec"]))
     except ValueError as e:
