@@ -65,7 +65,7 @@ from zarr.storage import LocalStore
 
 from acbins.bins import BinSpec
 from acbins.label_kernel import compute_labels
-from acbins.seeds import Stream, rng_for
+from acbins.seeds import Stream, rng_for, seed_for
 from acbins.store.reader import Store, open_store
 
 _EYE = np.eye(4, dtype=np.float32)
@@ -162,6 +162,41 @@ def _padded(x: np.ndarray, k: int, fill: int) -> np.ndarray:
     out = np.full((k, *x.shape[1:]), fill, dtype=np.int64)
     out[: len(x)] = x
     return out
+
+
+@dataclass(frozen=True)
+class TrainingSets:
+    """The objects (store indices, ascending) a run trains and validates on.
+
+    ``validation_from`` says where the validation objects come from: ``"train"`` (held out of
+    the train split, so the test split stays unseen by training and by checkpoint selection) or
+    ``"test"`` (the store's test split: then best.pt is chosen on the objects an evaluation of
+    the test split reports)."""
+
+    train: np.ndarray
+    validation: np.ndarray
+    validation_from: str
+
+
+def training_sets(store: Store, validation: float, seed: int) -> TrainingSets:
+    """Split a store's done ``train`` objects into training and validation objects.
+
+    ``round(validation * n)`` of the ``n`` done train-split objects (at most ``n - 1``) are held
+    out, ranked by :func:`acbins.seeds.seed_for` of stream ``train/validation``, the run's seed
+    and the object id: the choice depends on the ids and the seed, not on the store's order.
+    ``validation`` 0, or a train split too small to give one object, validates on the test
+    split instead (``validation_from == "test"``)."""
+    if not 0.0 <= validation < 1.0:
+        raise ValueError(f"validation must be a fraction in [0, 1), got {validation}")
+    done, split = store.done, store.objects.split
+    train = np.flatnonzero(done & (split == "train"))
+    k = min(round(validation * len(train)), len(train) - 1)
+    if k < 1:
+        return TrainingSets(train, np.flatnonzero(done & (split == "test")), "test")
+    ids = store.objects.id
+    keys = [seed_for(Stream.VALIDATION, seed, str(ids[i])) for i in train.tolist()]
+    held = np.sort(train[np.argsort(np.asarray(keys, dtype=np.uint64), kind="stable")[:k]])
+    return TrainingSets(np.setdiff1d(train, held), held, "train")
 
 
 class ViewDataset(Dataset):

@@ -55,6 +55,7 @@ class Stream(StrEnum):
     SYNTH_GRASPS = "synth/grasps"
     PICTURE = "show/grasps"
     CURATE_GRASPS = "curate/grasps"  # select's re-selection of G grasps after a grasp filter
+    VALIDATION = "train/validation"  # the train-split objects a run holds out for validation
 
 
 def derive_seed(root_seed: int, *keys: str | int) -> int:

@@ -114,6 +114,15 @@ def train(
             "monitored samples lands in the asked bin.",
         ),
     ] = _D.select_min_in_bin,
+    validation: Annotated[
+        float,
+        typer.Option(
+            "--validation", min=0.0, max=0.99,
+            help="Fraction of the train split's objects held out for validation (loss, "
+            "monitors, best.pt), chosen by --seed; the test split stays unseen. 0: validate on "
+            "the test split (best.pt is then chosen on the objects an evaluation reports).",
+        ),
+    ] = _D.validation,
     monitor_views: Annotated[
         int,
         typer.Option(
@@ -153,7 +162,8 @@ def train(
         bool, typer.Option("--resume", help="Continue the run in --out exactly where it stopped.")
     ] = False,
 ) -> None:
-    """Train on the store's train split, validating on its test split after every epoch.
+    """Train on the store's train split, validating after every epoch on --validation of its
+    objects held out (0: on the test split).
 
     Ctrl-C saves last.pt at the current step; --resume continues from it.
     """
@@ -169,7 +179,7 @@ def train(
         kl_warmup=kl_warmup, kl_schedule=kl_schedule, kl_cycle=kl_cycle, kl_ramp=kl_ramp,
         free_bits=free_bits, point_order=point_order, select=select,
         select_min_in_bin=select_min_in_bin,
-        monitor_views=monitor_views, amp=amp,
+        monitor_views=monitor_views, amp=amp, validation=validation,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
     torch.manual_seed(seed)
@@ -187,7 +197,8 @@ def train(
     console.print(defaults_text(cfg), highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
-        f"{len(trainer.val_set)} test views; "
+        f"{len(trainer.val_set)} validation views ({len(trainer.sets.validation)} objects "
+        f"from the {trainer.sets.validation_from} split); "
         f"{sum(p.numel() for p in trainer.model.parameters()):,} parameters"
         + (f"; resumed at epoch {trainer.epoch}, step {trainer.step}" if resume else ""),
         highlight=False,
@@ -204,6 +215,7 @@ def train(
 
 def _sample_monitor(cfg, evaluator_run: Path | None):
     """The held-out oracle monitor of a CVAE run (None when no held-out mesh is reachable)."""
+    from acbins.data import training_sets
     from acbins.evaluate.heldout import HeldOutSampling
     from acbins.sample import load_run
     from acbins.store.reader import open_store
@@ -211,5 +223,10 @@ def _sample_monitor(cfg, evaluator_run: Path | None):
     store = open_store(cfg.store)
     ev = None if evaluator_run is None else load_run(evaluator_run, "cpu")
     spec = cfg.spec if cfg.model == "gonet" else None
-    mon = HeldOutSampling(store, spec, views=cfg.monitor_views, seed=cfg.seed, evaluator=ev)
+    try:
+        held = training_sets(store, cfg.validation, cfg.seed).validation
+    except ValueError:
+        return None  # the trainer refuses the fraction with the message
+    mon = HeldOutSampling(store, spec, views=cfg.monitor_views, seed=cfg.seed, objects=held,
+                          evaluator=ev)  # fmt: skip
     return mon if len(mon) else None

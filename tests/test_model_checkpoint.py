@@ -90,3 +90,16 @@ def test_convert_needs_trust_and_writes_the_current_format(tmp_path):
     raw = torch.load(new, weights_only=True)
     assert raw["format"] == checkpoint.FORMAT
     assert checkpoint.load(new).meta["step"] == 3
+
+
+def test_weights_copy_drops_the_optimizer_and_rng_and_keeps_the_model(tmp_path):
+    w = {"layer.weight": torch.arange(6.0).reshape(2, 3)}
+    opt = {"state": {0: {"exp_avg": torch.ones(2, 3)}}, "param_groups": []}
+    src = checkpoint.save(Checkpoint(META, w, opt, {"torch": torch.get_rng_state()}),
+                          tmp_path / "last.pt")  # fmt: skip
+    assert checkpoint.main(["weights", str(src), str(tmp_path / "small.pt")]) == 0
+    small = checkpoint.load(tmp_path / "small.pt")
+    assert small.meta == META and small.optimizer is None and small.rng is None
+    assert torch.equal(small.model["layer.weight"], w["layer.weight"])
+    assert (tmp_path / "small.pt").stat().st_size < src.stat().st_size
+    assert checkpoint.main(["weights", str(tmp_path / "none.pt"), str(tmp_path / "x.pt")]) == 2

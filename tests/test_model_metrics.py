@@ -128,7 +128,7 @@ def test_presets_and_overrides(store, tmp_path):
     assert t.model_config.backbone.norm is False and t.model_config.backbone.sa1[0] == 32
     last = t.fit()
     rows = read_metrics(tmp_path / "r" / "metrics.jsonl")
-    assert rows[0]["kind"] == "baseline" and rows[0]["mean_grasp"] > 0
+    assert [r["kind"] for r in rows[:2]] == ["sets", "baseline"] and rows[1]["mean_grasp"] > 0
     assert 0 <= last["val_in_bin"] <= 1 and last["val_prior_recon"] > 0
 
 
@@ -145,4 +145,5 @@ def test_kl_warmup_ramps_in_training_only(store, tmp_path):
     t.model.eval()
     t.step = 0
     assert t._kl_weight() == 0.01
-    assert not (tmp_path / "w" / "metrics.jsonl").exists()  # baselines=False: no record
+    kinds = [r["kind"] for r in read_metrics(tmp_path / "w" / "metrics.jsonl")]
+    assert kinds == ["sets"]  # baselines=False: no baseline record

@@ -51,6 +51,7 @@ class HeldOutSampling:
         samples: int = 64,
         seed: int = 0,
         split: str = "test",
+        objects: np.ndarray | None = None,
         evaluator: LoadedRun | None = None,
         mesh_lookup: Callable[[int], trimesh.Trimesh | None] | None = None,
     ) -> None:
@@ -58,7 +59,11 @@ class HeldOutSampling:
         self.evaluator = evaluator
         self.n_points = int(store.attrs.counts.points)
         lookup = mesh_lookup or (lambda i: find_mesh(store, i))
-        objs = np.flatnonzero(store.done & (store.objects.split == split))
+        if objects is None:
+            objs = np.flatnonzero(store.done & (store.objects.split == split))
+        else:  # the run's validation objects (acbins.data.training_sets), in place of a split
+            objs = np.asarray(objects, dtype=np.int64)
+            objs = np.sort(objs[store.done[objs]])
         objs = objs[rng_for(Stream.MONITOR_VIEWS, seed, "sampling").permutation(len(objs))]
         self.views: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray, GraspOracle]] = []
         oracles: dict[int, GraspOracle] = {}

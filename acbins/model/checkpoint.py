@@ -128,6 +128,14 @@ def convert(old: str | Path, new: str | Path, *, trust: bool = False) -> Path:
     return save(Checkpoint(meta, raw["model"], raw.get("optimizer"), raw.get("rng")), new)
 
 
+def weights_only(src: str | Path, dst: str | Path) -> Path:
+    """A copy of checkpoint ``src`` without its optimizer and RNG state: about a third of the
+    size, loads for sampling and evaluation like the original, cannot be resumed (the run's
+    ``--resume`` refuses it and says why)."""
+    ck = load(src)
+    return save(Checkpoint(ck.meta, ck.model), dst)
+
+
 def _plain(x: Any) -> Any:
     if hasattr(x, "tolist"):
         return x.tolist()
@@ -141,17 +149,25 @@ def _first_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
+USAGE = (
+    "usage: python -m acbins.model.checkpoint convert OLD.pt NEW.pt --trust\n"
+    "       python -m acbins.model.checkpoint weights IN.pt OUT.pt  (no optimizer/RNG state)"
+)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m acbins.model.checkpoint convert OLD NEW --trust``."""
+    """``python -m acbins.model.checkpoint convert OLD NEW --trust`` or ``weights IN OUT``."""
     args = list(sys.argv[1:] if argv is None else argv)
     trust = "--trust" in args
     args = [a for a in args if a != "--trust"]
-    if len(args) != 3 or args[0] != "convert":
-        print("usage: python -m acbins.model.checkpoint convert OLD.pt NEW.pt --trust",
-              file=sys.stderr)  # fmt: skip
+    if len(args) != 3 or args[0] not in ("convert", "weights"):
+        print(USAGE, file=sys.stderr)
         return 2
     try:
-        out = convert(args[1], args[2], trust=trust)
+        if args[0] == "weights":
+            out = weights_only(args[1], args[2])
+        else:
+            out = convert(args[1], args[2], trust=trust)
     except CheckpointError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

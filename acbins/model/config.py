@@ -47,6 +47,9 @@ class TrainConfig:
     monitor_views: int = 8  # held-out views of the latent monitors (0: none)
     monitor_samples: int = 32  # samples per view and bin of the spread monitor
     amp: bool = False  # CUDA: bfloat16 autocast of the forward pass
+    # train-split objects held out for validation (val loss, monitors, best.pt); 0: validate
+    # on the test split, as runs before this option did (best.pt then chosen on test objects)
+    validation: float = 0.1
 
     @property
     def kl(self) -> KLSchedule:

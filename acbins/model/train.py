@@ -1,12 +1,14 @@
 """Training GoNet, GraspNet and the evaluator from an acbins store (``acbins train``).
 
 Items are views (:class:`acbins.data.ViewDataset`: camera frame, centred on the view's mean,
-metres), ordered by :class:`acbins.data.ShardSampler`. Trains on the ``train`` split and
-validates on ``test`` after every epoch. Defaults follow 6-DOF GraspNet / GoNet (Adam, lr 2e-4,
-64 grasps per view, KL weight 0.01): the ``paper`` preset. The ``cpu-small`` preset (fewer SA
-centres and neighbours, a quarter of the channels, no BatchNorm, the per-copy features also into
-the FC heads, lr 1e-3, 16 grasps per view) is what learns on a CPU in minutes
-(docs/learning.md); options given explicitly override a preset's values.
+metres), ordered by :class:`acbins.data.ShardSampler`. Trains on the ``train`` split less the
+``validation`` fraction of its objects, and validates on those after every epoch
+(:func:`acbins.data.training_sets`; ``validation`` 0: on the ``test`` split, as runs before that
+option did, so that best.pt was chosen on the objects an evaluation reports). Defaults follow
+6-DOF GraspNet / GoNet (Adam, lr 2e-4, 64 grasps per view, KL weight 0.01): the ``paper``
+preset. The ``cpu-small`` preset (fewer SA centres and neighbours, a quarter of the channels, no
+BatchNorm, the per-copy features also into the FC heads, lr 1e-3, 16 grasps per view) is what
+learns on a CPU in minutes (docs/learning.md); options given explicitly override a preset's values.
 
 For the CVAEs each validation also records the held-out in-bin fraction and the control-point
 loss of decoding z = 0 (:mod:`acbins.model.metrics`), and a run's first record (``"kind":
@@ -50,7 +52,7 @@ from torch.utils.data import DataLoader, Sampler
 
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
+from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset, training_sets
 from acbins.errors import AcbinsError
 from acbins.model import checkpoint
 from acbins.model.config import TrainConfig
@@ -225,10 +227,17 @@ class Trainer:
         k = cfg.grasps if cfg.model != "evaluator" else max(1, cfg.grasps // 2)
         common = {"spec": cfg.spec, "k": k, "k_neg": k, "seed": cfg.seed,
                   "point_order": cfg.point_order}  # fmt: skip
-        self.train_set = ViewDataset(self.store, split="train", **common)
-        self.val_set = ViewDataset(self.store, split="test", **common)
+        try:
+            self.sets = training_sets(self.store, cfg.validation, cfg.seed)
+        except ValueError as e:
+            raise TrainError(f"--validation: {e}") from None
+        self.train_set = ViewDataset(self.store, split=None, objects=self.sets.train, **common)
+        self.val_set = ViewDataset(self.store, split=None, objects=self.sets.validation, **common)
         if len(self.train_set) == 0 or len(self.val_set) == 0:
-            raise TrainError(f"{self.store.path}: no usable views in the train or test split")
+            raise TrainError(
+                f"{self.store.path}: no usable views to train on or in the validation objects "
+                f"(from the {self.sets.validation_from} split)"
+            )
         self.sampler = ShardSampler(self.train_set, seed=cfg.seed)
         self.monitor = None  # a fixed held-out batch for the latent monitors (CVAEs)
         if cfg.model != "evaluator" and cfg.monitor_views > 0:
@@ -251,9 +260,22 @@ class Trainer:
         (self.out / "config.json").write_text(
             json.dumps({"train": cfg.as_dict(), "model": self.model_config.as_dict()}, indent=2)
         )
+        if not resume:
+            with (self.out / "metrics.jsonl").open("a") as log:
+                log.write(json.dumps({"kind": "sets", **self.sets_record()}) + "\n")
         if not resume and cfg.baselines and isinstance(self.model, GraspCVAE):
             with (self.out / "metrics.jsonl").open("a") as log:
                 log.write(json.dumps({"kind": "baseline", **self.baselines()}) + "\n")
+
+    def sets_record(self) -> dict[str, Any]:
+        """Which objects (ids) the run trains and validates on, and where the latter come
+        from (``"train"``: held out of the train split; ``"test"``: the test split)."""
+        ids = self.store.objects.id
+        return {
+            "validation_from": self.sets.validation_from,
+            "train_objects": [str(ids[i]) for i in self.sets.train.tolist()],
+            "validation_objects": [str(ids[i]) for i in self.sets.validation.tolist()],
+        }
 
     def baselines(self) -> dict[str, float]:
         """Held-out losses (m) of the mean-grasp baselines fitted on the train split, and the
@@ -298,6 +320,13 @@ class Trainer:
         if meta["model_config"]["kind"] != self.cfg.model:
             raise TrainError(
                 f"{path}: a {meta['model_config']['kind']} run, asked {self.cfg.model}"
+            )
+        # runs from before the option validated on the test split
+        held = float((meta.get("train_config") or {}).get("validation", 0.0))
+        if held != self.cfg.validation:
+            raise TrainError(
+                f"{path}: trained with --validation {held:g}; resume with --validation {held:g}"
+                " (it picks the objects the run trains on)"
             )
         saved = (meta.get("train_config") or {}).get("workers")
         if int(meta["batch_in_epoch"]) and saved is not None and int(saved) != self.cfg.workers:
@@ -394,8 +423,8 @@ class Trainer:
 
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
-        """Mean validation loss (and its parts) on the test split, in eval mode, with a fixed
-        generator so that epochs compare; for the CVAEs also the fraction of prior samples
+        """Mean validation loss (and its parts) on the validation objects, in eval mode, with a
+        fixed generator so that epochs compare; for the CVAEs also the fraction of prior samples
         whose approach lies in the asked bin (``in_bin``)."""
         self.model.eval()
         gen_state = self.gen.get_state()
