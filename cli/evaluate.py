@@ -85,6 +85,15 @@ def evaluate(
             "under OUT/samples/, for `acbins view STORE --evaluation OUT`.",
         ),
     ] = False,
+    pool_ignore: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--pool-ignore",
+            help="A training setting (a config.json key, e.g. epochs) that may differ between "
+            "runs pooled as training seeds of one model; repeat for more. Recorded in "
+            "report.json.",
+        ),
+    ] = None,
 ) -> None:
     """Compare GoNet (PCA, random, top-down, top-down + PCA bins) with GraspNet (unconstrained
     and filtered to GoNet's bins): ratio kept, coverage, success, success-over-coverage AUC and
@@ -110,6 +119,7 @@ def evaluate(
         refine_steps=refine_steps,
         refine=refine,
         save_samples=save_samples,
+        pool_ignore=tuple(pool_ignore or ()),
     )
     with progress_bar() as bar:
         task = bar.add_task("objects", total=None)

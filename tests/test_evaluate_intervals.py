@@ -137,6 +137,16 @@ def test_only_runs_that_differ_in_the_seed_pool():
                                             "graspnet#2[y8p4]/pca", "graspnet#2[y8p4#2]/pca"}
 
 
+def test_pool_ignore_pools_runs_that_differ_only_in_the_named_setting():
+    base = {"model": "gonet", "ny": 8, "np": 4, "epochs": 1000, "seed": 0, "out": "a"}
+    labels = ["y8p4", "y8p4#2", "y8p4#3"]
+    configs = [base, base | {"seed": 1, "epochs": 11}, base | {"seed": 2, "lr": 0.1}]
+    assert C.seed_groups(labels, configs)["y8p4#2"] == "y8p4#2"  # epochs differ: not pooled
+    mapping = C.seed_groups(labels, configs, ignore=("epochs",))
+    assert mapping == {"y8p4": "y8p4", "y8p4#2": "y8p4", "y8p4#3": "y8p4#3"}  # lr still counts
+    assert C.seed_key(configs[0], ("epochs",)) == C.seed_key(configs[1], ("epochs",))
+
+
 def test_claims_from_an_existing_report_json(tmp_path, capsys):
     import json
     import sys

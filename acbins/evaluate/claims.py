@@ -75,21 +75,25 @@ STRICT = ("pca_vs_random", "gonet_vs_graspnet", "kept_vs_filtered", "refined_vs_
           "physics_vs_graspnet")  # fmt: skip
 
 
-def seed_key(train_config: dict[str, Any]) -> str:
-    """What makes two runs the same model: their training settings but :data:`SEED_FREE`."""
+def seed_key(train_config: dict[str, Any], ignore: Sequence[str] = ()) -> str:
+    """What makes two runs the same model: their training settings but :data:`SEED_FREE` and
+    the user's ``ignore`` (``acbins evaluate --pool-ignore``, recorded in the report)."""
     import json
 
-    return json.dumps({k: v for k, v in sorted(train_config.items()) if k not in SEED_FREE},
+    free = {*SEED_FREE, *ignore}
+    return json.dumps({k: v for k, v in sorted(train_config.items()) if k not in free},
                       sort_keys=True, default=str)  # fmt: skip
 
 
-def seed_groups(labels: Sequence[str], configs: Sequence[dict[str, Any]]) -> dict[str, str]:
+def seed_groups(
+    labels: Sequence[str], configs: Sequence[dict[str, Any]], ignore: Sequence[str] = ()
+) -> dict[str, str]:
     """GoNet run label -> the label of its model (the first run with the same resolution and
     :func:`seed_key`)."""
     first: dict[tuple[str, str], str] = {}
     out = {}
     for lab, cfg in zip(labels, configs, strict=True):
-        key = (lab.split("#", 1)[0], seed_key(cfg))
+        key = (lab.split("#", 1)[0], seed_key(cfg, ignore))
         out[lab] = first.setdefault(key, lab)
     return out
 

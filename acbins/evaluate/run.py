@@ -64,7 +64,7 @@ from acbins import se3
 from acbins.evaluate import metrics as M
 from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
 from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, geometric_grasps
-from acbins.evaluate.claims import seed_groups, seed_key
+from acbins.evaluate.claims import SEED_FREE, seed_groups, seed_key
 from acbins.evaluate.judges import Judges, check_judge, make_judges
 from acbins.evaluate.methods import (
     STRATEGIES,
@@ -116,11 +116,16 @@ class EvalConfig:
     refine: str = "gradient"  # gradient | metropolis (acbins.evaluate.refine)
     graspnet_seeds: tuple[str, ...] = ()  # more GraspNet runs (other training seeds): #2, #3...
     save_samples: bool = False  # keep every trial's samples (acbins.evaluate.samples)
+    # training settings allowed to differ between runs pooled as seeds of one model (the user
+    # says they do not make another model, e.g. "epochs" for runs stopped at the same step
+    # count by another rule); besides acbins.evaluate.claims.SEED_FREE
+    pool_ignore: tuple[str, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["gonet"] = list(self.gonet)
         d["graspnet_seeds"] = list(self.graspnet_seeds)
+        d["pool_ignore"] = list(self.pool_ignore)
         return d
 
 
@@ -220,12 +225,16 @@ def _load_runs(cfg: EvalConfig) -> _Runs:
         if not (isinstance(graspnet.model, GraspCVAE) and graspnet.model.spec is None):
             raise ValueError(f"{graspnet.checkpoint} is not a GraspNet (unconstrained) run")
     graspnet = graspnets[0]
-    keys = {seed_key(_train_config(r)) for r in graspnets}
+    configs = [_train_config(r) for r in graspnets]
+    keys = {seed_key(c, cfg.pool_ignore) for c in configs}
     if len(keys) > 1:
+        free = {*SEED_FREE, *cfg.pool_ignore}
+        differ = sorted(k for k in set().union(*configs) - free
+                        if len({repr(c.get(k)) for c in configs}) > 1)  # fmt: skip
         raise ValueError(
             "the --graspnet runs are pooled as training seeds of one model, but their training "
-            "settings differ in more than the seed: "
-            + ", ".join(str(r.checkpoint) for r in graspnets)
+            f"settings differ in more than the seed ({', '.join(differ)}; --pool-ignore KEY "
+            "pools them anyway): " + ", ".join(str(r.checkpoint) for r in graspnets)
         )
     evaluator = load_run(cfg.evaluator, cfg.device)
     if not isinstance(evaluator.model, GraspEvaluator):
@@ -306,7 +315,8 @@ def run_evaluation(
             },
             "graspnet": str(runs.graspnet.checkpoint),
             "graspnet_seeds": [str(r.checkpoint) for r in runs.graspnet_seeds],
-            "seed_groups": seed_groups(runs.labels, [_train_config(r) for r in runs.gonets]),
+            "seed_groups": seed_groups(runs.labels, [_train_config(r) for r in runs.gonets],
+                                       cfg.pool_ignore),
             "evaluator": str(runs.evaluator.checkpoint),
         },
         methods=methods,
