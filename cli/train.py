@@ -62,20 +62,23 @@ def train(
     lr: Annotated[float | None, typer.Option("--lr", help="Adam learning rate (2e-4).")] = None,
     kl_weight: Annotated[float, typer.Option("--kl-weight", help="KL weight eta.")] = _D.kl_weight,
     kl_warmup: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--kl-warmup", min=0,
-            help="Steps over which eta ramps from 0 (0: constant, as in the papers).",
+            help="Steps over which eta ramps from 0 (0: constant, as in the papers). Default: "
+            "1000 for GoNet, 0 for GraspNet.",
         ),
-    ] = _D.kl_warmup,
+    ] = None,
     kl_schedule: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--kl-schedule",
             help="constant (the papers': eta always), warmup (linear from 0 over --kl-warmup "
-            "steps) or cyclical (ramps over --kl-ramp of every --kl-cycle steps).",
+            "steps) or cyclical (ramps over --kl-ramp of every --kl-cycle steps). Default: "
+            "warmup for GoNet (with --free-bits 0.5: docs/evaluation/issue13), constant for "
+            "GraspNet; the papers' GoNet: --kl-schedule constant --kl-warmup 0 --free-bits 0.",
         ),
-    ] = _D.kl_schedule,
+    ] = None,
     kl_cycle: Annotated[int, typer.Option("--kl-cycle", min=0, help="Cyclical: steps.")] = (
         _D.kl_cycle
     ),
@@ -83,12 +86,13 @@ def train(
         float, typer.Option("--kl-ramp", help="Cyclical: fraction of a cycle spent ramping.")
     ] = _D.kl_ramp,
     free_bits: Annotated[
-        float,
+        float | None,
         typer.Option(
             "--free-bits", min=0.0,
-            help="Nats per latent dimension below which KL is not penalised (0: none).",
+            help="Nats per latent dimension below which KL is not penalised (0: none). "
+            "Default: 0.5 for GoNet, 0 for GraspNet.",
         ),
-    ] = _D.free_bits,
+    ] = None,
     point_order: Annotated[
         str,
         typer.Option(

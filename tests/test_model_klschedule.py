@@ -65,3 +65,18 @@ def test_mask_and_no_free_bits_match_the_plain_kl():
     assert float(p0["kl"]) == float(p1["kl"])  # the reported KL stays the true one
     assert float(loss1) == pytest.approx(0.01 * 40.0 + float(p1["recon"]))
     assert math.isfinite(float(loss0))
+
+
+def test_gonet_defaults_to_warmup_and_free_bits_graspnet_to_the_papers_constant():
+    from acbins.model.train import GONET_KL, preset_config
+
+    g = preset_config("cpu-small", store="x", model="gonet")
+    assert (g.kl_schedule, g.kl_warmup, g.free_bits) == ("warmup", 1000, 0.5) == tuple(
+        GONET_KL.values()
+    )
+    n = preset_config("cpu-small", store="x", model="graspnet")
+    assert (n.kl_schedule, n.kl_warmup, n.free_bits) == ("constant", 0, 0.0)
+    papers = preset_config("paper", store="x", model="gonet", kl_schedule="constant",
+                           kl_warmup=0, free_bits=0.0)  # fmt: skip
+    assert (papers.kl_schedule, papers.kl_warmup, papers.free_bits) == ("constant", 0, 0.0)
+    assert papers.kl.weight_at(5000) == papers.kl_weight

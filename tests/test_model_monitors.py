@@ -206,7 +206,8 @@ def test_train_cli_takes_the_schedule_options_and_refuses_bad_ones(store, tmp_pa
     app.command("train")(train)
     app.command("noop")(lambda: None)
     base = ["train", str(store), "--preset", "cpu-small", "--device", "cpu", "--epochs", "1"]
-    bad = CliRunner().invoke(app, [*base, "--kl-schedule", "warmup", "--out", str(tmp_path / "a")])
+    bad = CliRunner().invoke(app, [*base, "--kl-schedule", "warmup", "--kl-warmup", "0",
+                                   "--out", str(tmp_path / "a")])  # fmt: skip
     assert bad.exit_code == 2 and "kl-warmup" in bad.output
     ok = CliRunner().invoke(app, [*base, "--kl-schedule", "cyclical", "--kl-cycle", "10",
                                   "--free-bits", "0.2", "--out", str(tmp_path / "b")])  # fmt: skip

@@ -20,11 +20,12 @@ A run folder holds ``config.json``, ``metrics.jsonl`` (one JSON object per step 
 ``select``: ``loss`` (lowest validation loss) or ``sample_auc`` (highest held-out sampling
 metric of the trainer's ``sample_monitor``, :mod:`acbins.evaluate.heldout`); ``auto`` is
 ``sample_auc`` for a CVAE with a sample monitor, else ``loss``. The KL term follows
-``kl_schedule`` (:mod:`acbins.model.klschedule`; ``constant`` 0.01 is the papers'); the CVAEs'
-validations add the latent monitors of :mod:`acbins.model.monitors` (KL per dimension, active
-units, the spread of samples within one bin). ``point_order`` ``shuffle`` (default) permutes
-each view's points as evaluation does (:mod:`acbins.data`). ``amp``: bfloat16 autocast on CUDA
-for the forward pass (losses in float32); ignored on the CPU. A
+``kl_schedule`` (:mod:`acbins.model.klschedule`; ``constant`` 0.01 is the papers' and the
+dataclass default; :func:`preset_config`, which the CLI uses, gives GoNet :data:`GONET_KL`);
+the CVAEs' validations add the latent monitors of :mod:`acbins.model.monitors` (KL per
+dimension, active units, the spread of samples within one bin). ``point_order`` ``shuffle``
+(default) permutes each view's points as evaluation does (:mod:`acbins.data`). ``amp``:
+bfloat16 autocast on CUDA for the forward pass (losses in float32); ignored on the CPU. A
 checkpoint holds the model config, the training config, the bin spec, the store's identity, the
 weights, the optimizer, the position (epoch, batch within it) and the RNG states, so that
 ``resume`` continues exactly: the same next steps as a run that never stopped (the item order
@@ -116,15 +117,24 @@ PRESETS: dict[str, Preset] = {
 }  # fmt: skip
 
 
+# GoNet's KL defaults since issue 13's run (docs/evaluation/issue13): on 30 held-out objects,
+# 3 seeds, coverage 31.6% vs 8.2% and AUC +0.12 over the papers' constant 0.01, which
+# collapsed the posterior, at 98.8% in bin. GraspNet keeps the papers' constant weight.
+GONET_KL: dict[str, Any] = {"kl_schedule": "warmup", "kl_warmup": 1000, "free_bits": 0.5}
+
+
 def preset_config(preset: str = "paper", **given: Any) -> TrainConfig:
-    """A :class:`TrainConfig` with ``preset``'s lr, views per step, grasps per view and width,
-    overridden by the ``given`` settings that are not None."""
+    """A :class:`TrainConfig` with ``preset``'s lr, views per step, grasps per view and width
+    (and, for GoNet, :data:`GONET_KL`), overridden by the ``given`` settings that are not
+    None."""
     if preset not in PRESETS:
         raise TrainError(f"unknown preset {preset!r}: {', '.join(PRESETS)}")
     p = PRESETS[preset]
     base: dict[str, Any] = {
         "lr": p.lr, "batch_size": p.batch_size, "grasps": p.grasps, "width": p.backbone.width
     }  # fmt: skip
+    if given.get("model", "gonet") == "gonet":
+        base.update(GONET_KL)
     base.update({k: v for k, v in given.items() if v is not None})
     return TrainConfig(preset=preset, **base)
 
