@@ -227,10 +227,7 @@ def _sample_monitor(cfg, evaluator_run: Path | None):
     store = open_store(cfg.store)
     ev = None if evaluator_run is None else load_run(evaluator_run, "cpu")
     spec = cfg.spec if cfg.model == "gonet" else None
-    try:
-        held = training_sets(store, cfg.validation, cfg.seed).validation
-    except ValueError:
-        return None  # the trainer refuses the fraction with the message
+    held = training_sets(store, cfg.validation, cfg.seed).validation  # --validation: 0..0.99
     mon = HeldOutSampling(store, spec, views=cfg.monitor_views, seed=cfg.seed, objects=held,
                           evaluator=ev)  # fmt: skip
     return mon if len(mon) else None

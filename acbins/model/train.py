@@ -273,9 +273,8 @@ class Trainer:
         if not resume:
             with (self.out / "metrics.jsonl").open("a") as log:
                 log.write(json.dumps({"kind": "sets", **self.sets_record()}) + "\n")
-        if not resume and cfg.baselines and isinstance(self.model, GraspCVAE):
-            with (self.out / "metrics.jsonl").open("a") as log:
-                log.write(json.dumps({"kind": "baseline", **self.baselines()}) + "\n")
+                if cfg.baselines and isinstance(self.model, GraspCVAE):
+                    log.write(json.dumps({"kind": "baseline", **self.baselines()}) + "\n")
 
     def sets_record(self) -> dict[str, Any]:
         """Which objects (ids) the run trains and validates on, and where the latter come
