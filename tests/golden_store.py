@@ -20,10 +20,12 @@ near-ties. What must hold on every machine, array by array:
   the sampler chose differently (another start or near-tie), the cloud as a set: every point on
   the recorded object's surface within ``SURFACE_TOL`` (0.1 mm: float32 ray casts at <= 1 m are
   accurate to ~1e-7 m) and the symmetric nearest-neighbour (Hausdorff) distance to the recorded
-  cloud no larger than the two clouds' farthest-point spacing (``spacing_bound``): each point of
-  one farthest-point subset of a surface lies within the other subset's covering radius, which
-  farthest-point sampling keeps below its smallest pairwise distance. Padding past ``n_points``
-  is zero in both.
+  cloud no larger than the two clouds' farthest-point spacing (``spacing_bound``) plus one
+  pixel's footprint at their depth: each point of one farthest-point subset of a surface lies
+  within the other subset's covering radius, which farthest-point sampling keeps below its
+  smallest pairwise distance (two subsets of one view come within 1% of that bound, measured),
+  and a silhouette ray that hits on one CPU and misses on another moves a point by at most a
+  pixel. Padding past ``n_points`` is zero in both.
 
 The recorded file was made by ``python tests/golden_store.py record`` (see
 ``tests/data/golden_store.md`` for the commit and machine).
@@ -44,12 +46,14 @@ from scipy.spatial import cKDTree
 
 from acbins import se3
 from acbins.bins import BinSpec
+from acbins.conventions import Intrinsics
 from acbins.sources.acronym import load_mesh, read_grasp_file
 
 GOLDEN = Path(__file__).parent / "data" / "golden_store.npz"
 SETTINGS = dict(views=4, grasps=20, points=256, seed=7)
 N_SOURCE_GRASPS = 40
 LABELS = BinSpec(8, 4)
+INTRINSICS = Intrinsics.from_fov()  # the render's default camera, which SETTINGS keep
 
 FLOAT_ATOL = 1e-5
 POINT_ATOL = 1e-5
@@ -219,7 +223,9 @@ def _points(
                               f"off the object's surface by more than {SURFACE_TOL:g} m"))
             continue
         h = max(cKDTree(b).query(a)[0].max(), cKDTree(a).query(b)[0].max())
-        bound = max(spacing_bound(a), spacing_bound(b))
+        # a silhouette ray may hit on one CPU and miss on another: one pixel's footprint more
+        pixel = max(a[:, 2].max(), b[:, 2].max()) / INTRINSICS.fx
+        bound = max(spacing_bound(a), spacing_bound(b)) + pixel
         if h > bound:
             bad_views.append((k, int(n[k]), float(h), f"Hausdorff above the spacing {bound:.3g} m"))
     if not bad_views:
