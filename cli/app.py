@@ -15,6 +15,7 @@ from acbins.cli.curate import merge, select, split
 from acbins.cli.evaluate import evaluate
 from acbins.cli.export import export
 from acbins.cli.label import label
+from acbins.cli.ls import ls
 from acbins.cli.relabel import relabel
 from acbins.cli.render import render
 from acbins.cli.sample import sample
@@ -53,6 +54,7 @@ def _root(
 app.command("synth")(synth)
 app.command("check-labels")(check_labels)
 app.command("stats")(stats)
+app.command("ls")(ls)
 app.command("validate")(validate)
 app.command("show")(show)
 app.command("view")(view)
