@@ -55,11 +55,23 @@ def export(
         _fail(exc)
     if json_:
         d = {k: getattr(s, k) for k in ("format", "shards", "objects", "views", "bytes")}
-        typer.echo(json.dumps({"path": str(s.path), **d, "seconds": s.seconds}, indent=2))
+        typer.echo(json.dumps(
+            {"path": str(s.path), **d, "seconds": s.seconds, "patterns": s.patterns}, indent=2
+        ))
         return
     console.print(
         f"{s.path}: {s.views} views of {s.objects} objects in {s.shards} {s.format} shards "
         f"({s.bytes / 1e6:.1f} MB) in {s.seconds:.1f} s ({s.views_per_s:.0f} views/s)",
         highlight=False,
         soft_wrap=True,
+    )
+    for split, pattern in s.patterns.items():
+        console.print(f"  {split}: {s.path / pattern}", highlight=False, soft_wrap=True)
+    first = "test" if "test" in s.patterns else next(iter(s.patterns))
+    console.print(
+        f"read it with datasets.load_dataset({str(s.path)!r}, split={first!r})"
+        + (f" or webdataset.WebDataset({str(s.path / s.patterns[first])!r})"
+           if s.format == "webdataset" else "")
+        + f"; its fields are in {s.path / 'README.md'}",
+        highlight=False, soft_wrap=True,
     )

@@ -56,8 +56,16 @@ def test_webdataset_read_back_by_webdataset(store, tmp_path):
     s = export_store(store.path, out, format="webdataset", objects_per_shard=2)
     st = store.open()
     want = _expected(st)
-    assert s.views == len(want) == 4 * 4 - 1 and s.shards == 2  # objects 0-2, 4 in 2 shards
+    # train: objects 0, 1, 4 in 2 shards; test: object 2 in 1 shard
+    assert s.views == len(want) == 4 * 4 - 1 and s.shards == 3
+    assert s.files == ["train/shard-000000.tar", "train/shard-000001.tar",
+                       "test/shard-000000.tar"]
+    assert s.patterns == {"train": "train/shard-{000000..000001}.tar",
+                          "test": "test/shard-000000.tar"}
     index = json.loads((out / "index.json").read_text())
+    assert index["splits"]["train"]["pattern"] == s.patterns["train"]
+    assert index["splits"]["test"] == {"pattern": "test/shard-000000.tar", "shards": 1,
+                                       "objects": 1, "views": 4}
     assert index["store_sha256"] == store_identity(store.path)
     assert sum(sh["views"] for sh in index["shards"]) == s.views
     urls = [str(out / f) for f in s.files]
@@ -69,7 +77,9 @@ def test_webdataset_read_back_by_webdataset(store, tmp_path):
     with warnings.catch_warnings():
         # webdataset 1.0 leaves closing its tar streams to the garbage collector
         warnings.simplefilter("ignore", ResourceWarning)
-        samples = list(wds.WebDataset(urls, shardshuffle=False).decode())
+        # the printed patterns name exactly the shards that exist
+        samples = [x for sp in ("train", "test")
+                   for x in wds.WebDataset(str(out / s.patterns[sp]), shardshuffle=False).decode()]
         gc.collect()
     seen = set()
     for x in samples:
@@ -79,6 +89,7 @@ def test_webdataset_read_back_by_webdataset(store, tmp_path):
         e = want[key]
         assert (meta["object_id"], meta["category"], meta["split"]) == (
             e["id"], e["category"], e["split"])
+        assert x["__url__"].endswith(f"/{e['split']}/" + x["__url__"].rsplit("/", 1)[1])
         assert meta["n_points"] == len(e["points"])
         for name in ("points", "camera_pose", "grasps", "success",
                      *(f"labels_{sp}" for sp in SPECS)):
@@ -103,21 +114,29 @@ def test_parquet_read_back_by_pyarrow_and_datasets(store, tmp_path):
         e = want[(row["object_index"], row["view"])]
         assert row["object_id"] == e["id"] and row["category"] == e["category"]
         np.testing.assert_array_equal(np.array(row["points"], np.float32), e["points"])
-        np.testing.assert_array_equal(
-            np.array(row["camera_pose"], np.float32).reshape(4, 4), e["camera_pose"])
+        np.testing.assert_array_equal(np.array(row["camera_pose"], np.float32), e["camera_pose"])
         np.testing.assert_array_equal(np.array(row["grasps"], np.float32), e["grasps"])
         np.testing.assert_array_equal(np.array(row["success"]), e["success"])
-    ds = datasets.load_dataset(
-        "parquet", data_files=files, split="train", cache_dir=str(tmp_path / "hf-cache")
-    ).with_format("numpy")
-    assert len(ds) == len(want)
-    for row in ds:
-        e = want[(int(row["object_index"]), int(row["view"]))]
-        assert row["object_id"] == e["id"]
-        np.testing.assert_array_equal(np.stack(row["points"]), e["points"])
-        np.testing.assert_array_equal(np.stack(row["grasps"]), e["grasps"])
-        for sp in SPECS:
-            np.testing.assert_array_equal(np.stack(row[f"labels_{sp}"]), e[f"labels_{sp}"])
+    # the dataset card's configs give datasets one split per folder
+    card = (out / "README.md").read_text()
+    assert card.startswith("---\nconfigs:") and "path: test/*.parquet" in card
+    assert "CC BY-NC 4.0" in card and "camera_pose" in card and "metres" in card
+    n_seen = 0
+    for split in ("train", "test"):
+        ds = datasets.load_dataset(
+            str(out), split=split, cache_dir=str(tmp_path / "hf-cache")
+        ).with_format("numpy")
+        assert {str(x) for x in ds["split"]} == {split}
+        for row in ds:
+            e = want[(int(row["object_index"]), int(row["view"]))]
+            assert row["object_id"] == e["id"]
+            np.testing.assert_array_equal(np.stack(row["points"]), e["points"])
+            np.testing.assert_array_equal(np.stack(row["camera_pose"]), e["camera_pose"])
+            np.testing.assert_array_equal(np.stack(row["grasps"]), e["grasps"])
+            for sp in SPECS:
+                np.testing.assert_array_equal(np.stack(row[f"labels_{sp}"]), e[f"labels_{sp}"])
+            n_seen += 1
+    assert n_seen == len(want)
 
 
 def test_export_one_resolution_and_empty_views_from_the_cli(store, tmp_path):
@@ -127,10 +146,13 @@ def test_export_one_resolution_and_empty_views_from_the_cli(store, tmp_path):
     r = runner.invoke(app, ["export", str(store.path), "--format", "parquet", "--out", str(out),
                             "--ny", "4", "--np", "2", "--include-empty", "--json"])
     assert r.exit_code == 0, r.output
-    t = pq.read_table(out / "shard-000000.parquet")
+    t = pq.read_table(out / "train" / "shard-000000.parquet")
     assert [c for c in t.column_names if c.startswith("labels_")] == ["labels_y4p2"]
-    assert t.num_rows == 4 * 4  # the empty view too
+    assert t.num_rows == 3 * 4  # objects 0, 1, 4 of train, the empty view too
+    assert pq.read_table(out / "test" / "shard-000000.parquet").num_rows == 4
     assert json.loads(r.stdout)["views"] == 16
+    assert json.loads(r.stdout)["patterns"] == {
+        "train": "train/shard-000000.parquet", "test": "test/shard-000000.parquet"}
 
 
 def test_export_refusals_write_nothing(store, tmp_path):

@@ -14,13 +14,18 @@ meta (json)                            object index, id, category, split, mesh_s
                                        scale, view, n_points
 =================  ==================  ====================================================
 
-WebDataset: ``shard-000000.tar`` ... with members ``<key>.points.npy``, ``<key>.camera_pose.npy``,
-``<key>.grasps.npy``, ``<key>.success.npy``, ``<key>.labels_y8p4.npy``, ``<key>.json``, where
-``<key>`` is ``<object index>_<view>`` (``000042_007``; object ids hold dots, which WebDataset
-would read as the start of the extension). Parquet: ``shard-000000.parquet`` ..., one row per
-view, the arrays as nested lists (``points``: list of 3-lists, ``camera_pose``: 16 floats row
-by row, ``grasps``: list of 7-lists, ``labels_*``: list of 2-lists), the meta fields as columns.
-``index.json`` lists the shards, their objects and views, and the store's identity.
+Each split has its own folder of shards, numbered from 0 within it: ``train/`` and ``test/``
+(a split with no done object has none). WebDataset: ``<split>/shard-000000.tar`` ... with
+members ``<key>.points.npy``, ``<key>.camera_pose.npy``, ``<key>.grasps.npy``,
+``<key>.success.npy``, ``<key>.labels_y8p4.npy``, ``<key>.json``, where ``<key>`` is
+``<object index>_<view>`` (``000042_007``; object ids hold dots, which WebDataset would read as
+the start of the extension). Parquet: ``<split>/shard-000000.parquet`` ..., one row per view, the
+arrays as fixed-shape nested lists (``points``: n 3-lists, ``camera_pose``: 4 rows of 4,
+``grasps``: G 7-lists, ``labels_*``: G 2-lists), the meta fields as columns. ``index.json``
+lists the shards (split, file, objects, views), each split's shard pattern, and the store's
+identity; ``README.md`` is a dataset card (fields, units, frames, the source's licence, how it
+was made) whose ``configs`` let Hugging Face ``datasets.load_dataset(DIR, split="test")`` read
+either format.
 
 Shards of ``objects_per_shard`` objects are written one task each (through the caller's
 ``mapper``: this process or the Dask engine), into a folder built beside the output and
@@ -43,17 +48,20 @@ from typing import Any
 
 import numpy as np
 
+from acbins.curate.card import dataset_card
 from acbins.curate.derive import Mapper, _read, local_mapper
 from acbins.curate.errors import CurateError
 from acbins.curate.output import check_output
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
+from acbins.store.layout import SPLITS
 from acbins.store.lineage import store_identity
 from acbins.store.lock import store_lock
 from acbins.store.reader import Store
 
 FORMATS: tuple[str, ...] = ("webdataset", "parquet")
+EXTENSIONS = {"webdataset": "tar", "parquet": "parquet"}
 OBJECTS_PER_SHARD = 10  # ~1000 views, ~45 MB of tar at V=100, G=1000, N=1024
-EXPORT_VERSION = "1.0.0"
+EXPORT_VERSION = "2.0.0"  # 2: a folder per split, camera_pose 4 x 4, the dataset card
 _BLOCK = tarfile.BLOCKSIZE
 
 
@@ -65,6 +73,7 @@ class ExportTask:
     out: str
     shard: int
     indices: tuple[int, ...]
+    split: str
     specs: tuple[str, ...]
     format: str
     include_empty: bool
@@ -82,7 +91,8 @@ class ExportSummary:
     bytes: int = 0
     seconds: float = 0.0
     views_per_s: float = 0.0
-    files: list[str] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)  # relative to ``path``: <split>/shard-...
+    patterns: dict[str, str] = field(default_factory=dict)  # split -> its shards' pattern
 
 
 _NPY_HEADERS: dict[tuple[str, tuple[int, ...]], bytes] = {}
@@ -185,10 +195,12 @@ def _webdataset_shard(st: Store, task: ExportTask, path: Path) -> int:
     return n_views
 
 
-def _fixed(values: np.ndarray, width: int):
+def _fixed(values, width: int):
+    """Fixed-size lists of ``width`` over a numpy array (flattened) or an arrow array."""
     import pyarrow as pa
 
-    return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), width)
+    flat = pa.array(values.reshape(-1)) if isinstance(values, np.ndarray) else values
+    return pa.FixedSizeListArray.from_arrays(flat, width)
 
 
 def _lists(flat_rows, offsets: np.ndarray):
@@ -233,7 +245,7 @@ def _parquet_shard(st: Store, task: ExportTask, path: Path) -> int:
         "view": pa.array([m["view"] for m in cols["meta"]], pa.int32()),
         "n_points": pa.array(n_all, pa.int32()),
         "points": _lists(_fixed(pts, 3), np.concatenate([[0], np.cumsum(n_all)])),
-        "camera_pose": _fixed(_cat(cols["camera_pose"], (4, 4), np.float32), 16),
+        "camera_pose": _fixed(_fixed(_cat(cols["camera_pose"], (4, 4), np.float32), 4), 4),
         "grasps": _lists(_fixed(_cat(cols["grasps"], (G, 7), np.float32), 7), per_view * G),
         "success": _lists(pa.array(_cat(cols["success"], (G,), bool).reshape(-1)), per_view * G),
     }
@@ -254,11 +266,26 @@ def _cat(parts: list[np.ndarray], shape: tuple[int, ...], dtype) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate(parts), dtype=dtype)
 
 
+def shard_name(k: int, format: str) -> str:
+    """The file name of shard ``k`` of a split."""
+    return f"shard-{k:06d}.{EXTENSIONS[format]}"
+
+
+def shard_pattern(split: str, n_shards: int, format: str) -> str:
+    """The shards of ``split`` as one WebDataset / brace pattern, relative to the export
+    folder: ``train/shard-000000.tar`` for one shard, ``train/shard-{000000..000003}.tar`` for
+    four."""
+    if n_shards < 1:
+        raise ValueError(f"split {split!r} has no shard")
+    if n_shards == 1:
+        return f"{split}/{shard_name(0, format)}"
+    return f"{split}/shard-{{{0:06d}..{n_shards - 1:06d}}}.{EXTENSIONS[format]}"
+
+
 def export_shard(task: ExportTask) -> tuple[int, int, str]:
     """Write one shard; returns (views written, bytes, file name). Runs in a worker."""
     st = Store(task.store)
-    ext = "tar" if task.format == "webdataset" else "parquet"
-    name = f"shard-{task.shard:06d}.{ext}"
+    name = f"{task.split}/{shard_name(task.shard, task.format)}"
     path = Path(task.out) / name
     write = _webdataset_shard if task.format == "webdataset" else _parquet_shard
     n = write(st, task, path)
@@ -311,17 +338,28 @@ def _export(
         raise CurateError(f"{st.path}: no done object to export; nothing was written")
     mapper = mapper or local_mapper
     tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.exporting")
-    groups = [done[k : k + objects_per_shard] for k in range(0, done.size, objects_per_shard)]
-    tasks = [
-        ExportTask(
-            str(st.path), str(tmp), k, tuple(int(i) for i in g), tuple(specs), format,
-            include_empty,
-        )
-        for k, g in enumerate(groups)
-    ]
-    summary = ExportSummary(out, format, shards=len(tasks), objects=int(done.size))
+    split = st.objects.split
+    tasks = []
+    for sp in SPLITS:
+        of_split = done[np.array([str(split[i]) == sp for i in done], dtype=bool)]
+        groups = [of_split[k : k + objects_per_shard]
+                  for k in range(0, of_split.size, objects_per_shard)]
+        tasks += [
+            ExportTask(
+                str(st.path), str(tmp), k, tuple(int(i) for i in g), sp, tuple(specs), format,
+                include_empty,
+            )
+            for k, g in enumerate(groups)
+        ]
+    n_shards = {sp: sum(t.split == sp for t in tasks) for sp in SPLITS}
+    patterns = {sp: shard_pattern(sp, n, format) for sp, n in n_shards.items() if n}
+    summary = ExportSummary(
+        out, format, shards=len(tasks), objects=int(done.size), patterns=patterns
+    )
     try:
         tmp.mkdir()
+        for sp in patterns:
+            (tmp / sp).mkdir()
         results = mapper(export_shard, tasks)
         index = {
             "acbins_export": EXPORT_VERSION,
@@ -336,12 +374,24 @@ def _export(
                 "camera_pose": "camera pose in the object frame: p_obj = T @ p_cam",
                 "grasps": "camera frame: translation (m), quaternion w, x, y, z",
             },
+            "splits": {
+                sp: {
+                    "pattern": patterns[sp],
+                    "shards": n_shards[sp],
+                    "objects": sum(len(t.indices) for t in tasks if t.split == sp),
+                    "views": sum(r[0] for t, r in zip(tasks, results, strict=True)
+                                 if t.split == sp),
+                }
+                for sp in patterns
+            },
             "shards": [
-                {"file": name, "objects": list(t.indices), "views": n, "bytes": size}
+                {"split": t.split, "file": name, "objects": list(t.indices), "views": n,
+                 "bytes": size}
                 for t, (n, size, name) in zip(tasks, results, strict=True)
             ],
         }
         (tmp / "index.json").write_text(json.dumps(index, indent=2) + "\n")
+        (tmp / "README.md").write_text(dataset_card(st, index))
         os.rename(tmp, out)
     except OSError as e:
         if is_store_write_error(e):
