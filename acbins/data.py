@@ -177,6 +177,20 @@ class TrainingSets:
     validation: np.ndarray
     validation_from: str
 
+    @property
+    def warning(self) -> str | None:
+        """A sentence when validation reads the test split (else None): best.pt and the
+        validation numbers are then chosen on the objects an evaluation of the test split
+        reports, so that evaluation is not held out."""
+        if self.validation_from != "test":
+            return None
+        return (
+            f"validating on the {len(self.validation)} objects of the test split: the train "
+            f"split has {len(self.train)} done objects, too few to hold validation objects "
+            "out of it (or --validation is 0), so best.pt is chosen on the test objects and "
+            "evaluating it on them is not held out; evaluate last.pt, or give more objects"
+        )
+
 
 def training_sets(store: Store, validation: float, seed: int) -> TrainingSets:
     """Split a store's done ``train`` objects into training and validation objects.

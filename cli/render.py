@@ -150,6 +150,7 @@ def render(
 
 
 def _print(summary) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     from acbins.cli.console import console
@@ -163,6 +164,14 @@ def _print(summary) -> None:
         f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
     )
     console.print(table)
+    if s.splits:
+        console.print(
+            ", ".join(f"{n} {sp}" for sp, n in s.splits.items())
+            + f" objects (which: acbins ls {s.store} --split test)",
+            highlight=False, soft_wrap=True,
+        )
+    for w in s.warnings:
+        console.print(f"[yellow]warning:[/yellow] {escape(w)}", highlight=False, soft_wrap=True)
     for r in s.redone:
         console.print(
             f"[yellow]redone[/yellow] {r.index} {r.id}: was done but broken ({r.error})",
@@ -181,3 +190,8 @@ def _print(summary) -> None:
             console.print(f"... and {len(s.failed) - MAX_LISTED} more (all are in the store)")
     if s.pending:
         console.print(f"{s.pending} objects left for a later run (--limit): run again to resume")
+    elif s.done + s.skipped:
+        console.print(
+            f"next: acbins label {s.store} --ny 8 --np 4   (then acbins stats / view / train)",
+            highlight=False, soft_wrap=True,
+        )

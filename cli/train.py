@@ -199,6 +199,8 @@ def train(
         console.print(f"[red]error:[/red] {exc}", highlight=False)
         raise typer.Exit(2) from None
     console.print(defaults_text(cfg), highlight=False)
+    if trainer.sets.warning:
+        console.print(f"[yellow]warning:[/yellow] {trainer.sets.warning}", highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
         f"{len(trainer.val_set)} validation views ({len(trainer.sets.validation)} objects "

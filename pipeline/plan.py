@@ -175,6 +175,24 @@ def assign_splits(ids: Sequence[str], root_seed: int, split_test: float) -> list
     return ["test" if i in test else "train" for i in ids]
 
 
+def empty_split_warning(splits: Sequence[str], split_test: float) -> str | None:
+    """A sentence when ``split_test`` strictly between 0 and 1 left one split empty (too few
+    objects for the fraction), else None: a test split with no object means evaluation has
+    nothing held out, and training validates on nothing unseen."""
+    if not 0.0 < split_test < 1.0 or not splits:
+        return None
+    n_test = sum(s == "test" for s in splits)
+    empty = "test" if n_test == 0 else "train" if n_test == len(splits) else None
+    if empty is None:
+        return None
+    return (
+        f"--split-test {split_test:g} of {len(splits)} object{'s' * (len(splits) != 1)} puts "
+        f"no object in the {empty} split; give a fraction that holds at least one out, or "
+        f"--split-test {0 if empty == 'test' else 1} to say so, or make a split later with "
+        "`acbins split`"
+    )
+
+
 def make_plan(
     source: str | Path, inputs: Iterable[ObjectInputs], root_seed: int, split_test: float
 ) -> Plan:

@@ -34,7 +34,7 @@ import numpy as np
 from acbins.errors import AcbinsError
 from acbins.outputs import refuse_overlap
 from acbins.pipeline import engine
-from acbins.pipeline.plan import plan_source
+from acbins.pipeline.plan import empty_split_warning, plan_source
 from acbins.pipeline.stages import object_data, render_object, transform_grasps
 from acbins.pipeline.summary import (
     STAGE_PLAN,
@@ -132,6 +132,7 @@ class RenderSummary(RunSummary):
     peak_rss_mb: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     redone: list[FailedObject] = field(default_factory=list)  # done, but broken: rendered again
+    splits: dict[str, int] = field(default_factory=dict)  # objects per split, as planned
 
 
 def check_settings(out: Path, settings: RenderSettings) -> None:
@@ -306,7 +307,6 @@ def run_render(
                 for worker, problems in engine.check_workers(c, settings.backend).items():
                     for problem in problems:
                         summary.warnings.append(f"worker {worker}: {problem}")
-                        log.warning("acbins render: worker %s: %s", worker, problem)
 
             t = time.perf_counter()
             plan = plan_source(
@@ -316,6 +316,11 @@ def run_render(
             )
             timings["plan"] = time.perf_counter() - t
             check_distance(plan, settings, allow_outside_source)  # refused now, not per object
+            splits = [o.split for o in plan.objects]
+            summary.splits = {sp: splits.count(sp) for sp in layout.SPLITS}
+            empty = empty_split_warning(splits, settings.split_test)
+            if empty:
+                summary.warnings.append(empty)  # the CLI prints the summary's warnings
 
             t = time.perf_counter()
             create_store(

@@ -32,6 +32,17 @@ def test_render_then_label_from_the_command_line(tmp_path):
     assert summary["done"] == 2 and summary["exit_code"] == 3
     (failed,) = summary["failed"]
     assert failed["stage"] == "render" and failed["id"].startswith("Tiny_")
+    # 0.1 of 3 objects holds none out: said, not silent
+    assert summary["splits"] == {"train": 3, "test": 0}
+    (warning,) = summary["warnings"]
+    assert "--split-test 0.1 of 3 objects puts no object in the test split" in warning
+
+    r = runner.invoke(app, args)  # resumed: the summary as a person reads it
+    assert r.exit_code == 3, r.output
+    out_text = " ".join(r.output.split())
+    assert "warning: --split-test 0.1 of 3 objects puts no object in the test split" in out_text
+    assert f"3 train, 0 test objects (which: acbins ls {out} --split test)" in out_text
+    assert f"next: acbins label {out}" in out_text
 
     r = runner.invoke(app, [*args[:-4], "--views", "5", "--workers", "1", "--seed", "2"])
     assert r.exit_code == 2 and "settings.views" in r.output

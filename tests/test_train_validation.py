@@ -59,7 +59,12 @@ def test_zero_or_too_few_objects_validate_on_the_test_split(store, tmp_path):
     assert zero.validation_from == "test"
     assert set(zero.validation) == set(np.flatnonzero(st.objects.split == "test"))
     small = open_store(make_store(tmp_path / "small.zarr", n_objects=3).path)  # 2 train objects
-    assert training_sets(small, 0.1, seed=0).validation_from == "test"
+    few = training_sets(small, 0.1, seed=0)
+    assert few.validation_from == "test"
+    assert few.warning is not None
+    assert "validating on the 1 objects of the test split" in few.warning
+    assert "2 done objects" in few.warning and zero.warning is not None
+    assert training_sets(st, 0.25, seed=0).warning is None
     with pytest.raises(ValueError, match="fraction"):
         training_sets(st, 1.0, seed=0)
 
@@ -81,9 +86,14 @@ def test_trainer_never_reads_the_test_split_and_records_its_sets(store, tmp_path
     t.fit(max_steps=2)
     rec = next(r for r in read_metrics(tmp_path / "r" / "metrics.jsonl") if r["kind"] == "sets")
     assert rec["validation_from"] == "train" and len(rec["validation_objects"]) == 2
+    assert rec["warning"] is None
     assert not set(rec["validation_objects"]) & {str(st.objects.id[i]) for i in test}
     saved = json.loads((tmp_path / "r" / "config.json").read_text())["train"]
     assert saved["validation"] == 0.25
+    _trainer(store, tmp_path / "on-test", validation=0.0)  # the record says what it did
+    rec = next(r for r in read_metrics(tmp_path / "on-test" / "metrics.jsonl")
+               if r["kind"] == "sets")
+    assert rec["validation_from"] == "test" and "test split" in rec["warning"]
 
 
 def test_resume_refuses_another_validation_fraction(store, tmp_path):

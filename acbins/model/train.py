@@ -282,6 +282,7 @@ class Trainer:
         ids = self.store.objects.id
         return {
             "validation_from": self.sets.validation_from,
+            "warning": self.sets.warning,
             "train_objects": [str(ids[i]) for i in self.sets.train.tolist()],
             "validation_objects": [str(ids[i]) for i in self.sets.validation.tolist()],
         }
