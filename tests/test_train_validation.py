@@ -62,7 +62,7 @@ def test_zero_or_too_few_objects_validate_on_the_test_split(store, tmp_path):
     few = training_sets(small, 0.1, seed=0)
     assert few.validation_from == "test"
     assert few.warning is not None
-    assert "validating on the 1 objects of the test split" in few.warning
+    assert "validating on the 1 object of the test split" in few.warning
     assert "2 done objects" in few.warning and zero.warning is not None
     assert training_sets(st, 0.25, seed=0).warning is None
     with pytest.raises(ValueError, match="fraction"):
