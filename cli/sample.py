@@ -11,16 +11,25 @@ import typer
 
 def sample(
     run: Annotated[Path, typer.Argument(help="A training run folder (or a .pt checkpoint).")],
+    out: Annotated[Path, typer.Option("--out", help="Output .npz.")],
     cloud: Annotated[
-        Path,
+        Path | None,
         typer.Option(
             "--cloud",
             exists=True,
             dir_okay=False,
             help="Point cloud in the camera frame (OpenCV axes, metres): .npy, .npz or .ply.",
         ),
-    ],
-    out: Annotated[Path, typer.Option("--out", help="Output .npz.")],
+    ] = None,
+    store: Annotated[
+        Path | None,
+        typer.Option("--store", help="Take the cloud from this store's view instead of --cloud "
+                     "(with --object and --view; gravity then follows the object's -z)."),
+    ] = None,
+    object_: Annotated[
+        str | None, typer.Option("--object", help="The store's object: its id or index.")
+    ] = None,
+    view: Annotated[int, typer.Option("--view", min=0, help="The object's view.")] = 0,
     bins: Annotated[
         str,
         typer.Option(
@@ -41,13 +50,27 @@ def sample(
     device: Annotated[str, typer.Option("--device", help="cpu or cuda.")] = "cpu",
 ) -> None:
     """Sample N grasps in the asked bin(s); write poses (camera frame), grasps7 (translation,
-    quaternion w,x,y,z), asked and reached bins, in_bin and scores to OUT."""
+    quaternion w,x,y,z), asked and reached bins, in_bin and scores to OUT.
+
+    Examples: `acbins sample RUN --cloud view.npy --out g.npz`;
+    `acbins sample RUN --store data.zarr --object 3 --view 7 --bins topdown --out g.npz`.
+    """
     import numpy as np
 
     from acbins.cli.console import console
     from acbins.sample import choose_bins, load_cloud, load_run, parse_gravity, sample_grasps
 
-    points = load_cloud(cloud)
+    if (cloud is None) == (store is None):
+        raise typer.BadParameter("give --cloud FILE or --store STORE --object ID, one of them")
+    if store is None:
+        points = load_cloud(cloud)
+        source = str(cloud)
+    else:
+        if object_ is None:
+            raise typer.BadParameter("--store needs --object (an id or an index)")
+        points, store_gravity, source = _store_cloud(store, object_, view)
+        if gravity is None:
+            gravity = ",".join(repr(float(x)) for x in store_gravity)
     loaded = load_run(run, device)
     try:
         g = parse_gravity(gravity)
@@ -64,6 +87,29 @@ def sample(
         f"{n} grasps from {loaded.config.kind} ({loaded.checkpoint}); asked bins {uniq} of "
         f"{loaded.spec.name}; in the asked bin: {res['in_bin'].mean():.1%}"
         + ("" if ev is None else f"; mean score {np.nanmean(res['scores']):.3f}")
-        + f" -> {out}",
+        + f"; cloud {source} -> {out}",
         highlight=False,
     )
+
+
+def _store_cloud(store: Path, object_: str, view: int):
+    """The valid points ``(n, 3)`` of ``view`` of the object (id or index) of ``store``, the
+    object's gravity (-z) in that camera's frame, and a description of where they came from."""
+    from acbins.errors import AcbinsError
+    from acbins.evaluate.methods import gravity_in_camera
+    from acbins.store import open_store
+
+    st = open_store(store)
+    try:
+        i = int(object_) if object_.isdigit() else st.objects.index(object_)
+        v = st.view(i, view)  # refuses an index or view out of range, or an object not done
+    except KeyError:
+        raise typer.BadParameter(f"{store} has no object {object_!r} (acbins ls lists them)",
+                                 param_hint="--object") from None
+    except AcbinsError as e:
+        raise typer.BadParameter(str(e), param_hint="--object/--view") from None
+    n = int(v.n_points)
+    if n == 0:
+        raise typer.BadParameter(f"view {view} of object {i} has no points", param_hint="--view")
+    return (v.points[:n].astype(float), gravity_in_camera(v.camera_pose),
+            f"{store} object {i} ({st.objects.id[i]}) view {view}")
