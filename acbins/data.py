@@ -188,8 +188,9 @@ class TrainingSets:
             f"validating on the {len(self.validation)} object"
             f"{'s' * (len(self.validation) != 1)} of the test split: the train "
             f"split has {len(self.train)} done object{'s' * (len(self.train) != 1)}, too few "
-            "to hold validation objects out of it (or --validation is 0), so best.pt is chosen on the test objects and "
-            "evaluating it on them is not held out; evaluate last.pt, or give more objects"
+            "to hold validation objects out of it (or --validation is 0), so best.pt is chosen "
+            "on the test objects and evaluating it on them is not held out; evaluate last.pt, "
+            "or give more objects"
         )
 
 
