@@ -117,6 +117,10 @@ def test_end_to_end_report_has_every_method_and_metric(setup, tmp_path):
     assert ORACLE_NOTE in md and "gonet[y4p2]/topdown+pca" in md and "99.8%" in md
     assert "## Resolution ablation" in md
     assert [r["run"] for r in doc["ablation"]["strategies"]["pca"]] == ["y4p2", "y8p4"]
+    import matplotlib.image as mpimg
+
+    h, w = mpimg.imread(tmp_path / "rep" / "success_coverage.png").shape[:2]
+    assert w / h < 4, (w, h)  # two GoNet runs: one row of two panels, legends beside
 
 
 def test_deterministic_with_the_seed_and_objects_without_mesh_are_skipped(setup):
@@ -403,3 +407,22 @@ def test_saved_samples_refuse_other_files(tmp_path):
     (tmp_path / "samples" / "object_00003.npz").write_text("not a zip")
     with pytest.raises(SourceError, match=r"object_00003\.npz: cannot read"):
         SS.open_samples(tmp_path).get(7)
+
+
+def test_figure_grids_fill_rows_of_three_and_hide_the_rest():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from acbins.evaluate.report import _grid
+
+    for n, shape in ((1, (1, 1)), (2, (1, 2)), (3, (1, 3)), (4, (2, 3)), (7, (3, 3))):
+        fig, axes = _grid(plt, n, 4.0, 3.0)
+        assert len(axes) == n and all(ax.get_visible() for ax in axes)
+        grid = fig.axes
+        assert len(grid) == shape[0] * shape[1]
+        assert sum(not ax.get_visible() for ax in grid) == shape[0] * shape[1] - n
+        w, h = fig.get_size_inches()
+        assert (w, h) == (4.0 * shape[1], 3.0 * shape[0])  # never a strip wider than 3 panels
+        plt.close(fig)

@@ -296,25 +296,29 @@ def _plots(result: EvalResult, out: Path) -> list[Path]:
     labels = list(result.runs["gonet"])
     paths = []
 
-    # success over coverage: one panel per GoNet run, with GraspNet beside it
-    fig, axes = plt.subplots(1, len(labels), figsize=(5.5 * len(labels), 4.5), squeeze=False)
-    for ax, lab in zip(axes[0], labels, strict=True):
+    # success over coverage: one panel per GoNet run, with GraspNet beside it, in a grid
+    fig, axes = _grid(plt, len(labels), 5.0, 4.2, legend_width=2.6)
+    for ax, lab in zip(axes, labels, strict=False):
         for k, strat in enumerate(STRATEGIES):
             for fam, style in (("gonet", "-"), ("graspnet", "--")):
                 c = result.curves.get(f"{fam}[{lab}]/{strat}")
                 if c:
                     # markers: a curve that never leaves one point still shows
+                    name = "GoNet" if fam == "gonet" else "GraspNet filtered"
                     ax.plot(_arr(c["coverage"]), _arr(c["precision"]), style, marker=".",
-                            ms=3, color=f"C{k}", label=f"{fam}[{lab}]/{strat}")  # fmt: skip
+                            ms=3, color=f"C{k}", label=f"{name}, {strat} bins")  # fmt: skip
         c = result.curves.get("graspnet")
         if c:
-            ax.plot(_arr(c["coverage"]), _arr(c["precision"]), ":", color="k", label="graspnet")
+            ax.plot(_arr(c["coverage"]), _arr(c["precision"]), ":", color="k",
+                    label="GraspNet, unconstrained")  # fmt: skip
         ax.set_xlabel("coverage (2 cm, 10 deg)")
         ax.set_ylabel("success rate (oracle)")
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1)
-        ax.set_title(f"success over coverage, GoNet {lab}")
-        ax.legend(fontsize=6)
+        ax.set_title(f"GoNet run {lab}", fontsize=10)
+        # outside the data, right of the panel: the curves start at the top left
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    fig.suptitle("success over coverage")
     fig.tight_layout()
     paths.append(out / "success_coverage.png")
     fig.savefig(paths[-1], dpi=100)
@@ -338,16 +342,20 @@ def _plots(result: EvalResult, out: Path) -> list[Path]:
         (f"gonet[{lab}] (all strategies)", [f"gonet[{lab}]/{s}" for s in STRATEGIES])
         for lab in labels
     ]
-    fig, axes = plt.subplots(1, len(groups), figsize=(4.5 * len(groups), 3.2), squeeze=False)
-    for ax, (title, members) in zip(axes[0], groups, strict=True):
+    fig, axes = _grid(plt, len(groups), 4.6, 3.4)
+    for ax, (title, members) in zip(axes, groups, strict=False):
         n = sum(np.asarray(result.bins[m]["samples"]) for m in members if m in result.bins)
         k = sum(np.asarray(result.bins[m]["successes"]) for m in members if m in result.bins)
         n = np.asarray(n, dtype=float).reshape(GROUND_TRUTH.np, GROUND_TRUTH.ny)
         k = np.asarray(k, dtype=float).reshape(GROUND_TRUTH.np, GROUND_TRUTH.ny)
         rate = np.divide(k, n, out=np.full_like(n, np.nan), where=n > 0)
         im = ax.imshow(rate, vmin=0, vmax=1, cmap="viridis", aspect="auto", origin="upper")
-        ax.set_xlabel("yaw bin (16)")
-        ax.set_ylabel("pitch bin (8)")
+        # one tick per bin, every other one labelled: bins are integers, never 2.5
+        ax.set_xticks(range(GROUND_TRUTH.ny), [str(c) if c % 2 == 0 else ""
+                                                for c in range(GROUND_TRUTH.ny)])
+        ax.set_yticks(range(GROUND_TRUTH.np))
+        ax.set_xlabel(f"yaw bin c_yaw (of {GROUND_TRUTH.ny})")
+        ax.set_ylabel(f"pitch bin c_pitch (of {GROUND_TRUTH.np})")
         ax.set_title(title, fontsize=9)
         fig.colorbar(im, ax=ax, label="success rate")
     fig.tight_layout()
@@ -364,9 +372,8 @@ def _plots(result: EvalResult, out: Path) -> list[Path]:
 def _ablation_plot(plt: Any, abl: dict[str, Any], path: Path) -> Path:
     """Success and ratio kept per resolution, side by side, one panel per strategy."""
     strategies = list(abl["strategies"])
-    fig, axes = plt.subplots(1, len(strategies), figsize=(5.0 * len(strategies), 4.0),
-                             squeeze=False)  # fmt: skip
-    for ax, strategy in zip(axes[0], strategies, strict=True):
+    fig, axes = _grid(plt, len(strategies), 5.0, 4.0)
+    for ax, strategy in zip(axes, strategies, strict=False):
         rows = abl["strategies"][strategy]
         x = np.arange(len(rows))
         for k, (key, label) in enumerate((("success", "success"), ("ratio_kept", "ratio kept"))):
@@ -375,12 +382,30 @@ def _ablation_plot(plt: Any, abl: dict[str, Any], path: Path) -> Path:
         ax.set_xticks(x, [f"{r['run']}\n({r['bins']} bins)" for r in rows], fontsize=8)
         ax.set_ylim(0, 1)
         ax.set_ylabel("fraction")
-        ax.set_title(f"GoNet per resolution, {strategy} bins", fontsize=9)
-        ax.legend(fontsize=7)
+        ax.set_title(f"GoNet per resolution, {strategy} bins", fontsize=9, pad=18)
+        # above the panel, outside the bars (they reach 1.0)
+        ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2,
+                  frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def _grid(
+    plt: Any, n: int, width: float, height: float, *, cols: int = 3, legend_width: float = 0.0
+) -> tuple[Any, list[Any]]:
+    """A figure of ``n`` panels in rows of at most ``cols`` (not one long strip), each
+    ``width`` x ``height`` inches plus ``legend_width`` for a legend beside it; the panels in
+    order (unused grid cells hidden)."""
+    cols = max(1, min(cols, n))
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=((width + legend_width) * cols, height * rows),
+                             squeeze=False)  # fmt: skip
+    flat = list(axes.ravel())
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
 
 
 def _arr(x: list[float | None]) -> np.ndarray:
