@@ -131,3 +131,29 @@ def test_cli_plot_without_labels_and_bad_inputs(fs, tmp_path):
     assert r.exit_code == 2 and "yaw bins (--ny)" in r.output
     r = CliRunner().invoke(cli(), [str(tmp_path / "nothing.zarr")])
     assert r.exit_code == 2 and "no zarr store here" in r.output
+
+
+def test_full_views_are_counted_and_ticks_sit_on_bin_edges(fs, tmp_path):
+    s = compute_stats(fs.open(), "y8p4")
+    n = np.concatenate([fs.open().views(i).n_points for i in fs.data])
+    assert s["views"]["full"] == int((n == 64).sum()) and s["views"]["points_max"] == 64
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from acbins.viz.plots import bin_degree_axes
+
+    for ny, n_p in ((16, 8), (8, 4), (12, 3)):
+        fig = Figure()
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
+        ax.imshow(np.zeros((n_p, ny)), extent=(0, 360, 180, 0), aspect="auto")
+        bin_degree_axes(ax, ny, n_p)
+        edges = set(np.round(np.linspace(0, 360, ny + 1), 9))
+        assert set(np.round(ax.get_xticks(), 9)) <= edges  # every label on an edge
+        marked = set(np.round(ax.get_xticks(minor=True), 9)) | set(np.round(ax.get_xticks(), 9))
+        assert marked == edges  # every edge marked (matplotlib drops minors under majors)
+        assert len(ax.get_xticks()) <= 9
+        fig.canvas.draw()
+        labels = [t.get_text() for t in ax.get_xticklabels()]
+        assert all("." not in t for t in labels if t), labels  # 0, 45, 90: whole degrees

@@ -84,6 +84,9 @@ def _views_section(n_points: np.ndarray, n_max: int) -> dict[str, Any]:
         "points": _summary(n_points),
         "points_nonempty": _summary(n_points[n_points > 0]),
         "points_histogram": {"edges": edges.tolist(), "counts": counts.tolist()},
+        # views whose cloud was capped at the asked size (the histogram's last bar holds them)
+        "full": int((n_points >= n_max).sum()) if n_max > 0 else 0,
+        "points_max": int(n_max),
     }
 
 

@@ -29,10 +29,7 @@ def _heatmap(ax: Axes, bins: dict[str, Any]) -> None:
         interpolation="nearest",
     )
     ax.figure.colorbar(im, ax=ax, label="successful grasps (summed over views)")
-    ax.set_xticks(np.linspace(0, 360, n_y + 1)[:: max(1, n_y // 8)])
-    ax.set_yticks(np.linspace(0, 180, n_p + 1))
-    ax.set_xlabel("yaw bin edges (deg)")
-    ax.set_ylabel("pitch bin edges (deg)")
+    bin_degree_axes(ax, n_y, n_p)
     empty = len(bins["empty_bins"])
     ax.set_title(f"{bins['spec']}: successful grasps per bin ({empty} of {n_p * n_y} empty)")
     dy, dp = 360.0 / n_y, 180.0 / n_p
@@ -45,6 +42,24 @@ def _heatmap(ax: Axes, bins: dict[str, Any]) -> None:
         elif n_p * n_y <= 64:
             colour = "black" if v > 0.6 * vmax else "white"
             ax.text(x, y, str(v), ha="center", va="center", color=colour, fontsize=7)
+
+
+def bin_degree_axes(ax: Axes, n_yaw: int, n_pitch: int) -> None:
+    """Axes of a yaw x pitch grid drawn over extent (0, 360, 180, 0) degrees: a tick and a thin
+    line on every bin edge, labels (whole degrees where they are whole) on at most ~9 of them,
+    so that every labelled tick sits on an edge and every bin is delimited."""
+    yaw = np.linspace(0, 360, n_yaw + 1)
+    pitch = np.linspace(0, 180, n_pitch + 1)
+    ax.set_xticks(yaw, minor=True)
+    ax.set_yticks(pitch, minor=True)
+    ax.set_xticks(yaw[:: max(1, -(-n_yaw // 8))])
+    ax.set_yticks(pitch[:: max(1, -(-n_pitch // 8))])
+    ax.xaxis.set_major_formatter(lambda v, _: f"{v:g}")
+    ax.yaxis.set_major_formatter(lambda v, _: f"{v:g}")
+    ax.grid(which="both", color="white", linewidth=0.6, alpha=0.8)
+    ax.tick_params(which="minor", length=2)
+    ax.set_xlabel(f"yaw (deg; {n_yaw} bins of {360 / n_yaw:g})")
+    ax.set_ylabel(f"pitch (deg; {n_pitch} bins of {180 / n_pitch:g})")
 
 
 def _bar_histogram(ax: Axes, counts: list[int], edges: list[float], **kw: Any) -> None:
@@ -70,12 +85,22 @@ def plot_stats(stats: dict[str, Any], out: str | Path, *, dpi: int = 100) -> Pat
     views = stats["views"]
     h = views["points_histogram"]
     ax = axes[k]
-    _bar_histogram(ax, h["counts"], h["edges"], color="tab:blue")
+    counts = list(h["counts"])
+    full = int(views.get("full", 0))
+    n_max = views.get("points_max", h["edges"][-1])
+    if counts:
+        counts[-1] -= full  # the capped views get a bar of their own
+    _bar_histogram(ax, counts, h["edges"], color="tab:blue", label="fewer points than asked")
+    width = np.diff(h["edges"])[-1] if len(h["edges"]) > 1 else 1.0
+    ax.bar([h["edges"][-1] + 0.5 * width], [full], width=width, color="tab:green",
+           edgecolor="black", label=f"full: {n_max:g} points (the cap)")  # fmt: skip
     ax.set_xlabel("points in the view")
     ax.set_ylabel("views")
+    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.legend(fontsize=8, loc="upper left")
     med = views["points"]["median"]
     ax.set_title(
-        f"points per view ({views['total']} views, {views['empty']} empty"
+        f"points per view ({views['total']} views, {full} full, {views['empty']} empty"
         + (f", median {med:g})" if med is not None else ")")
     )
 

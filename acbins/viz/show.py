@@ -30,6 +30,7 @@ from acbins.conventions import APPROACH_AXIS, CONTROL_POINTS
 from acbins.seeds import Stream, rng_for
 from acbins.store.errors import StoreError
 from acbins.store.reader import Store
+from acbins.viz.plots import bin_degree_axes
 
 # The gripper marker: base -> between the finger bases -> across the fingers -> fingertips
 # (6-DOF GraspNet's control points, grasp frame).
@@ -191,10 +192,7 @@ def _grid_panel(ax: Axes, spec: BinSpec, colours, counts) -> None:
             va="center",
             fontsize=8 if spec.n_bins <= 64 else 6,
         )
-    ax.set_xticks(np.linspace(0, 360, spec.ny + 1)[:: max(1, spec.ny // 8)])
-    ax.set_yticks(np.linspace(0, 180, spec.np + 1))
-    ax.set_xlabel("yaw (deg)")
-    ax.set_ylabel("pitch (deg)")
+    bin_degree_axes(ax, spec.ny, spec.np)
 
 
 def show_view(
