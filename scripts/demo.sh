@@ -57,6 +57,12 @@ step "evaluate: the paper's metrics on the held-out objects (success decided by 
 $ACBINS evaluate "$OUT/dataset.zarr" --gonet "$OUT/runs/gonet" --graspnet "$OUT/runs/graspnet" \
   --evaluator "$OUT/runs/evaluator" --objects test --views 2 --samples 200 --seed 0 --workers 0 \
   --out "$OUT/report"
+# say it before any number: a minute of training on 20 objects shows the pipeline runs, no more
+{ printf '> **Demo scale: these numbers are not results.** %s objects, about a minute of training\n' "$OBJECTS"
+  printf '> per model, 2 views x 200 samples per held-out object: they show that every stage runs.\n'
+  printf '> The committed studies are in docs/evaluation/ and docs/experiments/.\n\n'
+  cat "$OUT/report/report.md"; } > "$OUT/report/report.md.tmp"
+mv "$OUT/report/report.md.tmp" "$OUT/report/report.md"
 
 echo
 echo "== demo finished in $(( $(date +%s) - start )) s; it wrote:"
