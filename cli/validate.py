@@ -42,8 +42,31 @@ def validate(
         defects += check_schemas(schemas)
     if not defects:
         typer.echo(f"{store}: valid")
+        for note in _state_notes(store):
+            typer.echo(f"  note: {note}")
         return
     typer.echo(f"{store}: {len(defects)} defect{'s' * (len(defects) != 1)}")
     for d in defects:
         typer.echo(f"  {d}")
     raise typer.Exit(1)
+
+
+def _state_notes(store: Path) -> list[str]:
+    """What a valid store still lacks, in words: failed or pending objects, no labels. Valid
+    means the arrays agree with the schema and each other, not that the data are complete."""
+    from acbins.store import open_store
+
+    st = open_store(store)
+    done = st.done
+    failed = sum(1 for i in st.failures if not done[i])
+    pending = int((~done).sum()) - failed
+    notes = []
+    if failed:
+        notes.append(f"{failed} object{'s' * (failed != 1)} failed (their reasons: acbins ls "
+                     f"{store} --status failed; a re-run of render retries them)")
+    if pending:
+        notes.append(f"{pending} object{'s' * (pending != 1)} not rendered yet (run render "
+                     "again to finish)")
+    if not st.label_specs():
+        notes.append(f"no labels yet (acbins label {store} --ny 8 --np 4)")
+    return notes

@@ -334,3 +334,16 @@ def test_negative_source_index(fs):
     arr(fs.path, "grasps/source_index")[2, 0] = -5
     text = report(fs.path)
     assert f"grasps/source_index, object 2 ({fs.objects[2].id}): negative" in text
+
+
+def test_a_valid_store_still_says_what_it_lacks(tmp_path):
+    from acbins.cli.app import app
+
+    incomplete = make_store(tmp_path / "i.zarr", n_objects=4, failed=(1,), pending=(3,), specs=())
+    r = CliRunner().invoke(app, ["validate", str(incomplete.path)])
+    assert r.exit_code == 0, r.output
+    out = " ".join(r.output.split())
+    assert "valid" in out and "1 object failed" in out and "--status failed" in out
+    assert "1 object not rendered yet" in out and "no labels yet (acbins label" in out
+    r = CliRunner().invoke(app, ["validate", str(make_store(tmp_path / "c.zarr").path)])
+    assert r.exit_code == 0 and "note:" not in r.output
