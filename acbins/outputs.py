@@ -140,6 +140,53 @@ def remove_owned(path: str | Path, owned: Iterable[str]) -> list[str]:
     return removed
 
 
+def enclosing_zarr(path: str | Path) -> Path | None:
+    """The nearest folder above ``path`` (resolved; ``path`` itself when it is a folder) that
+    holds a ``zarr.json``: the zarr store or group ``path`` would land inside, or None."""
+    p = resolved(path)
+    for d in [p, *p.parents] if p.is_dir() else p.parents:
+        if (d / "zarr.json").is_file():
+            return d
+    return None
+
+
+def refuse_file_output(
+    path: str | Path, *, overwrite: bool, what: str = "file", inputs: Iterable[str | Path] = ()
+) -> Path:
+    """The file-output rule (a checkpoint, an HTML page): refuse, before any work, a ``path``
+    that is a folder (with or without ``overwrite``), that lies inside a zarr store (its
+    metadata or shards), or that exists while ``overwrite`` is off; then
+    :func:`check_writable_file`. An existing file among ``inputs`` (rewriting what is read) is
+    allowed only with ``overwrite``, since the caller writes a temporary file and renames it."""
+    p = Path(path)
+    if p.is_dir():
+        raise OutputError(p, f"is a folder; refusing to write the {what} over it (with or "
+                          "without --overwrite). Give a file name")
+    store = enclosing_zarr(p)
+    if store is not None:
+        raise OutputError(p, f"is inside the zarr store {store}; refusing to write the {what} "
+                          "there (it would damage the store). Choose a path outside it")
+    if (p.exists() or p.is_symlink()) and not overwrite:
+        same = any(overlap(p, i) == "is" for i in inputs)
+        raise OutputError(p, f"exists{' (it is the input)' if same else ''}; refusing to "
+                          f"overwrite it. Give a new name, or --overwrite to replace it")
+    return check_writable_file(p, what=what)
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` on a hidden temporary file beside ``path`` and rename it into place
+    (never a half-written ``path``); the temporary file is removed whatever happens."""
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, p)
+    finally:
+        if tmp.exists() or tmp.is_symlink():
+            tmp.unlink()
+    return p
+
+
 def check_writable_file(path: str | Path, *, what: str = "file") -> Path:
     """Refuse, before any work, a file output whose folder is missing, not a folder or not
     writable, or which is itself a folder; returns the path. (The error is one sentence, not a
@@ -159,10 +206,13 @@ def check_writable_file(path: str | Path, *, what: str = "file") -> Path:
 
 __all__ = [
     "OutputError",
+    "atomic_write",
     "check_writable_file",
+    "enclosing_zarr",
     "foreign_entries",
     "is_empty_dir",
     "overlap",
+    "refuse_file_output",
     "refuse_foreign_folder",
     "refuse_overlap",
     "remove_owned",

@@ -14,7 +14,10 @@ then its done-record ``DIR/.acbins-relabel/done/<id>.json``; resume trusts the d
 A task that fails records ``DIR/.acbins-relabel/failed/<id>.json`` with the stage and error,
 and the others go on. The settings (judge, quality name, physics parameters) are recorded in
 ``DIR/.acbins-relabel/settings.json``; a run with other settings against the same ``DIR`` is
-refused. The physics judge is deterministic and uses no random draws, so the output does not
+refused, and so is a ``DIR`` that is neither new (missing or empty) nor a relabel output of the
+same ``SOURCE`` (:func:`claim_output`): relabel never writes into a user's folder. One run at a
+time writes a ``DIR``: it holds ``DIR.lock`` beside it (:class:`acbins.store.lock.StoreLock`, the
+store's lock). The physics judge is deterministic and uses no random draws, so the output does not
 depend on the worker count, order, retries or resumes.
 """
 
@@ -31,16 +34,19 @@ from typing import Any
 import numpy as np
 
 from acbins import __version__
+from acbins.errors import AcbinsError
+from acbins.outputs import foreign_entries, is_empty_dir, resolved
 from acbins.pipeline import engine
 from acbins.pipeline.summary import RunSummary
 from acbins.sources.folder import list_grasp_files, object_id
+from acbins.store.lock import StoreLock
 
 STATE_DIR = ".acbins-relabel"
 JUDGE_QUALITY = {"physics": "mujoco", "oracle": "oracle"}
 STAGE_READ, STAGE_JUDGE, STAGE_WRITE = "read", "judge", "write"
 
 
-class RelabelRefused(ValueError):
+class RelabelRefused(AcbinsError, ValueError):
     """The run was refused (bad folders, or ``DIR`` made with other settings)."""
 
 
@@ -180,7 +186,7 @@ def relabel_object(task: RelabelTask) -> RelabelResult:
         _link(source.mesh_path, out / source.mesh_file)
         successes = int(np.count_nonzero(q["object_in_gripper"]))
         _write_json(_state(out) / "done" / f"{task.id}.json", {
-            "id": task.id, "grasps": G, "judged": k, "successes": successes,
+            "id": task.id, "file": dst.name, "grasps": G, "judged": k, "successes": successes,
             "quality": task.settings.quality,
         })
         failed = _state(out) / "failed" / f"{task.id}.json"
@@ -236,21 +242,98 @@ def _check_folders(source: Path, out: Path) -> None:
                              "(the source is never modified)")
 
 
-def _settings_check(out: Path, settings: RelabelSettings, overwrite: bool) -> None:
-    path = _state(out) / "settings.json"
+SETTINGS = "settings.json"
+
+
+def _recorded(out: Path) -> dict | None:
+    """The recorded ``settings.json`` of a relabel output, or None where there is none."""
+    path = _state(out) / SETTINGS
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RelabelRefused(f"{path}: unreadable ({exc}); not resuming. Use another --out") \
+            from None
+
+
+def is_relabel_output(path: str | Path) -> bool:
+    """Whether ``path`` is a folder a relabel run wrote (its ``.acbins-relabel/settings.json``)."""
+    return (_state(Path(path)) / SETTINGS).is_file()
+
+
+def claim_output(source: Path, out: Path, overwrite: bool) -> None:
+    """Refuse ``out`` unless it is new (missing or empty, or holding only the state folder of a
+    run killed before it recorded its settings) or a relabel output of this ``source``: a
+    resume, or with ``overwrite`` a fresh start that first removes only what relabel wrote
+    there (:func:`_remove_own`). ``overwrite`` never makes a user's folder writable."""
+    if not out.exists() and not out.is_symlink():
+        return
+    if not out.is_dir():
+        raise RelabelRefused(f"--out {out} exists and is not a folder; refusing to write there")
+    if is_empty_dir(out):
+        return
+    theirs = _recorded(out)
+    if theirs is None:
+        if not foreign_entries(out, [STATE_DIR]):
+            return  # a run killed before it recorded its settings: nothing of the user's here
+        raise RelabelRefused(
+            f"--out {out} is a folder that is not a relabel output (no {STATE_DIR}/{SETTINGS}); "
+            "relabel writes only into a new or empty folder, or resumes its own output, with or "
+            "without --overwrite: its files are not acbins'. Choose a new folder")
+    src = theirs.get("source")
+    if src is None:  # written before outputs recorded their source: its objects must be ours
+        others = sorted(done_ids(out) - {object_id(p) for p in list_grasp_files(source)})
+        if others:
+            raise RelabelRefused(f"--out {out} holds relabelled objects that {source} does not "
+                                 f"have ({', '.join(others[:3])}...): it is the relabel output "
+                                 "of another source. Choose a new folder")
+    elif resolved(src) != resolved(source):
+        if not overwrite:
+            raise RelabelRefused(f"--out {out} is the relabel output of {src}, not of {source}; "
+                                 "choose a new folder (or --overwrite to replace that output)")
+    if overwrite:
+        _remove_own(out)
+
+
+def _remove_own(out: Path) -> None:
+    """Delete what relabel wrote in ``out``: the grasp files its records name, then its state
+    folder. Linked meshes stay (they are links; a new run links its own again)."""
+    state = _state(out)
+    for sub in ("done", "failed"):
+        for rec in sorted((state / sub).glob("*.json")) if (state / sub).is_dir() else []:
+            try:
+                name = json.loads(rec.read_text()).get("file") or f"{rec.stem}.h5"
+            except (OSError, ValueError):
+                name = f"{rec.stem}.h5"
+            if sub == "done" and "/" not in name:
+                (out / "grasps" / name).unlink(missing_ok=True)
+    shutil.rmtree(state)
+
+
+def _settings_check(out: Path, settings: RelabelSettings, overwrite: bool,
+                    source: Path | None = None) -> None:
+    """Compare ``settings`` with those ``out`` was made with (refused where they differ, unless
+    ``overwrite``), or record them (with the resolved ``source``) for a new output."""
+    path = _state(out) / SETTINGS
     # through JSON, as the recorded copy went: tuples become lists
     mine = {"settings": json.loads(json.dumps(asdict(settings)))}
     if path.exists() and not overwrite:
-        theirs = json.loads(path.read_text())
+        theirs = _recorded(out) or {}
         a, b = theirs.get("settings", {}), mine["settings"]
         diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
         if diff:
             raise RelabelRefused(f"{out} was relabelled with other settings ({', '.join(diff)}); "
                                  "use another --out or --overwrite")
+        if source is not None and "source" not in theirs:
+            _write_json(path, {**theirs, "source": str(resolved(source))})
         return
     if overwrite and _state(out).exists():
         shutil.rmtree(_state(out))
-    _write_json(path, {**mine, "code_version": __version__})
+    record = {**mine, "code_version": __version__}
+    if source is not None:
+        record["source"] = str(resolved(source))
+    _write_json(path, record)
 
 
 def done_ids(out: Path) -> set[str]:
@@ -280,8 +363,19 @@ def run_relabel(
     _check_folders(source, out)
     settings = RelabelSettings.for_judge(judge, max_grasps)
     files = list_grasp_files(source)
-    out.mkdir(parents=True, exist_ok=True)
-    _settings_check(out, settings, overwrite)
+    with StoreLock(out, what="relabel output"):  # one run per output, as for a store
+        claim_output(source, out, overwrite)
+        out.mkdir(parents=True, exist_ok=True)
+        _settings_check(out, settings, overwrite, source)
+        return _run_locked(source, out, settings, files, t0, workers=workers,
+                           scheduler=scheduler, client=client, limit=limit,
+                           cache_dir=cache_dir, on_result=on_result)
+
+
+def _run_locked(source: Path, out: Path, settings: RelabelSettings, files: list[Path],
+                t0: float, *, workers, scheduler, client, limit, cache_dir,
+                on_result) -> RelabelSummary:
+    """The run itself, once ``out`` is claimed and locked."""
     done = done_ids(out)
     todo = [p for p in files if object_id(p) not in done]
     pending = 0

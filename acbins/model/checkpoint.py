@@ -27,6 +27,7 @@ from typing import Any
 import torch
 
 from acbins.errors import AcbinsError
+from acbins.outputs import OutputError, atomic_write, refuse_file_output
 
 FORMAT = 2
 READS = (1, 2)
@@ -65,10 +66,9 @@ def save(ck: Checkpoint, path: str | Path) -> Path:
         payload["optimizer"] = ck.optimizer
     if ck.rng is not None:
         payload["rng"] = ck.rng
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
-    return path
+    if path.is_dir():
+        raise CheckpointError(f"{path}: is a folder; a checkpoint is a file")
+    return atomic_write(path, lambda tmp: torch.save(payload, tmp))
 
 
 def load(path: str | Path, map_location: str | torch.device = "cpu") -> Checkpoint:
@@ -150,18 +150,27 @@ def _first_line(exc: BaseException) -> str:
 
 
 USAGE = (
-    "usage: python -m acbins.model.checkpoint convert OLD.pt NEW.pt --trust\n"
-    "       python -m acbins.model.checkpoint weights IN.pt OUT.pt  (no optimizer/RNG state)"
+    "usage: python -m acbins.model.checkpoint convert OLD.pt NEW.pt --trust [--overwrite]\n"
+    "       python -m acbins.model.checkpoint weights IN.pt OUT.pt [--overwrite]  (no "
+    "optimizer/RNG state)\n"
+    "OUT must be a new file (--overwrite replaces a file), never a folder or inside a store"
 )
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m acbins.model.checkpoint convert OLD NEW --trust`` or ``weights IN OUT``."""
+    """``python -m acbins.model.checkpoint convert OLD NEW --trust`` or ``weights IN OUT``; OUT
+    follows :func:`acbins.outputs.refuse_file_output` (new, or ``--overwrite`` for a file)."""
     args = list(sys.argv[1:] if argv is None else argv)
     trust = "--trust" in args
-    args = [a for a in args if a != "--trust"]
+    overwrite = "--overwrite" in args
+    args = [a for a in args if a not in ("--trust", "--overwrite")]
     if len(args) != 3 or args[0] not in ("convert", "weights"):
         print(USAGE, file=sys.stderr)
+        return 2
+    try:
+        refuse_file_output(args[2], overwrite=overwrite, what="checkpoint", inputs=[args[1]])
+    except OutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
         if args[0] == "weights":

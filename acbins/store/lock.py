@@ -117,8 +117,9 @@ class StoreLock:
     start time) when another live process holds it.
     """
 
-    def __init__(self, store: str | Path) -> None:
+    def __init__(self, store: str | Path, *, what: str = "store") -> None:
         self.store = Path(store).absolute()
+        self.what = what  # names the locked output in messages ("store", "relabel output")
         self.path = lock_path(self.store)
         self.holder: LockHolder | None = None
         self._fd: int | None = None
@@ -181,8 +182,8 @@ class StoreLock:
             elif holder.host != here:
                 raise StoreLocked(
                     self.store,
-                    f"store is locked by {holder.describe()} (another host; cannot tell if it is "
-                    f"alive). If no run is writing this store, remove {self.path}",
+                    f"{self.what} is locked by {holder.describe()} (another host; cannot tell if "
+                    f"it is alive). If no run is writing this {self.what}, remove {self.path}",
                 )
             elif _pid_alive(holder.pid):
                 # Alive but no flock: a filesystem without flock support, or a process that
@@ -198,7 +199,8 @@ class StoreLock:
         holder = holder or read_holder(self.store)
         who = holder.describe() if holder else "another process"
         return StoreLocked(
-            self.store, f"store is in use by {who} (lock file {self.path}); wait for it to finish"
+            self.store,
+            f"{self.what} is in use by {who} (lock file {self.path}); wait for it to finish",
         )
 
     def release(self) -> None:
