@@ -363,7 +363,7 @@ def run_relabel(
     _check_folders(source, out)
     settings = RelabelSettings.for_judge(judge, max_grasps)
     files = list_grasp_files(source)
-    with StoreLock(out, what="relabel output"):  # one run per output, as for a store
+    with StoreLock(out, what="relabel output", recover=False):  # one run per output
         claim_output(source, out, overwrite)
         out.mkdir(parents=True, exist_ok=True)
         _settings_check(out, settings, overwrite, source)

@@ -6,9 +6,6 @@ anything is written; each new store is built beside its place and renamed in
 from __future__ import annotations
 
 import contextlib
-import os
-import shutil
-import uuid
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -23,7 +20,9 @@ from acbins.curate.errors import CurateError
 from acbins.curate.merge import plan_merge
 from acbins.curate.output import check_output
 from acbins.curate.split import make_split
+from acbins.outputs import resolved
 from acbins.seeds import Stream, rng_for
+from acbins.store import swap
 from acbins.store.errors import StoreError
 from acbins.store.lock import store_lock
 from acbins.store.reader import Store
@@ -224,9 +223,10 @@ def split_store(
             return derive_store(
                 out, [st], picks, operation="split", options=options, labels=labels, split=split
             )
-    with store_lock(st.path):
-        st = Store(st.path)  # what the lock now protects
-        new = st.path.with_name(f".{st.path.name}.{uuid.uuid4().hex}.split")
+    real = resolved(st.path)  # through a symlink: replace the store it names, keep the link
+    with store_lock(real):  # taking it finishes an earlier, interrupted swap (store.swap)
+        st = Store(real)  # what the lock now protects
+        new = swap.work_path(real)
         summary = derive_store(
             new,
             [st],
@@ -235,19 +235,14 @@ def split_store(
             options={**options, "in_place": True},
             labels=labels,
             split=split,
-            lineage_path=st.path,
+            lineage_path=real,
         )
-        old = st.path.with_name(f".{st.path.name}.{uuid.uuid4().hex}.replaced")
         try:
-            os.rename(st.path, old)
-            os.rename(new, st.path)
+            swap.swap_in(new, real)
         except OSError:
-            if old.exists() and not st.path.exists():
-                os.rename(old, st.path)
-            shutil.rmtree(new, ignore_errors=True)
+            swap.recover(real)  # completes the swap or puts the old store back, and says so
             raise
-        shutil.rmtree(old, ignore_errors=True)
-    summary.path = st.path
+    summary.path = Path(store).absolute()
     return summary
 
 

@@ -74,6 +74,9 @@ def make_split(
     ids: Sequence[str], categories: Sequence[str], test: float, by: str, seed: int
 ) -> np.ndarray:
     """The split of ``by`` (``object`` or ``category``)."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        # the same rule (and words) as render's --seed: a seed is a non-negative integer
+        raise CurateError(f"--seed: must be greater than or equal to 0 (got {seed!r})")
     if by == "object":
         return split_by_object(ids, test, seed)
     if by == "category":

@@ -117,9 +117,12 @@ class StoreLock:
     start time) when another live process holds it.
     """
 
-    def __init__(self, store: str | Path, *, what: str = "store") -> None:
+    def __init__(self, store: str | Path, *, what: str = "store", recover: bool = True) -> None:
         self.store = Path(store).absolute()
         self.what = what  # names the locked output in messages ("store", "relabel output")
+        # a store's lock, once taken, finishes an interrupted in-place replacement of it
+        # (acbins.store.swap.recover): every writing command goes through here first
+        self.recover = recover
         self.path = lock_path(self.store)
         self.holder: LockHolder | None = None
         self._fd: int | None = None
@@ -136,10 +139,21 @@ class StoreLock:
         deadline = time.monotonic() + 10.0
         while True:
             if self._try_create():
+                if self.recover:
+                    self._recover()
                 return self
             self._check_existing()  # raises if held; returns after removing a stale lock
             if time.monotonic() > deadline:  # pragma: no cover - only under pathological churn
                 raise StoreLocked(self.store, f"could not take the lock {self.path}")
+
+    def _recover(self) -> None:
+        from acbins.store import swap  # imports nothing of the lock's
+
+        try:
+            swap.recover(self.store)
+        except BaseException:
+            self.release()
+            raise
 
     def _try_create(self) -> bool:
         try:
