@@ -33,6 +33,12 @@ def view(
     evaluation: Path | None = typer.Option(
         None, "--evaluation", help="An `acbins evaluate` output folder (or report.json) to step."
     ),
+    allow_origin: list[str] = typer.Option(
+        [], "--allow-origin",
+        help="Also accept pages and websockets from this NAME[:PORT] (default: only "
+             "localhost/127.0.0.1 with the viewer's port; e.g. a local port other than the "
+             "viewer's of an ssh -L tunnel, or this machine's name with --host 0.0.0.0).",
+    ),
 ) -> None:
     """Serve a local web viewer of STORE: pick an object and a view, see its cloud, mesh and
     grasps (by bin or success), filter by bin, success and count, see the bin grid."""
@@ -79,7 +85,8 @@ def view(
         except AcbinsError as e:
             notice = f"{e}; showing the first object instead"
     try:
-        viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log)
+        viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log,
+                               allow_origins=tuple(allow_origin))
     except OSError as e:  # the address cannot be bound at all
         console.print(
             f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False, soft_wrap=True

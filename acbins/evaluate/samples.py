@@ -137,6 +137,14 @@ def read_object(path: str | Path) -> list[TrialSamples]:
         or aoff[-1] != len(d["asked_bins"])
     ):
         raise SourceError(path, "offsets and arrays disagree")
+    bad = int(np.count_nonzero(~np.isfinite(np.asarray(d["poses"], dtype=np.float64))))
+    if bad:
+        raise SourceError(path, f"{bad} values of its sample poses are not finite (NaN or "
+                          "inf): the file is damaged; nothing of it is drawn")
+    for name in ("asked", "asked_bins"):
+        a = np.asarray(d[name])
+        if a.size and (a.dtype.kind not in "iu" or a.min() < -1):
+            raise SourceError(path, f"'{name}' holds {a.min()!r}: not a bin index")
     out = []
     for t in range(len(d["trial"])):
         s = slice(int(off[t]), int(off[t + 1]))
@@ -193,7 +201,22 @@ def open_samples(report: str | Path) -> SavedSamples | None:
         raise SourceError(index, f"format {fmt!r}, not {FORMAT!r}")
     if version > VERSION:
         raise SourceError(index, f"version {version} is newer than this acbins reads ({VERSION})")
+    _refuse_outside(index, doc["objects"])
     return SavedSamples(folder / FOLDER, doc)
+
+
+def _refuse_outside(index: Path, objects: list) -> None:
+    """Refuse an index whose entries name files outside its own folder (``../x``, an absolute
+    path, a symlink out): a report is read only from inside itself."""
+    folder = index.parent.resolve()
+    for e in objects:
+        name = e.get("file") if isinstance(e, dict) else None
+        if not isinstance(name, str) or not name:
+            raise SourceError(index, f"an entry names no file: {e!r}")
+        target = (folder / name).resolve()
+        if Path(name).is_absolute() or target.parent != folder:
+            raise SourceError(index, f"names the file {name!r}, outside the report's "
+                              f"samples folder {folder}; refused (nothing outside it is read)")
 
 
 __all__ = [

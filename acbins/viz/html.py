@@ -21,6 +21,7 @@ import base64
 import html
 import json
 import math
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -82,16 +83,26 @@ def scene_document(
     }  # fmt: skip
 
 
+def embed_json(doc: dict) -> str:
+    """``doc`` as JSON safe inside an HTML ``<script type="application/json">``: every ``<``,
+    ``>`` and ``&`` written as its ``\\u`` escape (the same JSON), so no string of the data (an
+    id holding ``<!--<script>`` or ``</script>``) can end the element or open another."""
+    data = json.dumps(doc, separators=(",", ":"))
+    return data.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
 def write_html(store: Store, index: int, spec: BinSpec, out: str | Path, **kwargs) -> Path:
     """Write the self-contained HTML of object ``index`` to ``out`` (keyword arguments as
-    :func:`scene_document`); returns the path."""
+    :func:`scene_document`; the caller has checked that ``out`` may be written); returns the
+    path. Written to a temporary file and renamed: never a half-written page."""
+    from acbins.outputs import atomic_write
+
     doc = scene_document(store, index, spec, **kwargs)
     title = html.escape(f"acbins: {doc['object']['id']} ({spec.name})")
-    # "</" never appears inside a JSON string here except through ids; escape it anyway
-    data = json.dumps(doc, separators=(",", ":")).replace("</", "<\\/")
     template = resources.files("acbins.viz").joinpath(TEMPLATE).read_text(encoding="utf-8")
-    page = template.replace("@TITLE@", title).replace("@DATA@", data)
+    # one pass over the template: the data cannot introduce a placeholder of its own
+    parts = {"@TITLE@": title, "@DATA@": embed_json(doc)}
+    page = re.sub("@TITLE@|@DATA@", lambda m: parts[m.group()], template)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page, encoding="utf-8")
-    return out
+    return atomic_write(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))

@@ -31,6 +31,7 @@ import viser
 from acbins.bins import BinSpec
 from acbins.errors import AcbinsError
 from acbins.store.reader import Store, open_store
+from acbins.viz import origin
 from acbins.viz import scene as S
 from acbins.viz.show import bin_colors
 
@@ -70,6 +71,17 @@ class ViewerOptions:
     sample_cloud: np.ndarray | None = None  # the cloud the sample was decoded for, camera frame
     trials: list[S.Trial] | None = None
     trial_samples: SampleSource | None = None  # the report's saved samples, None without
+
+
+def _t(text: object) -> str:
+    """A dataset string (an id, a path, a failure message, a method name) as plain text in an
+    HTML element: escaped, never read as markdown or HTML (an ``![t](http://host/x.png)`` in a
+    grasp file must not make the browser fetch anything)."""
+    return html.escape(str(text), quote=False)
+
+
+def _box(inner: str) -> str:
+    return f'<div style="font-size:12px;white-space:pre-wrap;overflow-wrap:anywhere">{inner}</div>'
 
 
 def _rgb255(c: np.ndarray) -> np.ndarray:
@@ -118,6 +130,7 @@ class DatasetViewer:
         port: int = 8080,
         mesh_lookup: MeshLookup | None = None,
         log: Log = print,
+        allow_origins: tuple[str, ...] = (),
     ) -> None:
         self.path = Path(store_path)
         self.opt = options
@@ -140,11 +153,14 @@ class DatasetViewer:
             self.error = str(e)
         except OSError as e:  # a path that is not a store at all
             self.error = f"{self.path}: cannot open the store: {e}"
-        self.server = viser.ViserServer(host=host, port=port, label="acbins view", verbose=False)
+        # only pages served from this viewer's own names (and allow_origins) may talk to it
+        with origin.policy_for(allow_origins):
+            self.server = viser.ViserServer(host=host, port=port, label="acbins view",
+                                            verbose=False)
         self.server.scene.set_up_direction("-y")  # camera frame: y down
         self.server.gui.configure_theme(control_width="large", show_logo=False)
-        self.server.gui.add_markdown(f"**acbins view** `{html.escape(str(self.path))}`")
-        self._status = self.server.gui.add_markdown("")
+        self.server.gui.add_html(_box(f"<b>acbins view</b> <code>{_t(self.path)}</code>"))
+        self._status = self.server.gui.add_html("")
         if self.error is not None:
             self.report(self.error)
             return
@@ -167,7 +183,7 @@ class DatasetViewer:
         if message is None:
             self._status.content = ""
             return
-        self._status.content = f"**error:** {html.escape(message)}"
+        self._status.content = _box(f"<b>error:</b> {_t(message)}")
         self.log(f"error: {message}")
 
     def _build_gui(self) -> None:
@@ -185,7 +201,7 @@ class DatasetViewer:
                 "view", 0, max(st.n_views - 1, 1), 1, min(self.opt.view, st.n_views - 1),
                 disabled=st.n_views < 2,
             )  # fmt: skip
-            self.g_info = gui.add_markdown("")
+            self.g_info = gui.add_html("")
         with gui.add_folder("grasps"):
             self.g_which = gui.add_dropdown(
                 "grasps", ("success", "failed", "all"), initial_value="success"
@@ -209,12 +225,12 @@ class DatasetViewer:
             with gui.add_folder("sample overlay"):
                 s = self.opt.sample
                 self.g_sample = gui.add_checkbox("show sample grasps", True)
-                gui.add_markdown(
-                    f"`{html.escape(s.path.name)}`: {len(s.poses)} grasps of {s.spec.name}, "
-                    f"{s.in_bin.mean():.0%} in the asked bin; green kept, red outside it"
-                    + ("" if self.opt.sample_cloud is not None
-                       else "; drawn on the selected view's cloud")
-                )  # fmt: skip
+                gui.add_html(_box(
+                    f"<code>{_t(s.path.name)}</code>: {len(s.poses)} grasps of "
+                    f"{_t(s.spec.name)}, {s.in_bin.mean():.0%} in the asked bin; green kept, "
+                    "red outside it" + ("" if self.opt.sample_cloud is not None
+                                        else "; drawn on the selected view's cloud")
+                ))  # fmt: skip
                 self.g_sample.on_update(lambda _e: self.redraw())
         self._trial_asked: tuple[int, ...] = ()
         self._trial: S.Trial | None = None  # the trial stepped to, its saved samples
@@ -236,8 +252,8 @@ class DatasetViewer:
         with gui.add_folder("evaluation"):
             self.g_method = gui.add_dropdown("method", methods, initial_value=methods[0])
             self.g_trial = gui.add_slider("trial", 0, max(n - 1, 1), 1, 0, disabled=n < 2)
-            self.g_trial_info = gui.add_markdown("")
-            self.g_trial_counts = gui.add_markdown("")
+            self.g_trial_info = gui.add_html("")
+            self.g_trial_counts = gui.add_html("")
             if self.opt.trial_samples is None:
                 self.g_trial_note = gui.add_markdown(
                     "**This report has no saved samples** (written without `acbins evaluate "
@@ -291,7 +307,15 @@ class DatasetViewer:
                 f"; asked bins {list(tr.asked)} of {tr.spec_name} (the grid shows "
                 f"{self.spec.name}: start with --ny/--np of {tr.spec_name} to see them there)"
             )
-        self.g_trial_info.content = html.escape(text)
+        bad = [b for b in tr.asked if not 0 <= b < self.spec.n_bins] if same else []
+        if bad:
+            text += (f"; asked bins {bad} are not bins of {self.spec.name} "
+                     f"(0..{self.spec.n_bins - 1})")
+        self.g_trial_info.content = _box(_t(text))
+        if bad and unreadable is None:
+            self._trial_unreadable = unreadable = (
+                f"the report's trial {tr.row} asks bins {bad}, outside {self.spec.name}'s "
+                f"0..{self.spec.n_bins - 1}: the report is damaged or of another resolution")
         by_id = {i.id: i for i in self.infos}
         if tr.object_id in by_id:  # by id: the report may come from another store of the objects
             with self.server.atomic():
@@ -322,10 +346,10 @@ class DatasetViewer:
         assert self.store is not None
         index = self._by_label[self.g_object.value]
         info = self.infos[index]
-        self.g_info.content = (
-            f"id `{html.escape(info.id)}`  \ncategory **{html.escape(info.category)}**, "
-            f"split **{info.split}**, {info.state}"
-            + (f"  \nfailure: {html.escape(info.failure)}" if info.failure else "")
+        self.g_info.content = _box(
+            f"id <code>{_t(info.id)}</code><br>category <b>{_t(info.category)}</b>, "
+            f"split <b>{_t(info.split)}</b>, {_t(info.state)}"
+            + (f"<br>failure: {_t(info.failure)}" if info.failure else "")
         )
         try:
             sc = S.view_scene(self.store, index, int(self.g_view.value), self.spec)
@@ -375,10 +399,10 @@ class DatasetViewer:
         sc_.add_frame("/camera", axes_length=0.05, axes_radius=0.002)
         self.g_grid.content = _grid_html(self.spec, sc.counts("success"), sel, self._trial_asked)
         n_ok = int(sc.success.sum())
-        self.g_info.content += (
-            f"  \nview {sc.view} of {sc.n_views}: {len(sc.points)} points, "
+        self.g_info.content = self.g_info.content.removesuffix("</div>") + (
+            f"<br>view {sc.view} of {sc.n_views}: {len(sc.points)} points, "
             f"{n_ok} of {len(sc.success)} grasps succeed; drawn {len(idx)} "
-            f"({sc.label_source} {self.spec.name} labels)"
+            f"({_t(sc.label_source)} {_t(self.spec.name)} labels)</div>"
         )
         if len(sc.points):
             # start (and "reset view") at the store's camera, with its field of view
@@ -433,12 +457,12 @@ class DatasetViewer:
             if tr is not None and saved is not None and (sc.info.id, sc.view) != (
                 tr.object_id, tr.view
             ):  # fmt: skip
-                self.g_trial_counts.content = (
-                    f"(the trial's samples are drawn on its own view: {html.escape(tr.object_id)}"
+                self.g_trial_counts.content = _box(
+                    f"(the trial's samples are drawn on its own view: {_t(tr.object_id)}"
                     f", view {tr.view})"
                 )
             elif tr is not None and saved is None and self.opt.trial_samples is not None:
-                self.g_trial_counts.content = (
+                self.g_trial_counts.content = _box(
                     "this trial's samples cannot be read (the reason is above)"
                     if self._trial_unreadable else "this trial has no saved samples"
                 )  # fmt: skip
@@ -448,6 +472,6 @@ class DatasetViewer:
                             rejected=bool(self.g_rejected.value))  # fmt: skip
         self.drawn["trial"] = len(d.poses)
         self._draw_grasps("/trial", d.poses, d.colours)
-        self.g_trial_counts.content = (
-            f"samples of {len(saved.kept)}: {d.summary()}; drawn {len(d.poses)}"
+        self.g_trial_counts.content = _box(
+            f"samples of {len(saved.kept)}: {_t(d.summary())}; drawn {len(d.poses)}"
         )
