@@ -89,10 +89,12 @@ def render(
         float, typer.Option(help="Fraction of objects held out as the test split.")
     ] = _D.split_test,
     quality: Annotated[
-        str,
-        typer.Option(help="Which grasp quality becomes grasps/success: flex (Acronym's labels) "
-                     "or one that `acbins relabel` added, e.g. mujoco. Recorded in the store."),
-    ] = _D.quality,
+        str | None,
+        typer.Option(help="Which grasp quality becomes grasps/success: flex (Acronym's labels), "
+                     "oracle or mujoco (acbins synth's, or added by `acbins relabel`). Default: "
+                     "the one the source's files hold their labels in (flex for Acronym's). "
+                     "Recorded in the store."),
+    ] = None,
     overwrite: Annotated[
         bool,
         typer.Option(help="Replace a store made with other settings instead of refusing it."),
@@ -163,6 +165,8 @@ def _print(summary) -> None:
         f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
     )
     console.print(table)
+    for w in s.warnings:
+        console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
     for r in s.redone:
         console.print(
             f"[yellow]redone[/yellow] {r.index} {r.id}: was done but broken ({r.error})",

@@ -46,7 +46,13 @@ from acbins.pipeline.summary import (
 )
 from acbins.progress import Progress
 from acbins.render.backends import BACKENDS
-from acbins.sources.acronym import load_mesh, read_grasp_file, read_quality
+from acbins.sources.acronym import (
+    legacy_synth_note,
+    load_mesh,
+    read_grasp_file,
+    read_quality,
+    source_quality,
+)
 from acbins.sources.folder import list_grasp_files
 from acbins.store import (
     RenderSettings,
@@ -197,6 +203,15 @@ def check_distance(plan: Any, settings: RenderSettings, allow_outside: bool = Fa
     )
 
 
+def _legacy_note(grasp_file: Path) -> str | None:
+    """The note of :func:`acbins.sources.acronym.legacy_synth_note` for the source's first
+    file (a folder an older ``acbins synth`` wrote), or None."""
+    try:
+        return legacy_synth_note(read_grasp_file(grasp_file, allow_outside=True))
+    except Exception:  # an unreadable file fails its object later, with the reason
+        return None
+
+
 def render_task(task: RenderTask) -> TaskResult:
     """Render, transform and write one object (runs on a worker). Any error is recorded in the
     store as the object's failure, with the stage it happened in, and reported back, also when
@@ -279,6 +294,9 @@ def run_render(
     out) fails its object unless ``allow_outside_source``. ``progress(done, total, rate)`` is
     called after each object computed in this run.
     """
+    if not isinstance(settings, RenderSettings) and (settings or {}).get("quality") is None:
+        # the labels the files name (flex for Acronym's, oracle/mujoco for synth's)
+        settings = {**(settings or {}), "quality": source_quality(source)}
     settings = RenderSettings.model_validate(settings or {})
     if settings.backend not in BACKENDS:
         raise ValueError(
@@ -289,12 +307,16 @@ def run_render(
     t_start = time.perf_counter()
     out = Path(out).absolute()
     refuse_overlap(out, [source], what="store")  # before anything is read, made or deleted
-    list_grasp_files(source)  # an unusable source is refused before any cluster starts
+    files = list_grasp_files(source)  # an unusable source is refused before any cluster starts
+    note = _legacy_note(files[0])
     exists = check_output_store(out, overwrite=overwrite)  # a user's folder: refused now
     if exists and not overwrite:
         check_settings(out, settings)
         check_arrays(out)
     summary = RenderSummary(store=out, objects=0)
+    if note is not None:
+        summary.warnings.append(note)
+        log.warning("acbins render: %s", note)
     timings = summary.timings
     token = uuid.uuid4().hex[:8]
     with store_lock(out):

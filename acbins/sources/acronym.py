@@ -8,6 +8,15 @@ frame (the mesh frame after ``object/scale``), ``grasps/qualities/flex/object_in
 object's physical properties. No attributes. The older JSON files hold ``object``,
 ``object_scale``, ``transforms`` and ``quality_flex_object_in_gripper``.
 
+Labels are named for who made them (DESIGN.md): ``flex`` is Acronym's (FleX) and only
+Acronym's; files acbins writes with its own labels (``acbins synth``) hold them under
+``grasps/qualities/<judge>/`` (``oracle``, ``mujoco``), with the group's attributes ``judge``
+and ``parameters`` (JSON) and the file's attribute ``success_quality`` naming that group. The
+reader takes a file's labels from ``flex`` where it has them, else from the group the file
+names (or its only one), and says which (:attr:`GraspFile.quality`). Files ``acbins synth``
+wrote before kept their labels under ``flex``: :func:`legacy_synth_note` recognises them and
+gives the one-line command that renames the group (:mod:`acbins.synth.migrate`).
+
 Everything wrong with a file is reported as :class:`acbins.errors.SourceError` naming the file
 and the problem.
 """
@@ -77,6 +86,8 @@ class GraspFile:
     qualities: dict[str, np.ndarray] = field(default_factory=dict)
     object_info: dict[str, Any] = field(default_factory=dict)
     gripper: dict[str, Any] = field(default_factory=dict)
+    quality: str = "flex"  # the quality group ``success`` (and ``qualities``) come from
+    judge_parameters: dict[str, Any] = field(default_factory=dict)  # as recorded by acbins
 
     @property
     def n_grasps(self) -> int:
@@ -98,6 +109,8 @@ class _Raw:
     labels_key: str
     scale_key: str
     quality_key: Callable[[str], str]  # quality name -> its key in the file, for messages
+    quality: str = "flex"
+    judge_parameters: dict[str, Any] = field(default_factory=dict)
 
 
 def default_root(path: str | Path) -> Path:
@@ -196,13 +209,44 @@ def _open_h5(path: Path) -> h5py.File:
         raise SourceError(path, f"{why} ({msg})") from exc
 
 
+QUALITIES_ROOT = "grasps/qualities"
+SUCCESS_QUALITY_ATTR = "success_quality"  # file attribute: the group acbins' labels are in
+
+
+def _labelled_quality(path: Path, f: h5py.File) -> str:
+    """The quality group whose ``object_in_gripper`` are the file's labels: ``flex`` where it
+    has one (Acronym's), else the one the file's ``success_quality`` attribute names, else its
+    only group with labels; without any, the Acronym key is reported missing."""
+    if SUCCESS_KEY in f:
+        return "flex"
+    named = _decode(f.attrs.get(SUCCESS_QUALITY_ATTR))
+    groups = f.get(QUALITIES_ROOT)
+    have = sorted(n for n in groups if f"{n}/{SUCCESS_NAME}" in groups) if isinstance(
+        groups, h5py.Group) else []
+    if isinstance(named, str) and named in have:
+        return named
+    if len(have) == 1:
+        return have[0]
+    if not have:
+        raise SourceError(path, f"missing key '{SUCCESS_KEY}'")
+    raise SourceError(path, f"no '{SUCCESS_KEY}' and several qualities ({', '.join(have)}) "
+                      "without one named as the file's labels; refusing to guess")
+
+
 def _read_h5(path: Path) -> _Raw:
     with _open_h5(path) as f:
         transforms = _h5_get(path, f, TRANSFORMS_KEY)
-        labels = _h5_get(path, f, SUCCESS_KEY)
+        quality = _labelled_quality(path, f)
+        group = f"{QUALITIES_ROOT}/{quality}"
+        labels = _h5_get(path, f, f"{group}/{SUCCESS_NAME}")
+        params = _decode(f[group].attrs.get("parameters", "{}"))
+        try:
+            judge_parameters = json.loads(params) if isinstance(params, str) else {}
+        except ValueError:
+            judge_parameters = {}
         mesh_file = _decode(_h5_get(path, f, MESH_FILE_KEY))
         scale = _h5_get(path, f, SCALE_KEY)
-        qualities = {k: np.asarray(v) for k, v in _h5_datasets(f, QUALITIES_GROUP).items()}
+        qualities = {k: np.asarray(v) for k, v in _h5_datasets(f, group).items()}
         object_info = {
             k: _plain(v)
             for k, v in _h5_datasets(f, OBJECT_GROUP).items()
@@ -218,9 +262,11 @@ def _read_h5(path: Path) -> _Raw:
         object_info=object_info,
         gripper=gripper,
         transforms_key=TRANSFORMS_KEY,
-        labels_key=SUCCESS_KEY,
+        labels_key=f"{group}/{SUCCESS_NAME}",
         scale_key=SCALE_KEY,
-        quality_key=lambda name: f"{QUALITIES_GROUP}/{name}",
+        quality_key=lambda name: f"{group}/{name}",
+        quality=quality,
+        judge_parameters=judge_parameters if isinstance(judge_parameters, dict) else {},
     )
 
 
@@ -379,6 +425,8 @@ def _validate(path: Path, raw: _Raw, root: Path, allow_outside: bool = False) ->
         qualities=raw.qualities,
         object_info=raw.object_info,
         gripper=raw.gripper,
+        quality=raw.quality,
+        judge_parameters=raw.judge_parameters,
     )
 
 
@@ -386,10 +434,15 @@ def read_quality(grasp_file: GraspFile, name: str) -> np.ndarray:
     """Success labels ``(G,)`` bool of quality ``name``: ``grasps/qualities/<name>/
     object_in_gripper`` of the grasp file (``flex``: the validated ``grasp_file.success``).
     Raises :class:`SourceError` naming the file when that quality is absent or not 0/1 labels,
-    one per grasp."""
-    if name == "flex":
+    one per grasp. A file whose labels are another judge's than ``flex`` (``acbins synth``'s)
+    has no FleX labels: asked for ``flex``, it says whose labels it holds."""
+    if name == grasp_file.quality:
         return grasp_file.success
     key = f"grasps/qualities/{name}/{SUCCESS_NAME}"
+    if name == "flex":
+        raise SourceError(grasp_file.path, f"has no FleX labels ({key}): its labels are "
+                          f"'{grasp_file.quality}' (grasps/qualities/{grasp_file.quality}, "
+                          f"written by acbins); use --quality {grasp_file.quality}")
     if grasp_file.path.suffix.lower() == ".json":
         raise SourceError(grasp_file.path, f"JSON grasp files hold only FleX labels, not {key}")
     try:
@@ -510,6 +563,8 @@ def write_grasp_file(
     qualities: dict[str, np.ndarray] | None = None,
     object_info: dict[str, Any] | None = None,
     gripper: dict[str, Any] | None = None,
+    judge: str = "flex",
+    judge_parameters: dict[str, Any] | None = None,
 ) -> Path:
     """Write grasps in Acronym's HDF5 layout and dtypes; returns the path.
 
@@ -519,12 +574,18 @@ def write_grasp_file(
     arrays under ``grasps/qualities/flex/``, ``object_info`` more datasets under ``object/``
     (com, inertia, mass, volume, density, friction), ``gripper`` overrides
     ``{"type": "panda", "configuration": [0.04]}``. Only what is given is written.
+    ``judge`` names the labels' quality group: ``flex`` (the default) only for Acronym's own
+    labels; acbins' judges (``oracle``, ``mujoco``) write ``grasps/qualities/<judge>/`` with
+    the attributes ``judge`` and ``parameters`` (``judge_parameters`` as JSON), and name it
+    in the file's ``success_quality`` attribute.
 
     The same input gives byte-identical files (no timestamps, keys written in sorted order).
     The file is written next to ``path`` and renamed into place, so a reader never sees half
     of one. Raises ``ValueError`` on input that :func:`read_grasp_file` would reject.
     """
     path = Path(path)
+    if not isinstance(judge, str) or not judge or "/" in judge:
+        raise ValueError(f"{path}: judge must be a quality group name, got {judge!r}")
     T = np.asarray(transforms)
     _check_transforms(path, TRANSFORMS_KEY, T, ValueError)
     G = T.shape[0]
@@ -571,9 +632,14 @@ def write_grasp_file(
         with h5py.File(fid) as f:
             grasps = _group(f, "grasps")
             _create(grasps, "transforms", T.astype(np.float64))
-            flex = _group(_group(grasps, "qualities"), "flex")
+            flex = _group(_group(grasps, "qualities"), judge)
             for name in sorted({*extra, SUCCESS_NAME}):
                 _create(flex, name, labels if name == SUCCESS_NAME else extra[name])
+            if judge != "flex":  # who labelled them, with what (Acronym's files: no attributes)
+                flex.attrs["judge"] = judge
+                flex.attrs["parameters"] = json.dumps(judge_parameters or {}, sort_keys=True,
+                                                      default=str)
+                f.attrs[SUCCESS_QUALITY_ATTR] = judge
             g = _group(f, "gripper")
             for name in sorted(grip):
                 _create(g, name, grip[name])
@@ -585,3 +651,39 @@ def write_grasp_file(
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+LEGACY_SYNTH_HEADER = b"# acbins synth"  # acbins.synth.build.OBJ_HEADER's line in its meshes
+
+
+def legacy_synth_note(grasp_file: GraspFile) -> str | None:
+    """A note for a file ``acbins synth`` wrote before labels were named for their judge: its
+    labels sit under ``flex`` though they are acbins' (oracle or physics), recognised by a
+    ``flex`` group holding nothing but ``object_in_gripper`` and a mesh in synth's OBJ
+    format (its ``# acbins synth`` header); None for any other file."""
+    if grasp_file.quality != "flex" or set(grasp_file.qualities) - {SUCCESS_NAME}:
+        return None
+    try:
+        with open(grasp_file.mesh_path, "rb") as fh:
+            if fh.read(len(LEGACY_SYNTH_HEADER)) != LEGACY_SYNTH_HEADER:
+                return None
+    except OSError:
+        return None
+    folder = default_root(grasp_file.path)
+    return (f"{grasp_file.path}: written by an older acbins synth: its labels under "
+            "grasps/qualities/flex are acbins' judge's (oracle, or physics with synth "
+            "--judge physics), not FleX's. Rename them once with: python -m "
+            f"acbins.synth.migrate {folder} --judge oracle  (or --judge physics)")
+
+
+def source_quality(root: str | Path) -> str:
+    """The quality whose labels the first grasp file of the folder ``root`` holds
+    (:attr:`GraspFile.quality`: ``flex`` for Acronym's): what ``render`` takes by default.
+    ``flex`` when that file cannot be read (its object then fails with the reason)."""
+    from acbins.sources.folder import list_grasp_files
+
+    first = list_grasp_files(root)[0]
+    try:
+        return read_grasp_file(first, root, allow_outside=True).quality
+    except SourceError:
+        return "flex"

@@ -22,7 +22,9 @@ objects were built or in which order.
 
 ``judge="physics"`` labels the same candidates with the MuJoCo shake test instead
 (:func:`acbins.sim.judge_grasps`; the candidates are still screened by the oracle's collision
-check); the label is written where Acronym's is, as for the oracle.
+check). The labels are named for their judge, never FleX's (DESIGN.md):
+``grasps/qualities/oracle/`` or ``grasps/qualities/mujoco/``, with the judge and its parameters
+recorded in the group's attributes (:func:`acbins.sources.acronym.write_grasp_file`).
 
 A failure of one object (unreadable mesh, no faces, ...) is recorded with its error and the
 others go on.
@@ -226,6 +228,7 @@ def _synth_object(
     order = rng.permutation(len(cand))
     poses, kind = cand.poses[order], cand.source[order]
     info = object_info(obj_mesh, friction=oracle.friction)
+    quality, params = judge_record(judge, oracle)
     if judge == "physics":
         from acbins.sim import judge_grasps
 
@@ -243,6 +246,8 @@ def _synth_object(
         mesh_file,
         scale,
         object_info=info,
+        judge=quality,
+        judge_parameters=params,
     )
     by_kind = {
         name: float(success[kind == k].mean())
@@ -259,6 +264,29 @@ def _synth_object(
         watertight=bool(obj_mesh.is_watertight),
         by_kind=by_kind,
     )
+
+
+JUDGE_QUALITY = {"oracle": "oracle", "physics": "mujoco"}  # judge -> its quality group
+
+
+def judge_record(judge: str, oracle: GraspOracle) -> tuple[str, dict]:
+    """The quality group name of ``judge``'s labels and the parameters recorded beside them
+    (the oracle's friction and opening; the physics judge's scene, shake and decomposition
+    defaults, as ``acbins relabel`` records them), with the code version."""
+    import acbins
+
+    params: dict = {"code_version": acbins.__version__, "writer": "acbins synth"}
+    if judge == "physics":
+        from acbins.sim.decompose import DEFAULT_MAX_PIECES, DEFAULT_THRESHOLD
+        from acbins.sim.model import SceneParams
+        from acbins.sim.protocol import ShakeParams
+
+        params.update(scene=asdict(SceneParams()), shake=asdict(ShakeParams()),
+                      coacd={"threshold": DEFAULT_THRESHOLD, "max_pieces": DEFAULT_MAX_PIECES})
+    else:
+        params.update(friction=oracle.friction, opening=oracle.opening,
+                      min_width=oracle.min_width)
+    return JUDGE_QUALITY[judge], params
 
 
 def object_info(mesh: trimesh.Trimesh, friction: float) -> dict[str, np.ndarray | float]:
