@@ -140,6 +140,27 @@ def remove_owned(path: str | Path, owned: Iterable[str]) -> list[str]:
     return removed
 
 
+def remove_stale_work(out: str | Path, kind: str) -> list[str]:
+    """Delete the hidden work folders ``.<name>.<32 hex>.<kind>`` beside ``out`` (what a
+    killed command building ``out`` left: ``creating``, ``exporting``) and return their names.
+    Call it only while holding ``out``'s lock (:class:`acbins.store.lock.StoreLock`), so that
+    no live command's work folder is among them."""
+    import re
+
+    p = Path(out).absolute()
+    pat = re.compile(rf"^\.{re.escape(p.name)}\.[0-9a-f]{{32}}\.{re.escape(kind)}$")
+    gone = []
+    try:
+        entries = sorted(p.parent.iterdir())
+    except FileNotFoundError:
+        return gone
+    for e in entries:
+        if pat.match(e.name) and e.is_dir() and not e.is_symlink():
+            shutil.rmtree(e, ignore_errors=True)
+            gone.append(e.name)
+    return gone
+
+
 def enclosing_zarr(path: str | Path) -> Path | None:
     """The nearest folder above ``path`` (resolved; ``path`` itself when it is a folder) that
     holds a ``zarr.json``: the zarr store or group ``path`` would land inside, or None."""
@@ -216,5 +237,6 @@ __all__ = [
     "refuse_foreign_folder",
     "refuse_overlap",
     "remove_owned",
+    "remove_stale_work",
     "resolved",
 ]

@@ -143,6 +143,9 @@ def stats(
     plot: Path | None = typer.Option(
         None, "--plot", help="Write the per-bin heatmap and histograms to this PNG."
     ),
+    quick: bool = typer.Option(
+        False, "--quick", help="Check shard files by size only, not by crc32c (no full read)."
+    ),
 ) -> None:
     """Objects, views, grasps and per-bin counts of a store: what to check before training."""
     from acbins.cli.console import bin_spec_option
@@ -152,7 +155,7 @@ def stats(
 
     spec = bin_spec_option(ny, np_)
     try:
-        s = compute_stats(open_store(store), spec)
+        s = compute_stats(open_store(store), spec, deep=not quick)
     except AcbinsError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None

@@ -84,16 +84,24 @@ def test_unlabelled_resolution_and_no_spec(fs):
     assert "bins" not in compute_stats(st)
 
 
-def test_reads_neither_points_nor_poses(fs):
-    want = compute_stats(fs.open(), "y8p4")
+def test_quick_reads_neither_points_nor_poses_the_default_checks_their_crc32c(fs, tmp_path):
+    import shutil
+
+    from store_factory import FactoryStore
+
+    fs = FactoryStore(shutil.copytree(fs.path, tmp_path / "c.zarr"), fs.objects)
+    want = compute_stats(fs.open(), "y8p4", deep=False)
     # garbage of the same size (deleting them would now be reported as broken objects): any
     # read of these shards would fail its checksum
     for name in ("views/points", "views/grasps", "views/camera_pose", "grasps/pose"):
         for f in (fs.path / name / "c").rglob("*"):
             if f.is_file():
                 f.write_bytes(bytes(255 - b for b in f.read_bytes()))
-    got = compute_stats(fs.open(), "y8p4")
-    assert got == want
+    got = compute_stats(fs.open(), "y8p4", deep=False)
+    assert got == want  # sizes only: nothing of these shards read
+    deep = compute_stats(fs.open(), "y8p4")  # the default: each listed file's crc32c
+    assert {b["index"] for b in deep["broken"]} == set(np.flatnonzero(fs.open().done).tolist())
+    assert all("crc32c" in b["problem"] for b in deep["broken"])
 
 
 def test_empty_store_has_no_medians(tmp_path):

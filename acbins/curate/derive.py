@@ -45,13 +45,16 @@ import zarr
 from zarr.storage import LocalStore
 
 import acbins
+from acbins.outputs import remove_stale_work
 from acbins.store import integrity, layout, records
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
 from acbins.store.lineage import store_counts, store_identity, sum_counts
+from acbins.store.lock import StoreLock
 from acbins.store.reader import Store
 from acbins.store.schema import (
     FORMAT_VERSION,
     Counts,
+    DoneRecord,
     LineageCounts,
     LineageParent,
     LineageStep,
@@ -343,24 +346,74 @@ def derive_store(
         lineage=lineage,
     )
 
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.creating")
+    refuse_corrupt(parents, picks, done)  # before anything is made
     summary = DeriveSummary(out, len(picks), notes=list(notes), step=step)
-    try:
-        _build(tmp, attrs, parents, done, picks, labels, split, views, grasps, mapper, summary)
-        os.rename(tmp, out)
-    except OSError as e:
-        if is_store_write_error(e):
-            raise StoreWriteError(
-                out,
-                f"the new store cannot be written ({e.strerror}: {e.filename}); the partial "
-                "build was removed and nothing is left at this path: free space or make it "
-                "writable, then run the command again",
-            ) from None
-        raise StoreError(out, f"could not build the store: {e}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    # the output's own lock: one command builds it, and a killed one's work folder is removed
+    with StoreLock(out, what="new store", recover=False):
+        gone = remove_stale_work(out, "creating")
+        if gone:
+            summary.notes.append(f"removed {len(gone)} work folder(s) a killed command left "
+                                 f"beside the output ({', '.join(gone)})")
+        if out.exists() or out.is_symlink():
+            raise StoreError(out, "the output exists (made meanwhile by another command); "
+                             "nothing was written")
+        tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.creating")
+        try:
+            _build(tmp, attrs, parents, done, picks, labels, split, views, grasps, mapper,
+                   summary)
+            os.rename(tmp, out)
+        except OSError as e:
+            if is_store_write_error(e):
+                raise StoreWriteError(
+                    out,
+                    f"the new store cannot be written ({e.strerror} while writing "
+                    f"{written_path(e, tmp, out)}); the partial build was removed and nothing "
+                    "is left at this path: free space or make it writable, then run the "
+                    "command again",
+                ) from None
+            raise StoreError(out, f"could not build the store: {e}") from None
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
     summary.seconds = time.perf_counter() - t0
     return summary
+
+
+def written_path(e: OSError, tmp: Path, out: Path) -> str:
+    """The output file an ``OSError`` was raised for, as it would be named in ``out`` (a link
+    or copy names the parent's file first and the output's second: the output's is the one
+    that could not be written), else ``out`` itself."""
+    for name in (getattr(e, "filename2", None), e.filename):
+        if name is None:
+            continue
+        p = Path(os.fsdecode(name)).absolute()
+        if p.is_relative_to(tmp):
+            return str(out / p.relative_to(tmp))
+        if p.is_relative_to(out):
+            return str(p)
+    return str(out)
+
+
+def refuse_corrupt(
+    parents: Sequence[Store], picks: Sequence[Pick], done: Sequence[np.ndarray]
+) -> None:
+    """Raise :class:`StoreError` naming the file when a shard of a done object to be placed in
+    the new store is not what its parent's done-record lists (size and crc32c: one read of
+    each file, no decoding), so that a corrupt shard is never linked into a new store that
+    would look sound. Records of formats before 1.3 list no files and are not checked."""
+    for pk in picks:
+        parent = parents[pk.parent]
+        if not done[pk.parent][pk.index]:
+            continue
+        rec = records.get(parent.path, layout.record_key(layout.DONE, pk.index), DoneRecord)
+        problem = None if rec is None else integrity.check_files(parent.path, rec, deep=True)
+        if problem is not None:
+            oid = parent.objects.id[pk.index]
+            raise StoreError(
+                parent.path,
+                f"object {pk.index} ({oid}) is corrupt: {problem}; refusing to link it into a "
+                "new store (nothing was written). `acbins validate` lists what is broken; a "
+                "re-run of `acbins render` redoes it, or leave the object out (--ids)",
+            )
 
 
 def _build(

@@ -43,12 +43,13 @@ from typing import Any
 
 import numpy as np
 
-from acbins.curate.derive import Mapper, _read, local_mapper
+from acbins.curate.derive import Mapper, _read, local_mapper, written_path
 from acbins.curate.errors import CurateError
 from acbins.curate.output import check_output
+from acbins.outputs import remove_stale_work
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
 from acbins.store.lineage import store_identity
-from acbins.store.lock import store_lock
+from acbins.store.lock import StoreLock, store_lock
 from acbins.store.reader import Store
 
 FORMATS: tuple[str, ...] = ("webdataset", "parquet")
@@ -286,7 +287,12 @@ def export_store(
         raise CurateError(f"objects per shard must be >= 1, got {objects_per_shard}")
     st = Store(store)
     out = check_output(out, [st.path])
-    with store_lock(st.path):  # no render, label or in-place split changes it mid-export
+    # the store's lock: no render, label or in-place split changes it mid-export; the
+    # output's: one export builds it, and a killed one's work folder is removed
+    with store_lock(st.path), StoreLock(out, what="export", recover=False):
+        remove_stale_work(out, "exporting")
+        if out.exists() or out.is_symlink():
+            raise CurateError(f"{out}: the output exists; give a new path (nothing was written)")
         return _export(Store(st.path), out, format, specs, objects_per_shard, include_empty,
                        mapper, t0)
 
@@ -347,7 +353,8 @@ def _export(
         if is_store_write_error(e):
             raise StoreWriteError(
                 out,
-                f"the export cannot be written ({e.strerror}: {e.filename}); the partial "
+                f"the export cannot be written ({e.strerror} while writing "
+                f"{written_path(e, tmp, out)}); the partial "
                 "export was removed: free space or make it writable, then run it again",
             ) from None
         raise StoreError(out, f"could not write the export: {e}") from None

@@ -139,10 +139,12 @@ def _bins_section(
     }
 
 
-def broken_objects(store: Store, done: np.ndarray) -> dict[int, str]:
+def broken_objects(store: Store, done: np.ndarray, *, deep: bool = True) -> dict[int, str]:
     """Done objects whose data are not what their done-record says, by index -> the problem:
-    cheap checks only (an array's metadata missing, a listed shard file missing or of another
-    size: :mod:`acbins.store.integrity`); chunk checksums are checked as the data are read."""
+    an array's metadata missing, a listed shard file missing or of another size, and with
+    ``deep`` (the default) a shard whose bytes' crc32c is not the record's
+    (:mod:`acbins.store.integrity`: one read of each file, no decoding; a shard ``stats`` does
+    not decode, ``views/points`` say, would otherwise pass unseen)."""
     missing = integrity.missing_arrays(store.path, CHECKED)
     idx = [int(i) for i in np.flatnonzero(done)]
     if missing:
@@ -151,7 +153,7 @@ def broken_objects(store: Store, done: np.ndarray) -> dict[int, str]:
     out = {}
     for i in idx:
         rec = records.get(store.path, layout.record_key(layout.DONE, i), DoneRecord)
-        problem = None if rec is None else integrity.check_files(store.path, rec)
+        problem = None if rec is None else integrity.check_files(store.path, rec, deep=deep)
         if problem is not None:
             out[i] = problem
     return out
@@ -179,7 +181,9 @@ def _read_whole(
     return out
 
 
-def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, Any]:
+def compute_stats(
+    store: Store, spec: str | BinSpec | None = None, *, deep: bool = True
+) -> dict[str, Any]:
     """The store's statistics as a JSON-serialisable dict.
 
     Sections: ``objects`` (done, failed with reasons, pending, train/test), ``views`` (of done
@@ -192,7 +196,7 @@ def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, 
     bins = _spec(spec)
     done = store.done
     O, V, G = store.n_objects, store.n_views, store.n_grasps  # noqa: E741 - DESIGN.md's names
-    broken = broken_objects(store, done)
+    broken = broken_objects(store, done, deep=deep)
     n_points = _read_whole(store, "views/n_points", (O, V), 0, broken)
     success = _read_whole(store, "grasps/success", (O, G), False, broken)
     bad = np.zeros(O, dtype=bool)
