@@ -174,6 +174,7 @@ def train(
     import torch
 
     from acbins.cli.console import bin_spec_option, console, progress_bar
+    from acbins.model.config import check_values
     from acbins.model.train import Trainer, TrainError, defaults_text, preset_config
 
     cfg = preset_config(
@@ -186,6 +187,7 @@ def train(
         monitor_views=monitor_views, amp=amp, validation=validation,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
+    check_values(cfg)  # --lr nan and the like: one sentence, before anything starts
     torch.manual_seed(seed)
     monitor = None
     if model.value != "evaluator" and monitor_views > 0 and select != "loss":

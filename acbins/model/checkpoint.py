@@ -110,6 +110,12 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> Checkpoi
     missing = [k for k in ("model_config", "bin_spec", "store") if k not in meta]
     if missing or "model" not in raw:
         raise CheckpointError(f"{path}: missing {', '.join(missing or ['model'])}")
+    from acbins.model.run_guard import meta_problem
+
+    problem = meta_problem(meta)
+    if problem is not None:  # a damaged or edited file: one sentence, never a traceback later
+        raise CheckpointError(f"{path}: {problem}; the checkpoint is damaged or was edited, "
+                              "refusing it")
     return Checkpoint(meta, raw["model"], raw.get("optimizer"), raw.get("rng"))
 
 

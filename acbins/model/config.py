@@ -3,10 +3,12 @@ its defaults from here, so ``acbins --help`` stays fast."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
 from acbins.bins import BinSpec
+from acbins.errors import AcbinsError
 
 if TYPE_CHECKING:
     from acbins.model.klschedule import KLSchedule
@@ -64,3 +66,37 @@ class TrainConfig:
     @property
     def spec(self) -> BinSpec:
         return self.bins
+
+
+class ConfigError(AcbinsError, ValueError):
+    """A training setting out of its range (``--lr nan``): one sentence naming the option."""
+
+
+# option -> (lowest, highest, lowest allowed itself); every one must also be finite
+_RANGES: dict[str, tuple[float, float, bool]] = {
+    "lr": (0.0, 10.0, False),
+    "kl_weight": (0.0, 1e6, True),
+    "kl_ramp": (0.0, 1.0, False),
+    "free_bits": (0.0, 1e3, True),
+    "select_min_in_bin": (0.0, 1.0, True),
+    "validation": (0.0, 1.0, True),
+    "width": (0.0, 64.0, False),
+}
+
+
+def check_values(cfg: TrainConfig) -> TrainConfig:
+    """Refuse (:class:`ConfigError`) a non-finite or out-of-range hyper-parameter of ``cfg``
+    before any training starts (``--lr nan`` would train on NaN weights, ``--kl-ramp 0``
+    divide by zero); returns ``cfg``."""
+    for name, (lo, hi, closed) in _RANGES.items():
+        v = getattr(cfg, name)
+        if v is None and name == "width":
+            continue
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        if ok:
+            ok = (lo <= v if closed else lo < v) and (v < hi if name == "validation" else v <= hi)
+        if not ok:
+            op = ">=" if closed else ">"
+            raise ConfigError(f"--{name.replace('_', '-')}: must be a finite number {op} {lo:g} "
+                              f"and {'<' if name == 'validation' else '<='} {hi:g} (got {v!r})")
+    return cfg

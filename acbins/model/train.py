@@ -56,7 +56,7 @@ from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset, training_sets
 from acbins.errors import AcbinsError
 from acbins.model import checkpoint
-from acbins.model.config import TrainConfig
+from acbins.model.config import TrainConfig, check_values
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.losses import cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
@@ -209,7 +209,7 @@ class Trainer:
         mesh_lookup: MeshLookup | None = None,
         sample_monitor: Callable[[torch.nn.Module], dict[str, float]] | None = None,
     ) -> None:
-        self.cfg, self.log = cfg, log
+        self.cfg, self.log = check_values(cfg), log  # --lr nan and the like: refused now
         self.sample_monitor = sample_monitor
         try:
             cfg.kl  # noqa: B018 -- validates the schedule before any work
