@@ -69,6 +69,7 @@ from acbins.store import (
     write_object,
 )
 from acbins.store.errors import is_store_write_error, stopped
+from acbins.store.swap import finish_interrupted
 from acbins.store.writer import check_output_store
 
 TIMED_STAGES = ("load", "render", "transform", "write")
@@ -309,6 +310,7 @@ def run_render(
     refuse_overlap(out, [source], what="store")  # before anything is read, made or deleted
     files = list_grasp_files(source)  # an unusable source is refused before any cluster starts
     note = _legacy_note(files[0])
+    finish_interrupted(out)  # an in-place split killed mid-swap: its store back, not a new one
     exists = check_output_store(out, overwrite=overwrite)  # a user's folder: refused now
     if exists and not overwrite:
         check_settings(out, settings)

@@ -13,6 +13,7 @@ import textwrap
 import pytest
 from curate_helpers import assert_valid
 from faults_helpers import one_line, run_main
+from pipeline_helpers import make_source
 from store_factory import make_store
 
 import acbins.store as S
@@ -110,8 +111,15 @@ def test_a_store_killed_between_two_renames_is_put_back_not_made_anew(tmp_path, 
                        timeout=120)
     assert r.returncode == -9, r.stderr
     assert not fs.path.exists() and swap.pending(fs.path)
+    # `render` at that path finds the store again instead of making a fresh one there (it
+    # then refuses it: made with other settings than these)
+    src = make_source(tmp_path / "src", categories=("Box",), n_grasps=6)
     with pytest.warns(swap.StoreRecovered, match="completed"):
-        code, text = run_main(capsys, "stats", fs.path)
+        code, text = run_main(capsys, "render", src, "--out", fs.path, "--views", "2",
+                              "--no-progress")
+    assert code == 2 and "store exists with different" in text, text
+    assert S.open(fs.path).n_objects == 6
+    code, text = run_main(capsys, "stats", fs.path)
     assert code == 0, text
     assert _splits(fs.path).count("test") == 3 and _hidden(tmp_path) == []
     code, text = run_main(capsys, "split", fs.path, "--test", "0.5", "--seed", "6")

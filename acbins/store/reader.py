@@ -8,7 +8,6 @@ no file handles across (zarr's LocalStore keeps none open between reads anyway).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 from dataclasses import dataclass
@@ -22,7 +21,7 @@ from zarr.storage import LocalStore
 
 from acbins.seeds import object_seed
 from acbins.store import layout, records
-from acbins.store.errors import StoreError, StoreLocked, StoreVersionError
+from acbins.store.errors import StoreError, StoreVersionError
 from acbins.store.integrity import read_rows
 from acbins.store.schema import (
     FORMAT_MAJOR,
@@ -43,7 +42,9 @@ def load_attrs(path: str | Path) -> RootAttrs:
     anything that is not an acbins store.
     """
     path = Path(path).absolute()
-    _recover(path)
+    from acbins.store.swap import finish_interrupted
+
+    finish_interrupted(path)  # an in-place split killed mid-swap: completed before reading
     try:
         doc = json.loads((path / "zarr.json").read_bytes())
     except FileNotFoundError:
@@ -75,21 +76,6 @@ def load_attrs(path: str | Path) -> RootAttrs:
         return RootAttrs.model_validate(attrs)
     except ValidationError as e:
         raise StoreError(path, f"invalid root attributes: {e}") from None
-
-
-def _recover(path: Path) -> None:
-    """Finish an interrupted in-place replacement of the store at ``path`` before reading it
-    (:mod:`acbins.store.swap`: a journal beside it, or the store missing with its old copy
-    beside it); done under the store's lock, whose taking runs it. A live writer holding the
-    lock is left to finish its own swap."""
-    from acbins.store import swap
-    from acbins.store.lock import StoreLock
-
-    if not swap.pending(path) and (path.exists() or not swap.leftover_old(path)):
-        return
-    with contextlib.suppress(StoreLocked):
-        with StoreLock(path):
-            pass
 
 
 def is_acbins_store(path: str | Path) -> bool:

@@ -204,12 +204,34 @@ def pending(store: str | Path) -> bool:
     return journal_path(store).is_file()
 
 
+def finish_interrupted(store: str | Path) -> None:
+    """Before a command looks at ``store``: finish an interrupted replacement of it (a journal
+    beside it, or the store missing with its old copy beside it) by taking and releasing its
+    lock, whose taking runs :func:`recover`. A live holder of the lock is left to finish its
+    own swap. One ``stat`` when there is nothing to do."""
+    from acbins.store.errors import StoreLocked
+    from acbins.store.lock import StoreLock
+
+    path = Path(store).absolute()
+    if not pending(path) and (path.exists() or not leftover_old(path)):
+        return
+    with contextlib.suppress(StoreLocked):
+        with StoreLock(path):
+            pass
+
+
 def leftover_old(store: str | Path) -> bool:
     """Whether an old store of ``store`` (``.<name>.<hex>.replaced``) lies beside it."""
     return any(p.name.endswith(".replaced") for p in _leftovers(resolved(store)))
 
 
 __all__ = [
-    "StoreRecovered", "journal_path", "leftover_old", "pending", "recover", "swap_in",
+    "StoreRecovered",
+    "finish_interrupted",
+    "journal_path",
+    "leftover_old",
+    "pending",
+    "recover",
+    "swap_in",
     "work_path",
 ]
