@@ -114,6 +114,31 @@ def test_dataset_strings_reach_the_page_as_plain_text(fs, tmp_path):
         v.close()
 
 
+def test_saved_samples_asking_bins_outside_the_grid_are_said(fs, tmp_path):
+    from acbins.evaluate import samples
+    from acbins.viz import scene as Sc
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    rows = [{"method": "gonet[y8p4]/pca", "object": fs.objects[0].id, "index": 0, "view": 0,
+             "asked": [5]}]
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "report.json").write_text(json.dumps({"trials": rows}))
+    t = samples.TrialSamples.of("gonet[y8p4]/pca", 0, 0, np.tile(np.eye(4), (2, 1, 1)),
+                                np.ones(2, bool), np.ones(2, np.int8), np.zeros(2), [5, 200],
+                                np.array([5, 200]))
+    t.trial = 0
+    samples.write_samples(tmp_path / "rep", [(fs.objects[0].id, [t])])
+    opts = ViewerOptions(SPEC, trials=Sc.load_trials(tmp_path / "rep"),
+                         trial_samples=open_samples(tmp_path / "rep"))
+    logged: list[str] = []
+    v = DatasetViewer(fs.path, opts, port=_port(), log=logged.append)
+    try:
+        v._goto_trial()
+        assert "asks bins [200]" in logged[-1], logged
+    finally:
+        v.close()
+
+
 def _samples(tmp_path, file):
     d = tmp_path / "rep" / "samples"
     d.mkdir(parents=True)

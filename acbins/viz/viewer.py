@@ -307,7 +307,12 @@ class DatasetViewer:
                 f"; asked bins {list(tr.asked)} of {tr.spec_name} (the grid shows "
                 f"{self.spec.name}: start with --ny/--np of {tr.spec_name} to see them there)"
             )
-        bad = [b for b in tr.asked if not 0 <= b < self.spec.n_bins] if same else []
+        saved = self._trial_saved
+        # the report's asked bins and the saved samples' (a damaged file may hold others)
+        extra = [np.asarray(getattr(saved, k, ()), dtype=np.int64).reshape(-1)
+                 for k in ("asked_bins", "asked")]
+        asked_all = list(tr.asked) + [int(b) for e in extra for b in np.unique(e[e >= 0])]
+        bad = sorted({b for b in asked_all if not 0 <= b < self.spec.n_bins}) if same else []
         if bad:
             text += (f"; asked bins {bad} are not bins of {self.spec.name} "
                      f"(0..{self.spec.n_bins - 1})")
