@@ -48,12 +48,14 @@ def test_in_place_split_through_a_symlink_replaces_the_store_it_names(tmp_path, 
     assert_valid(fs.path)
 
 
-@pytest.mark.parametrize("mode", ["exchange", "two renames"])
-@pytest.mark.parametrize("step", ["journal", "moved old", "swapped", "removed old"])
+# every step of each way (the exchange swaps in one step: it has no "moved old")
+@pytest.mark.parametrize("mode,step", [
+    ("exchange", "journal"), ("exchange", "swapped"), ("exchange", "removed old"),
+    ("two renames", "journal"), ("two renames", "moved old"), ("two renames", "swapped"),
+    ("two renames", "removed old"),
+])
 def test_a_split_killed_at_any_step_is_completed_by_the_next_command(
         tmp_path, monkeypatch, mode, step):
-    if mode == "exchange" and step == "moved old":
-        pytest.skip("the exchange has no such step: the store is swapped in one rename")
     fs = make_store(tmp_path / "a.zarr", n_objects=6)
     old = _splits(fs.path)
     if mode == "two renames":  # a file system without renameat2(RENAME_EXCHANGE)
