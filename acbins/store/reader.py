@@ -42,6 +42,9 @@ def load_attrs(path: str | Path) -> RootAttrs:
     anything that is not an acbins store.
     """
     path = Path(path).absolute()
+    from acbins.store.swap import finish_interrupted
+
+    finish_interrupted(path)  # an in-place split killed mid-swap: completed before reading
     try:
         doc = json.loads((path / "zarr.json").read_bytes())
     except FileNotFoundError:
