@@ -159,11 +159,15 @@ def _print(summary) -> None:
 
     s = summary
     table = Table(title=f"acbins render -> {s.store}")
-    for col in ("objects", "done", "failed", "skipped", "pending", "seconds", "views/s"):
+    # the rate is of the compute phase only; the start-up (cluster, plan, store) is apart
+    compute = s.timings.get("compute", 0.0)
+    for col in ("objects", "done", "failed", "skipped", "pending", "start-up s", "compute s",
+                "views/s (compute)", "total s"):
         table.add_column(col, justify="right")
     table.add_row(
         str(s.objects), str(s.done), str(len(s.failed)), str(s.skipped), str(s.pending),
-        f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
+        f"{max(s.seconds - compute, 0.0):.1f}", f"{compute:.1f}", f"{s.views_per_s:.0f}",
+        f"{s.seconds:.1f}",
     )
     console.print(table)
     if s.splits:

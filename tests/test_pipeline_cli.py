@@ -37,9 +37,11 @@ def test_render_then_label_from_the_command_line(tmp_path):
     (warning,) = summary["warnings"]
     assert "--split-test 0.1 of 3 objects puts no object in the test split" in warning
 
-    r = runner.invoke(app, args)  # resumed: the summary as a person reads it
+    r = runner.invoke(app, args, env={"COLUMNS": "200"})  # resumed: as a person reads it
     assert r.exit_code == 3, r.output
     out_text = " ".join(r.output.split())
+    for col in ("start-up s", "compute s", "views/s (compute)", "total s"):
+        assert col in out_text  # the rate says which seconds it divides by
     assert "warning: --split-test 0.1 of 3 objects puts no object in the test split" in out_text
     assert f"3 train, 0 test objects (which: acbins ls {out} --split test)" in out_text
     assert f"next: acbins label {out}" in out_text
