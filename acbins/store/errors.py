@@ -28,7 +28,8 @@ class StoreMismatch(StoreError):
         super().__init__(
             path,
             f"store exists with different {setting}: store has {stored!r}, asked for {asked!r} "
-            "(use overwrite to replace it, or the store's settings to resume)",
+            "(--overwrite, overwrite=True from Python, replaces it; the store's settings "
+            "resume it)",
         )
 
     def __reduce__(self):
