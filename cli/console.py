@@ -54,12 +54,20 @@ def progress_callback(description: str, disable: bool = False) -> Iterator[Progr
         return
     bar = progress_bar(False, TextColumn("{task.fields[note]}"))
     task = bar.add_task(description, total=None, note="")
+    started = False
 
     def tick(done: int, total: int, note: str) -> None:
+        nonlocal started
+        if not started:  # drawn from the first report on: an error before it draws no bar
+            bar.start()
+            started = True
         bar.update(task, completed=done, total=total, note=note)
 
-    with bar:
+    try:
         yield tick
+    finally:
+        if started:
+            bar.stop()
 
 
 def bin_spec_option(ny: int, np_: int):
