@@ -28,10 +28,12 @@ class Kind(StrEnum):
 
 def train(
     store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to train from.")],
-    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     out: Annotated[
-        Path, typer.Option("--out", help="Run folder: metrics.jsonl, loss.png, last/best.pt.")
-    ] = Path(_D.out),
+        Path,
+        typer.Option("--out", help="Run folder (required): metrics.jsonl, loss.png, "
+                     "last/best.pt."),
+    ],
+    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     ny: NyOption = _D.bins.ny,
     np_: NpOption = _D.bins.np,
     epochs: Annotated[int, typer.Option("--epochs", min=1)] = _D.epochs,

@@ -110,3 +110,14 @@ def test_the_sampling_monitor_takes_the_validation_objects(store):
     mon = HeldOutSampling(st, BinSpec(8, 4), views=4, samples=8, objects=held,
                           mesh_lookup=sphere)  # fmt: skip
     assert {i for i, *_ in mon.views} == set(held.tolist())
+
+
+def test_train_asks_for_its_run_folder(store, tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from acbins.cli.app import app
+
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(app, ["train", str(store), "--epochs", "1"])
+    assert res.exit_code == 2 and "--out" in res.output
+    assert not (tmp_path / "run").exists()  # no silent ./run
