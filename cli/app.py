@@ -29,7 +29,13 @@ from acbins.errors import AcbinsError, validation_message
 
 app = typer.Typer(
     name="acbins",
-    help="Datasets, models and evaluation for approach-constrained grasp learning (GoNet).",
+    help="Datasets, models and evaluation for approach-constrained grasp learning (GoNet).\n\n"
+    "A first run on an Acronym folder (grasps/*.h5 beside meshes/):\n\n"
+    "  acbins render ACRONYM --out data.zarr\n\n"
+    "  acbins label data.zarr --ny 8 --np 4\n\n"
+    "  acbins stats data.zarr; acbins ls data.zarr; acbins view data.zarr\n\n"
+    "  acbins train data.zarr --model gonet --out runs/gonet\n\n"
+    "Each command's --help has its options and examples.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_show_locals=False,
@@ -51,23 +57,25 @@ def _root(
     """acbins: render, label, shard, train and evaluate approach-constrained grasp datasets."""
 
 
+# in the order of the work: make or read a source, render and label it, check it, look at it,
+# curate it, train, sample and evaluate
 app.command("synth")(synth)
-app.command("check-labels")(check_labels)
-app.command("stats")(stats)
-app.command("ls")(ls)
-app.command("validate")(validate)
-app.command("show")(show)
-app.command("view")(view)
-app.command("train")(train)
-app.command("sample")(sample)
-app.command("evaluate")(evaluate)
 app.command("render")(render)
 app.command("label")(label)
 app.command("relabel")(relabel)
+app.command("check-labels")(check_labels)
+app.command("validate")(validate)
+app.command("stats")(stats)
+app.command("ls")(ls)
+app.command("show")(show)
+app.command("view")(view)
 app.command("select")(select)
 app.command("split")(split)
 app.command("merge")(merge)
 app.command("export")(export)
+app.command("train")(train)
+app.command("sample")(sample)
+app.command("evaluate")(evaluate)
 
 
 def main() -> None:
