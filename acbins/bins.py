@@ -37,6 +37,7 @@ import numpy
 
 from acbins.conventions import (
     BIN_INDEX,
+    DEFAULT_RESOLUTION,
     GROUND_TRUTH_RESOLUTION,
     PAPER_RESOLUTIONS,
     PITCH_DEFINITION,
@@ -336,3 +337,4 @@ class BinSpec:
 
 PAPER_SPECS: tuple[BinSpec, ...] = tuple(BinSpec(ny, np_) for ny, np_ in PAPER_RESOLUTIONS)
 GROUND_TRUTH: BinSpec = BinSpec(*GROUND_TRUTH_RESOLUTION)
+DEFAULT_BINS: BinSpec = BinSpec(*DEFAULT_RESOLUTION)  # the default of every --ny/--np

@@ -70,6 +70,8 @@ BIN_INDEX = "c_pitch * ny + c_yaw"
 # The paper's resolutions as (ny yaw bins, np pitch bins), and its 16 x 8 ground-truth bins.
 PAPER_RESOLUTIONS = ((4, 1), (4, 2), (8, 1), (8, 4), (16, 1), (16, 8))
 GROUND_TRUTH_RESOLUTION = (16, 8)
+# GoNet's real-world resolution (8 yaw x 4 pitch): every command's --ny/--np default.
+DEFAULT_RESOLUTION = (8, 4)
 
 QUATERNION_ORDER = "wxyz"
 

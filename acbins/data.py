@@ -63,7 +63,7 @@ import zarr
 from torch.utils.data import Dataset, Sampler
 from zarr.storage import LocalStore
 
-from acbins.bins import BinSpec
+from acbins.bins import DEFAULT_BINS, BinSpec
 from acbins.label_kernel import compute_labels
 from acbins.seeds import Stream, rng_for, seed_for
 from acbins.store.reader import Store, open_store
@@ -202,7 +202,7 @@ def training_sets(store: Store, validation: float, seed: int) -> TrainingSets:
 class ViewDataset(Dataset):
     """Views of an acbins store as training items (see the module docstring for the keys).
 
-    ``spec`` ("y8p4", a :class:`BinSpec`, or None for no bins) picks the bin resolution;
+    ``spec`` (a :class:`BinSpec`, or None for no bins) picks the bin resolution;
     ``point_order`` ``stored`` or ``shuffle`` (see the module docstring);
     ``k`` / ``k_neg`` (default ``k``) cap the positives / negatives per item; ``split``
     ("train", "test" or None for all) and ``objects`` (store indices) choose the objects; views
@@ -214,7 +214,7 @@ class ViewDataset(Dataset):
         self,
         store: str | Path | Store,
         *,
-        spec: str | BinSpec | None = "y8p4",
+        spec: BinSpec | None = DEFAULT_BINS,
         k: int = 64,
         k_neg: int | None = None,
         split: str | None = "train",
@@ -225,7 +225,7 @@ class ViewDataset(Dataset):
         point_order: str = "stored",
     ) -> None:
         self.store = store if isinstance(store, Store) else open_store(store)
-        self.spec = BinSpec.parse(spec) if isinstance(spec, str) else spec
+        self.spec = spec
         if k < 1 or (k_neg is not None and k_neg < 0):
             raise ValueError(f"k must be >= 1 and k_neg >= 0, got {k}, {k_neg}")
         self.k, self.k_neg = int(k), int(k if k_neg is None else k_neg)

@@ -124,9 +124,10 @@ def link_store(src: Path, dst: Path, reps: int) -> Path:
 
 
 def _drop_spec(path: Path, name: str) -> None:
+    from acbins.bins import BinSpec
     from acbins.store.label_writer import delete_labels
 
-    delete_labels(path, name)
+    delete_labels(path, BinSpec.parse(name))
 
 
 def _label_runs(path: Path, engine: str, workers: int | None) -> dict:

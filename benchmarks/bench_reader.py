@@ -23,6 +23,7 @@ def _epoch(ds, order) -> tuple[float, float]:
 def run() -> list[str]:
     from torch.utils.data import DataLoader
 
+    from acbins.bins import BinSpec
     from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset
     from acbins.pipeline.label import run_label
     from benchmarks.bench_label import rendered_store
@@ -33,12 +34,13 @@ def run() -> list[str]:
     for spec, what in (("y8p4", "stored labels"), ("y16p8", "labels computed from grasps")):
         res = []
         for r in range(REPEATS):
-            ds = ViewDataset(store, spec=spec, k=64, split=None, seed=r)  # a cold cache
+            # a cold cache
+            ds = ViewDataset(store, spec=BinSpec.parse(spec), k=64, split=None, seed=r)
             res.append(_epoch(ds, list(ShardSampler(ds, seed=r))))
         wall = statistics.median(x[0] for x in res)
         cpu = statistics.median(x[1] for x in res)
         rows.append(f"| `{spec}`, {what} | {len(ds)} | {wall:.0f} | {cpu:.0f} |")
-    ds = ViewDataset(store, spec="y8p4", k=64, split=None)
+    ds = ViewDataset(store, spec=BinSpec(8, 4), k=64, split=None)
     loaders = [
         (
             f"{w} workers",

@@ -18,11 +18,14 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from acbins.conventions import DEFAULT_RESOLUTION
 from acbins.progress import Progress as ProgressCallback
 
 console = Console(stderr=True)
 
-# The --ny/--np options of every command that takes a bin resolution (acbins.bins.BinSpec).
+# The --ny/--np options of every command that takes a bin resolution: ``ny: NyOption =
+# DEFAULT_NY, np_: NpOption = DEFAULT_NP``, read once as a BinSpec by bin_spec_option.
+DEFAULT_NY, DEFAULT_NP = DEFAULT_RESOLUTION
 NY_HELP = "Yaw bins over [0, 2pi), 1-255 (with --np: the resolution, as labels/y{ny}p{np})."
 NP_HELP = "Pitch bins over [0, pi], 1-255."
 NyOption = Annotated[int, typer.Option("--ny", help=NY_HELP)]
@@ -63,7 +66,8 @@ def progress_callback(description: str, disable: bool = False) -> Iterator[Progr
 
 
 def bin_spec_option(ny: int, np_: int):
-    """The ``--ny/--np`` options as a :class:`acbins.bins.BinSpec`, or typer's usage error."""
+    """The ``--ny/--np`` options as a :class:`acbins.bins.BinSpec`, or typer's usage error:
+    the one place a command turns them into the value it passes on."""
     import typer
 
     from acbins.bins import BinSpec

@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 from acbins.pipeline.summary import EXIT_USAGE
 
 Workers = Annotated[
@@ -109,8 +109,8 @@ def select(
             "labelled resolution --ny/--np."
         ),
     ] = None,
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     success: Annotated[
         str | None,
         typer.Option(
@@ -153,7 +153,7 @@ def select(
         exclude_failed=exclude_failed,
         min_points=min_points,
         min_bins=min_bins,
-        bins=bin_spec_option(ny, np_).name if min_bins is not None else None,
+        bins=bin_spec_option(ny, np_) if min_bins is not None else None,
         success=_success_range(success),
         judges=tuple(judges.split(",")) if judges is not None else None,
         disagree=disagree,

@@ -44,7 +44,7 @@ def export(
 
     if (ny is None) != (np_ is None):
         raise typer.BadParameter("give both --ny and --np, or neither", param_hint="--ny/--np")
-    specs = None if ny is None else [bin_spec_option(ny, np_).name]
+    specs = None if ny is None else [bin_spec_option(ny, np_)]
     try:
         with curate_mapper(workers, scheduler, prefix="export") as mapper:
             s = export_store(

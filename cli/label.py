@@ -10,14 +10,14 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 from acbins.pipeline.summary import EXIT_USAGE
 
 
 def label(
     store: Annotated[Path, typer.Argument(help="A store written by `acbins render`.")],
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     overwrite: Annotated[
         bool, typer.Option(help="Delete and redo this resolution's labels if it exists.")
     ] = False,
@@ -52,17 +52,18 @@ def label(
     store). 2: refused (bad bin counts, not an acbins store, objects not rendered yet, store
     in use).
     """
-    from acbins.cli.console import console, progress_callback
+    from acbins.cli.console import bin_spec_option, console, progress_callback
     from acbins.errors import AcbinsError
     from acbins.pipeline.label import run_label
 
     if workers is not None and scheduler:
         console.print("[red]error:[/red] give --workers or --scheduler, not both")
         raise typer.Exit(EXIT_USAGE)
+    spec = bin_spec_option(ny, np_)
     try:
-        with progress_callback(f"label y{ny}p{np_}", disable=json_ or no_progress) as tick:
+        with progress_callback(f"label {spec.name}", disable=json_ or no_progress) as tick:
             s = run_label(
-                store, ny, np_, overwrite=overwrite, workers=workers, scheduler=scheduler,
+                store, spec, overwrite=overwrite, workers=workers, scheduler=scheduler,
                 engine="cluster" if cluster else "auto", progress=tick,
             )
     except (AcbinsError, ValueError, OSError) as exc:

@@ -6,15 +6,15 @@ from pathlib import Path
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 
 
 def show(
     store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
     object_: str = typer.Option(..., "--object", help="Object id (objects/id) or index."),
     view: int = typer.Option(0, "--view", min=0, help="View index of that object."),
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     out: Path | None = typer.Option(None, "--out", help="PNG file to write."),
     html: Path | None = typer.Option(
         None, "--html", help="Also (or instead) write every view as one self-contained HTML file."

@@ -9,7 +9,7 @@ from typing import Any
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 
 
 def _fmt(x: float | int | None, digits: int = 1) -> str:
@@ -137,8 +137,8 @@ def _print_lineage(con, steps: list[dict[str, Any]]) -> None:
 
 def stats(
     store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     json_: bool = typer.Option(False, "--json", help="Print the statistics as JSON."),
     plot: Path | None = typer.Option(
         None, "--plot", help="Write the per-bin heatmap and histograms to this PNG."

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 from acbins.model.config import TrainConfig
 
 _D = TrainConfig(store="")  # the defaults of the options below: one home, the config type
@@ -32,8 +32,8 @@ def train(
     out: Annotated[
         Path, typer.Option("--out", help="Run folder: metrics.jsonl, loss.png, last/best.pt.")
     ] = Path(_D.out),
-    ny: NyOption = _D.bins.ny,
-    np_: NpOption = _D.bins.np,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     epochs: Annotated[int, typer.Option("--epochs", min=1)] = _D.epochs,
     time_limit: Annotated[
         float | None,

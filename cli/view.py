@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 
 
 def view(
@@ -17,8 +17,8 @@ def view(
     host: str = typer.Option(
         "127.0.0.1", "--host", help="Address to bind (127.0.0.1: this machine only; use ssh -L)."
     ),
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     object_: str | None = typer.Option(
         None, "--object", help="Object id (objects/id) or index to open first."
     ),

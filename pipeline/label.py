@@ -38,7 +38,7 @@ import zarr
 from zarr.core.buffer import default_buffer_prototype
 from zarr.storage import LocalStore
 
-from acbins.bins import BinSpec
+from acbins.bins import DEFAULT_BINS, BinSpec
 from acbins.errors import AcbinsError
 from acbins.label_kernel import compute_labels
 from acbins.pipeline import executors
@@ -73,11 +73,10 @@ class LabelError(AcbinsError):
 
 @dataclass(frozen=True)
 class LabelTask:
-    """One object's labelling: the store path, the spec name (``y8p4``) and the object
-    index."""
+    """One object's labelling: the store path, the resolution and the object index."""
 
     store: str
-    spec: str
+    spec: BinSpec
     index: int
 
 
@@ -136,10 +135,9 @@ class Labeller:
     ``objects/id``, for the done-records (read per object when not given). Shared by the
     threads of a run; each worker process and Dask task makes its own."""
 
-    def __init__(self, store: str | Path, spec: str, *, ids: list[str] | None = None) -> None:
+    def __init__(self, store: str | Path, spec: BinSpec, *, ids: list[str] | None = None) -> None:
         self.store = str(store)
-        self.spec_name = spec
-        self.spec = BinSpec.parse(spec)
+        self.spec = spec
         self.writer = LabelWriter(store, spec, ids=ids)
         c = self.writer.attrs.counts
         self.n_views = c.views
@@ -183,7 +181,7 @@ class Labeller:
             error = f"{type(exc).__name__}: {exc}"
             store_error = is_store_write_error(exc)
             try:
-                write_failure(self.store, index, STAGE_LABEL, exc, spec_name=self.spec_name)
+                write_failure(self.store, index, STAGE_LABEL, exc, bins=self.spec)
             except Exception as err:  # a full disk refuses the record too
                 error += f" (and recording it failed: {type(err).__name__}: {err})"
                 store_error = store_error or is_store_write_error(err)
@@ -196,7 +194,7 @@ def label_task(task: LabelTask) -> LabelResult:
     try:
         labeller = Labeller(task.store, task.spec)
     except Exception as exc:
-        write_failure(task.store, task.index, STAGE_LABEL, exc, spec_name=task.spec)
+        write_failure(task.store, task.index, STAGE_LABEL, exc, bins=task.spec)
         return LabelResult(task.index, False, 0, f"{type(exc).__name__}: {exc}")
     return labeller(task.index)
 
@@ -205,7 +203,7 @@ def label_task(task: LabelTask) -> LabelResult:
 _process_labeller: Labeller | None = None
 
 
-def _init_process(store: str, spec: str, ids: list[str]) -> None:
+def _init_process(store: str, spec: BinSpec, ids: list[str]) -> None:
     global _process_labeller
     _process_labeller = Labeller(store, spec, ids=ids)
 
@@ -219,24 +217,23 @@ def _label_batch(tasks: list[LabelTask]) -> list[LabelResult]:
 
 
 def bin_spec(ny: int, np_: int) -> BinSpec:
-    """The resolution, or :class:`LabelError` saying what is wrong with it (BinSpec's own
-    validation)."""
+    """The resolution of the Python API's ``run_label(store, ny, np_)``, or :class:`LabelError`
+    saying what is wrong with it (BinSpec's own validation)."""
     try:
         return BinSpec(ny, np_)
     except ValueError as exc:
         raise LabelError(str(exc)) from None
 
 
-def label_attrs(spec: BinSpec) -> dict[str, Any]:
-    """Attributes recorded with ``labels/<spec>`` beside its :class:`LabelSpec` fields (which
-    already hold the resolution and the conventions): where the labels come from."""
-    return {"from": LABEL_SOURCE}
+# Recorded with ``labels/<spec>`` beside its LabelSpec fields (which already hold the
+# resolution and the conventions): where the labels come from.
+LABEL_ATTRS: dict[str, Any] = {"from": LABEL_SOURCE}
 
 
 def run_label(
     store: str | Path,
-    ny: int = 8,
-    np_: int = 4,
+    spec: BinSpec | int = DEFAULT_BINS,
+    np_: int | None = None,
     *,
     overwrite: bool = False,
     workers: int | None = None,
@@ -245,9 +242,10 @@ def run_label(
     engine: Engine = "auto",
     progress: Progress | None = None,
 ) -> LabelSummary:
-    """Label every done object of ``store`` at ``ny`` yaw x ``np_`` pitch bins.
+    """Label every done object of ``store`` at resolution ``spec`` (a :class:`BinSpec`; the
+    Python API's ``run_label(store, ny, np_)`` with two ints means ``BinSpec(ny, np_)``).
 
-    Raises :class:`LabelError` for a bad spec (0 bins, more than 255 on an axis) or when
+    Raises :class:`LabelError` for bad ints (0 bins, more than 255 on an axis) or when
     objects are still missing (neither done nor failed: finish ``acbins render`` first),
     :class:`acbins.store.StoreError` for a path that is not an acbins store,
     :class:`acbins.store.StoreLocked` while another run writes it. Objects that failed to
@@ -263,7 +261,8 @@ def run_label(
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     t_start = time.perf_counter()
-    spec = bin_spec(ny, np_)
+    if not isinstance(spec, BinSpec):
+        spec = bin_spec(spec, np_)  # type: ignore[arg-type]  # None: BinSpec refuses it
     path = Path(store).absolute()
     attrs = load_attrs(path)  # refuses what is not an acbins store
     n_objects = attrs.counts.objects
@@ -279,12 +278,12 @@ def run_label(
             )
         summary.not_rendered = len(broken)
         if overwrite:
-            delete_labels(path, spec.name)
-        create_labels(path, spec.name, label_attrs(spec))
+            delete_labels(path, spec)
+        create_labels(path, spec, LABEL_ATTRS)
         labelled = set(done_indices(path, spec.name))
         todo = sorted(done - labelled)
         summary.skipped = len(done & labelled)
-        tasks = [LabelTask(str(path), spec.name, i) for i in todo]
+        tasks = [LabelTask(str(path), spec, i) for i in todo]
         summary.timings["setup"] = time.perf_counter() - t_start
         t = time.perf_counter()
         use_dask = client is not None or bool(scheduler) or engine == "cluster"
@@ -358,12 +357,12 @@ def _dask_results(
     token = uuid.uuid4().hex[:8]
     with eng.dask_client(workers, scheduler, client=client) as c:
         summary.workers = len(c.nthreads())
-        keys = [f"acbins-label-{token}-{t.spec}-{t.index:06d}" for t in tasks]
+        keys = [f"acbins-label-{token}-{t.spec.name}-{t.index:06d}" for t in tasks]
         for task, res, exc in eng.run_tasks(c, label_task, tasks, keys):
             if res is None:
                 msg = f"task did not finish: {type(exc).__name__}: {exc}"
                 with contextlib.suppress(Exception):
-                    write_failure(task.store, task.index, STAGE_LABEL, msg, spec_name=task.spec)
+                    write_failure(task.store, task.index, STAGE_LABEL, msg, bins=task.spec)
                 res = LabelResult(task.index, False, 0, msg)
             yield task, res
 

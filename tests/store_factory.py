@@ -160,10 +160,10 @@ def make_store(
             fs.data[i] = d
     for name in specs:
         spec = BinSpec.parse(name)
-        S.create_labels(path, name, {"bins": spec.as_dict()})
+        S.create_labels(path, spec, {"bins": spec.as_dict()})
         fs.labels[name] = {}
         for i, d in fs.data.items():
             lab = labels_from_grasps7(d["grasps7"], spec)
-            S.write_labels(path, name, i, lab)
+            S.write_labels(path, spec, i, lab)
             fs.labels[name][i] = lab
     return fs

@@ -7,7 +7,7 @@ import pytest
 
 from acbins.bins import BinSpec
 from acbins.pipeline.label import LabelError, bin_spec
-from acbins.store.schema import LabelSpec, parse_spec_name
+from acbins.store.schema import LabelSpec
 
 BAD = ["y08p4", "y8p04", " y8p4", "y8p4 ", "y0p4", "Y8P4", "y-8p4", "8x4"]
 
@@ -17,15 +17,13 @@ def test_every_other_spelling_is_refused_everywhere(name):
     with pytest.raises(ValueError):
         BinSpec.parse(name)
     with pytest.raises(ValueError):
-        parse_spec_name(name)
-    with pytest.raises(ValueError):
-        LabelSpec.from_name(name)
+        LabelSpec(name=name, n_yaw=8, n_pitch=4)
 
 
 def test_name_and_parse_are_inverse():
     for ny, np_ in ((1, 1), (8, 4), (16, 8), (255, 255)):
         spec = BinSpec(ny, np_)
-        assert BinSpec.parse(spec.name) == spec and parse_spec_name(spec.name) == (ny, np_)
+        assert BinSpec.parse(spec.name) == spec and LabelSpec.of(spec).bins == spec
 
 
 def test_the_labeller_uses_binspecs_validation():

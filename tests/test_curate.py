@@ -146,7 +146,7 @@ def test_select_min_bins(store, tmp_path):
         counts[int(i)] = [len({int(p) * 4 + int(y) for p, y in lab[v][ok]}) for v in range(4)]
     k = max(max(c) for c in counts.values())
     out = tmp_path / "b.zarr"
-    select_store(store.path, out, SelectFilters(min_bins=k, bins=spec.name))
+    select_store(store.path, out, SelectFilters(min_bins=k, bins=spec))
     new = S.open(out)
     keep = {i: np.array(c) >= k for i, c in counts.items() if max(c) >= k}
     assert new.objects.id.tolist() == [old.objects.id[i] for i in keep]
@@ -155,7 +155,8 @@ def test_select_min_bins(store, tmp_path):
         np.testing.assert_array_equal(new.views(j).n_points, n)
     assert_valid(out)
     with pytest.raises(CurateError, match="no labels y16p8"):
-        select_store(store.path, tmp_path / "c.zarr", SelectFilters(min_bins=1, bins="y16p8"))
+        gt = SelectFilters(min_bins=1, bins=BinSpec(16, 8))
+        select_store(store.path, tmp_path / "c.zarr", gt)
 
 
 def test_select_success_range(store, tmp_path):

@@ -35,7 +35,7 @@ def grasp_index(fs, i: int, v: int, pose_cam: np.ndarray) -> np.ndarray:
 
 
 def test_items_are_the_views_with_points_of_done_train_objects(fs):
-    ds = ViewDataset(fs.path, spec="y8p4", split="train")
+    ds = ViewDataset(fs.path, spec=BinSpec(8, 4), split="train")
     # objects 0 (views 0-2; view 3 is empty), 1 and 3 (4 views each); 2 is test, 4 pending
     assert ds.items.tolist() == [[0, 0], [0, 1], [0, 2]] + [[1, v] for v in range(4)] + [
         [3, v] for v in range(4)
@@ -47,7 +47,7 @@ def test_items_are_the_views_with_points_of_done_train_objects(fs):
 
 
 def test_item_is_centred_and_matches_the_store(fs):
-    ds = ViewDataset(fs.path, spec="y8p4", k=8, split=None)
+    ds = ViewDataset(fs.path, spec=BinSpec(8, 4), k=8, split=None)
     for item in (0, 5, 14):
         x = ds[item]
         i, v = int(x["object"]), int(x["view"])
@@ -94,7 +94,7 @@ def test_all_positives_when_k_is_large(fs):
 
 
 def test_computed_labels_for_a_resolution_not_in_the_store(fs):
-    ds = ViewDataset(fs.path, spec="y16p8", k=G, split=None)
+    ds = ViewDataset(fs.path, spec=BinSpec(16, 8), k=G, split=None)
     assert not ds.stored_labels
     x = ds[4]
     i, v = int(x["object"]), int(x["view"])

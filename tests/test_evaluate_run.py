@@ -74,9 +74,9 @@ def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] 
         S.write_object(path, i, S.ObjectData(**d))
     for name in ("y8p4", "y4p2"):
         spec = BinSpec.parse(name)
-        S.create_labels(path, name, {"bins": spec.as_dict()})
+        S.create_labels(path, spec, {"bins": spec.as_dict()})
         for i, d in data.items():
-            S.write_labels(path, name, i, labels_from_grasps7(d["grasps7"], spec))
+            S.write_labels(path, spec, i, labels_from_grasps7(d["grasps7"], spec))
     return path
 
 

@@ -12,7 +12,7 @@ import acbins.store as S
 from acbins import conventions, se3
 from acbins.bins import BinSpec
 from acbins.label_kernel import compute_labels
-from acbins.pipeline.label import LabelError, label_attrs, run_label
+from acbins.pipeline.label import LABEL_ATTRS, LabelError, run_label
 from acbins.store import StoreError, StoreLocked, store_lock
 
 
@@ -289,8 +289,8 @@ def test_label_writer_writes_many_objects_with_their_ids(tmp_path):
     from acbins.store.label_writer import LabelWriter
 
     fs = make_store(tmp_path / "s.zarr", n_objects=3, specs=())
-    S.create_labels(fs.path, "y4p2")
-    w = LabelWriter(fs.path, "y4p2", ids=[o.id for o in fs.objects])
+    S.create_labels(fs.path, BinSpec(4, 2))
+    w = LabelWriter(fs.path, BinSpec(4, 2), ids=[o.id for o in fs.objects])
     lab = np.zeros((4, 20, 2), np.uint8)
     lab[..., 1] = 3
     for i in (2, 0):
@@ -324,7 +324,7 @@ def test_a_store_that_cannot_be_written_stops_the_run_and_it_resumes(
     # shards of 500 random grasps' labels are a few kB; done-records under 1 kB
     fs = make_store(tmp_path / "s.zarr", n_objects=4, n_grasps=500, specs=())
     want = {i: compute_labels(S.open(fs.path).views(i).grasps7, BinSpec(8, 4)) for i in range(4)}
-    S.create_labels(fs.path, "y8p4", label_attrs(BinSpec(8, 4)))  # its zarr.json is 2 kB
+    S.create_labels(fs.path, BinSpec(8, 4), LABEL_ATTRS)  # its zarr.json is 2 kB
     file_size_limit(1500)
     with pytest.raises(S.StoreWriteError, match="cannot be written") as e:
         run_label(fs.path, 8, 4, engine="threads", workers=2 if engine == "threads" else 1)
@@ -345,8 +345,8 @@ def test_a_layout_the_shard_reader_does_not_handle_goes_through_zarr(tmp_path, m
     monkeypatch.setattr(L.ShardFile, "open", classmethod(lambda cls, root, name: None))
     assert W.ShardFile is L.ShardFile  # both modules take it from acbins.store.shards
     fs = make_store(tmp_path / "s.zarr", n_objects=2, specs=())
-    S.create_labels(fs.path, "y8p4", label_attrs(BinSpec(8, 4)))
-    lab = L.Labeller(str(fs.path), "y8p4")
+    S.create_labels(fs.path, BinSpec(8, 4), LABEL_ATTRS)
+    lab = L.Labeller(str(fs.path), BinSpec(8, 4))
     assert lab.shards is None and lab.writer.shards is None and lab.source is not None
     s = run_label(fs.path, 8, 4, workers=1)
     assert s.labelled == 2 and not s.failed

@@ -62,7 +62,7 @@ def test_labels_stored_or_computed(fs):
 
 def test_png_is_written_and_decodes(fs, tmp_path):
     out = tmp_path / "fig" / "view.png"
-    fig = show_view(fs.open(), 0, 1, "y8p4", out, failed=True)
+    fig = show_view(fs.open(), 0, 1, BinSpec(8, 4), out, failed=True)
     assert out.stat().st_size > 10_000
     img = imread(out)
     assert img.ndim == 3 and img.shape[1] > 2 * img.shape[0] > 400
@@ -74,7 +74,7 @@ def test_png_is_written_and_decodes(fs, tmp_path):
 
 def test_empty_view_still_draws(fs, tmp_path):
     out = tmp_path / "empty.png"
-    show_view(fs.open(), 0, 3, "y4p2", out, max_grasps=0)  # view 3 of object 0 has no points
+    show_view(fs.open(), 0, 3, BinSpec(4, 2), out, max_grasps=0)  # view 3 of object 0 has no points
     assert imread(out).size > 0
 
 

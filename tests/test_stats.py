@@ -11,6 +11,7 @@ from matplotlib.image import imread
 from store_factory import make_store
 from typer.testing import CliRunner
 
+from acbins.bins import BinSpec
 from acbins.cli.stats import stats as stats_command
 from acbins.store.stats import compute_stats
 
@@ -28,7 +29,7 @@ def cli():
 
 
 def test_object_view_and_grasp_numbers(fs):
-    s = compute_stats(fs.open(), "y8p4")
+    s = compute_stats(fs.open(), BinSpec(8, 4))
     o = s["objects"]
     assert (o["total"], o["done"], o["failed"], o["pending"]) == (4, 2, 1, 1)
     assert o["splits"] == {"train": {"total": 3, "done": 1}, "test": {"total": 1, "done": 1}}
@@ -51,7 +52,7 @@ def test_object_view_and_grasp_numbers(fs):
 
 
 def test_bin_table_matches_a_plain_loop(fs):
-    s = compute_stats(fs.open(), "y8p4")["bins"]
+    s = compute_stats(fs.open(), BinSpec(8, 4))["bins"]
     assert s["labelled"] and s["objects"] == 2 and (s["ny"], s["np"]) == (8, 4)
     table = np.zeros((4, 8), dtype=int)
     per_view = []
@@ -79,26 +80,26 @@ def test_bin_table_matches_a_plain_loop(fs):
 
 def test_unlabelled_resolution_and_no_spec(fs):
     st = fs.open()
-    b = compute_stats(st, "y16p8")["bins"]
+    b = compute_stats(st, BinSpec(16, 8))["bins"]
     assert b == {"spec": "y16p8", "ny": 16, "np": 8, "labelled": False, "available": ["y8p4"]}
     assert "bins" not in compute_stats(st)
 
 
 def test_reads_neither_points_nor_poses(fs):
-    want = compute_stats(fs.open(), "y8p4")
+    want = compute_stats(fs.open(), BinSpec(8, 4))
     # garbage of the same size (deleting them would now be reported as broken objects): any
     # read of these shards would fail its checksum
     for name in ("views/points", "views/grasps", "views/camera_pose", "grasps/pose"):
         for f in (fs.path / name / "c").rglob("*"):
             if f.is_file():
                 f.write_bytes(bytes(255 - b for b in f.read_bytes()))
-    got = compute_stats(fs.open(), "y8p4")
+    got = compute_stats(fs.open(), BinSpec(8, 4))
     assert got == want
 
 
 def test_empty_store_has_no_medians(tmp_path):
     fs = make_store(tmp_path / "e.zarr", n_objects=2, pending=(0, 1))
-    s = compute_stats(fs.open(), "y8p4")
+    s = compute_stats(fs.open(), BinSpec(8, 4))
     assert s["objects"]["done"] == 0 and s["views"]["total"] == 0
     assert s["views"]["points"]["median"] is None and s["grasps"]["success_fraction"] is None
     assert s["bins"]["objects"] == 0 and s["bins"]["n_empty_bins"] == 32
@@ -108,7 +109,7 @@ def test_empty_store_has_no_medians(tmp_path):
 def test_cli_json_equals_library(fs):
     r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "8", "--np", "4", "--json"])
     assert r.exit_code == 0, r.output
-    assert json.loads(r.output) == compute_stats(fs.open(), "y8p4")
+    assert json.loads(r.output) == compute_stats(fs.open(), BinSpec(8, 4))
 
 
 def test_cli_table_and_plot(fs, tmp_path):

@@ -7,6 +7,7 @@ import multiprocessing as mp
 import numpy as np
 
 import acbins.store as S
+from acbins.bins import BinSpec
 
 O, V, G, N = 6, 4, 5, 16  # noqa: E741 - the design's names
 
@@ -27,7 +28,7 @@ def test_concurrent_writers_of_different_objects_lose_nothing(tmp_path):
     p = tmp_path / "s.zarr"
     objs = [(f"obj{i}", "c", "0" * 64, "train", 1.0) for i in range(O + 1)]
     S.create_store(p, settings={"views": V, "grasps": G, "points": N}, objects=objs)
-    S.create_labels(p, "y4p2")
+    S.create_labels(p, BinSpec(4, 2))
     ctx = mp.get_context("spawn")
     # Neighbouring objects (i, i+1) share no shard; they are written at the same time by
     # different processes. The library functions are the targets: nothing from this test
@@ -38,7 +39,7 @@ def test_concurrent_writers_of_different_objects_lose_nothing(tmp_path):
             for i in range(O)
         ]
         labs = [
-            pool.apply_async(S.write_labels, (str(p), "y4p2", i, np.full((V, G, 2), i % 2)))
+            pool.apply_async(S.write_labels, (str(p), BinSpec(4, 2), i, np.full((V, G, 2), i % 2)))
             for i in range(O)
         ]
         fail = pool.apply_async(S.write_failure, (str(p), O, "render", "only a record"))

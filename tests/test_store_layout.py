@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from acbins.bins import BinSpec
 from acbins.store import create_labels, create_store, layout
 
 
@@ -56,7 +57,7 @@ def test_every_object_is_one_shard_in_the_metadata(tmp_path):
     p = tmp_path / "s.zarr"
     objs = [(f"o{i}", "c", "0" * 64, "train", 1.0) for i in range(o)]
     create_store(p, settings={"views": v, "grasps": g, "points": n}, objects=objs)
-    create_labels(p, "y8p4")
+    create_labels(p, BinSpec(8, 4))
     per_object = {
         "grasps/pose": (1, g, 4, 4),
         "grasps/success": (1, g),

@@ -11,6 +11,7 @@ import pytest
 import zarr
 
 import acbins.store as S
+from acbins.bins import BinSpec
 from acbins.store import layout
 from acbins.store.schema import parse_version
 
@@ -127,7 +128,7 @@ def test_records_keep_the_store_a_pure_zarr_hierarchy(tmp_path):
     p = make(tmp_path)
     S.write_object(p, 1, S.ObjectData(**object_data(1)))
     S.write_failure(p, 2, "render", "boom")
-    S.create_labels(p, "y4p2")
+    S.create_labels(p, BinSpec(4, 2))
     # Listing every member must not warn (pytest turns warnings into errors).
     names = [k for k, _ in zarr.open_group(p, mode="r").members(max_depth=None)]
     assert "done/000001" in names and "failures/000002" in names
@@ -137,14 +138,14 @@ def test_records_keep_the_store_a_pure_zarr_hierarchy(tmp_path):
 
 def test_labels_round_trip_and_resume(tmp_path):
     p = make(tmp_path)
-    S.create_labels(p, "y8p4", {"note": "paper"})
-    S.create_labels(p, "y8p4", {"note": "paper"})  # resume: no-op
-    S.create_labels(p, "y16p8")
+    S.create_labels(p, BinSpec(8, 4), {"note": "paper"})
+    S.create_labels(p, BinSpec(8, 4), {"note": "paper"})  # resume: no-op
+    S.create_labels(p, BinSpec(16, 8))
     with pytest.raises(S.StoreMismatch, match=r"labels\.y8p4\.attrs\.note"):
-        S.create_labels(p, "y8p4", {"note": "other"})
+        S.create_labels(p, BinSpec(8, 4), {"note": "other"})
     rng = np.random.default_rng(3)
     lab = np.stack([rng.integers(0, 4, (V, G)), rng.integers(0, 8, (V, G))], axis=-1)
-    S.write_labels(p, "y8p4", 2, lab)
+    S.write_labels(p, BinSpec(8, 4), 2, lab)
     st = S.open(p)
     assert st.label_specs() == ["y16p8", "y8p4"]
     np.testing.assert_array_equal(st.labels("y8p4", 2), lab)
@@ -157,10 +158,10 @@ def test_labels_round_trip_and_resume(tmp_path):
     with pytest.raises(S.StoreError, match="no labels 'y2p2'"):
         st.labels("y2p2", 0)
     with pytest.raises(S.StoreError, match="c_yaw in"):
-        S.write_labels(p, "y8p4", 1, np.full((V, G, 2), 3) + np.array([0, 5]))
+        S.write_labels(p, BinSpec(8, 4), 1, np.full((V, G, 2), 3) + np.array([0, 5]))
     with pytest.raises(S.StoreError, match="not created"):
-        S.write_labels(p, "y2p2", 1, np.zeros((V, G, 2), int))
-    S.write_failure(p, 1, "label", "nan approach", spec_name="y8p4")
+        S.write_labels(p, BinSpec(2, 2), 1, np.zeros((V, G, 2), int))
+    S.write_failure(p, 1, "label", "nan approach", bins=BinSpec(8, 4))
     assert sorted(st.label_failures("y8p4")) == [1] and st.failures == {}
 
 

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from acbins import conventions
+from acbins.bins import BinSpec
 from acbins.store import schema
 from acbins.store.schema import (
     Counts,
@@ -19,9 +20,7 @@ from acbins.store.schema import (
     LabelSpec,
     RenderSettings,
     RootAttrs,
-    parse_spec_name,
     parse_version,
-    spec_name,
     strip_unknown,
 )
 
@@ -101,22 +100,23 @@ def test_strip_unknown_drops_newer_fields_recursively():
 @settings(max_examples=30, deadline=None)
 @given(st.integers(1, 255), st.integers(1, 255))
 def test_spec_name_round_trips(ny, np_):
-    assert parse_spec_name(spec_name(ny, np_)) == (ny, np_)
+    s = LabelSpec.of(BinSpec(ny, np_))
+    assert (s.n_yaw, s.n_pitch) == (ny, np_) and BinSpec.parse(s.name) == s.bins
 
 
 def test_spec_names_past_uint8_are_refused():
     with pytest.raises(ValueError, match="uint8"):
-        spec_name(256, 4)
+        LabelSpec.of(BinSpec(256, 4))
 
 
 @pytest.mark.parametrize("bad", ["y0p4", "p4y8", "y8", "y8p4x", "Y8P4", "y-1p2"])
 def test_bad_spec_names_are_refused(bad):
     with pytest.raises(ValueError, match="y8p4"):
-        parse_spec_name(bad)
+        BinSpec.parse(bad)
 
 
-def test_label_spec_from_name():
-    s = LabelSpec.from_name("y16p8", {"note": "gt"})
+def test_label_spec_of_a_resolution():
+    s = LabelSpec.of(BinSpec.parse("y16p8"), {"note": "gt"})
     assert (s.n_yaw, s.n_pitch, s.yaw_convention) == (16, 8, conventions.YAW_CONVENTION)
     assert s.attrs == {"note": "gt"}
 

@@ -264,7 +264,7 @@ def test_n_points_shard_missing_while_points_exist(fs):
 def test_records(fs):
     S.write_failure(fs.path, 0, "render", "stale")  # object 0 is also done
     edit_json(fs.path / "done/000002/zarr.json", lambda d: d["attributes"].update(id="other"))
-    S.write_labels(fs.path, "y8p4", 3, np.zeros((4, 20, 2), np.uint8))  # 3 is pending
+    S.write_labels(fs.path, BinSpec(8, 4), 3, np.zeros((4, 20, 2), np.uint8))  # 3 is pending
     (fs.path / "done/000007").mkdir()
     (fs.path / "done/000007/zarr.json").write_text("{}")
     text = report(fs.path)

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from acbins.bins import BinSpec
 from acbins.curate.derive import Mapper, _read, local_mapper
 from acbins.curate.errors import CurateError
 from acbins.curate.output import check_output
@@ -270,7 +271,7 @@ def export_store(
     out: str | Path,
     *,
     format: str,
-    specs: Sequence[str] | None = None,
+    specs: Sequence[BinSpec] | None = None,
     objects_per_shard: int = OBJECTS_PER_SHARD,
     include_empty: bool = False,
     mapper: Mapper | None = None,
@@ -287,7 +288,8 @@ def export_store(
     st = Store(store)
     out = check_output(out, [st.path])
     with store_lock(st.path):  # no render, label or in-place split changes it mid-export
-        return _export(Store(st.path), out, format, specs, objects_per_shard, include_empty,
+        names = None if specs is None else [s.name for s in specs]
+        return _export(Store(st.path), out, format, names, objects_per_shard, include_empty,
                        mapper, t0)
 
 

@@ -10,7 +10,7 @@ import os
 import shutil
 import uuid
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +50,7 @@ class SelectFilters:
 
     ``ids``: object ids or globs; ``categories``; ``split`` (train/test); ``exclude_failed``:
     drop objects whose render failed; ``min_points``: keep views with at least this many
-    points; ``min_bins`` with ``bins`` (a labelled resolution, e.g. ``y8p4``): keep views
+    points; ``min_bins`` with ``bins`` (a labelled resolution): keep views
     whose successful grasps fall in at least this many bins; ``success``: keep objects whose
     fraction of successful grasps lies in ``[lo, hi]``; ``judges`` (two or more quality names
     of the source's grasp files, e.g. ``("flex", "mujoco")``) with ``disagree``: keep only the
@@ -64,7 +64,7 @@ class SelectFilters:
     exclude_failed: bool = False
     min_points: int | None = None
     min_bins: int | None = None
-    bins: str | None = None
+    bins: BinSpec | None = None
     success: tuple[float, float] | None = None
     judges: tuple[str, ...] | None = None
     disagree: str | None = None
@@ -72,10 +72,13 @@ class SelectFilters:
     def given(self) -> dict[str, object]:
         """The filters that were given, JSON-ready (the lineage step's options)."""
         out = {}
-        for k, v in asdict(self).items():
+        for f in fields(self):
+            v = getattr(self, f.name)
             if v in (None, [], False):
                 continue
-            out[k] = list(v) if isinstance(v, tuple) else v
+            out[f.name] = list(v) if isinstance(v, tuple | list) else v
+            if isinstance(v, BinSpec):
+                out[f.name] = v.name  # as the store names it: labels/y8p4
         return out
 
 
@@ -111,16 +114,16 @@ def selection_of(store: Store, f: SelectFilters, mapper: Mapper | None = None) -
             raise CurateError("--min-bins needs the resolution (--ny and --np)")
         if f.min_bins < 1:
             raise CurateError(f"--min-bins must be >= 1, got {f.min_bins}")
-        if f.bins not in store.label_specs():
+        spec = f.bins
+        if spec.name not in store.label_specs():
             raise CurateError(
-                f"{store.path}: no labels {f.bins}; the store has "
+                f"{store.path}: no labels {spec.name}; the store has "
                 f"{store.label_specs() or 'none'} (acbins label first)"
             )
-        spec = BinSpec.parse(f.bins)
-        labelled = store.labels_done(f.bins) & done
+        labelled = store.labels_done(spec.name) & done
         m = np.zeros((O, V), dtype=bool)
         for i in np.flatnonzero(labelled):
-            lab = store.labels(f.bins, int(i))
+            lab = store.labels(spec.name, int(i))
             m[i] = sel.bins_with_success(lab, success[i], spec) >= f.min_bins
         view.append(m)
     grasp: list[np.ndarray] = []

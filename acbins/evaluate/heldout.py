@@ -26,7 +26,7 @@ import torch
 import trimesh
 
 from acbins import se3
-from acbins.bins import BinSpec
+from acbins.bins import DEFAULT_BINS, BinSpec
 from acbins.evaluate import metrics as M
 from acbins.evaluate.methods import score_grasps
 from acbins.grasps.oracle import GraspOracle
@@ -97,7 +97,7 @@ class HeldOutSampling:
         if not isinstance(model, GraspCVAE):
             raise ValueError("the sample monitor needs a GoNet or GraspNet model")
         model.eval()
-        spec = model.spec or self.spec or BinSpec(8, 4)
+        spec = model.spec or self.spec or DEFAULT_BINS
         cfg = ModelConfig("gonet" if model.spec is not None else "graspnet")
         run = LoadedRun(model, cfg, spec, self.n_points, Path("(training)"))
         rows = []

@@ -6,13 +6,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
-from acbins.bins import BinSpec
+from acbins.bins import DEFAULT_BINS, BinSpec
 
 if TYPE_CHECKING:
     from acbins.model.klschedule import KLSchedule
 
 KL_WEIGHT = 0.01  # 6-DOF GraspNet and GoNet: constant KL weight
-DEFAULT_BINS = BinSpec(8, 4)  # GoNet's real-world resolution (8 yaw x 4 pitch)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ import numpy as np
 import zarr
 
 import acbins
+from acbins.bins import BinSpec
 from acbins.store import integrity, layout, records
 from acbins.store.errors import StoreError, StoreMismatch
 from acbins.store.reader import load_attrs
@@ -37,8 +38,8 @@ from acbins.store.writer import (
 _IMPLIED_ATTRS = ("bins", "conventions")
 
 
-def create_labels(path: str | Path, spec_name: str, attrs: dict[str, Any] | None = None) -> None:
-    """Create the ``labels/{spec_name}`` array (O*V, G, 2) u1 and its record groups.
+def create_labels(path: str | Path, bins: BinSpec, attrs: dict[str, Any] | None = None) -> None:
+    """Create the ``labels/{bins.name}`` array (O*V, G, 2) u1 and its record groups.
 
     ``attrs`` (JSON-serialisable) are kept in the array's attributes with the spec
     (:class:`LabelSpec`). If the array exists with the same spec and attrs this is a no-op
@@ -46,10 +47,8 @@ def create_labels(path: str | Path, spec_name: str, attrs: dict[str, Any] | None
     """
     path = Path(path).absolute()
     root_attrs = load_attrs(path)
-    try:
-        spec = LabelSpec.from_name(spec_name, attrs)
-    except ValueError as e:
-        raise StoreError(path, str(e)) from None
+    spec = LabelSpec.of(bins, attrs)
+    spec_name = bins.name
     c = root_attrs.counts
     aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
     want = spec.model_dump(mode="json")
@@ -85,14 +84,14 @@ class LabelWriter:
     """
 
     def __init__(
-        self, path: str | Path, spec_name: str, *, ids: Sequence[str] | None = None
+        self, path: str | Path, bins: BinSpec, *, ids: Sequence[str] | None = None
     ) -> None:
         self.path = Path(path).absolute()
         self.attrs = load_attrs(self.path)
+        spec_name = bins.name
         records.require_label_spec(self.path, spec_name)
         self.spec_name = spec_name
-        spec = LabelSpec.from_name(spec_name)
-        self.n_yaw, self.n_pitch = spec.n_yaw, spec.n_pitch
+        self.n_yaw, self.n_pitch = bins.ny, bins.np
         c = self.attrs.counts
         self.aspec = layout.label_array(spec_name, c.objects, c.views, c.grasps)
         # write_empty_chunks: skip zarr's check of every shard for "all fill" (labels never are;
@@ -153,16 +152,16 @@ class LabelWriter:
         return rec
 
 
-def write_labels(path: str | Path, spec_name: str, index: int, labels: np.ndarray) -> DoneRecord:
+def write_labels(path: str | Path, bins: BinSpec, index: int, labels: np.ndarray) -> DoneRecord:
     """Write object ``index``'s labels ``(V, G, 2)`` ``[c_pitch, c_yaw]`` (camera-frame approach
-    bins) of ``spec_name``, then its label done-record. For many objects, one
+    bins) of resolution ``bins``, then its label done-record. For many objects, one
     :class:`LabelWriter` is cheaper."""
-    return LabelWriter(path, spec_name).write(index, labels)
+    return LabelWriter(path, bins).write(index, labels)
 
 
-def delete_labels(store: str | Path, spec_name: str) -> None:
-    """Remove ``labels/<spec_name>`` and its done and failure records (for ``overwrite``)."""
-    root = Path(store).absolute()
+def delete_labels(store: str | Path, bins: BinSpec) -> None:
+    """Remove ``labels/{bins.name}`` and its done and failure records (for ``overwrite``)."""
+    root, spec_name = Path(store).absolute(), bins.name
     for rel in (
         f"labels/{spec_name}",
         layout.record_dir(layout.DONE, spec_name),

@@ -238,20 +238,14 @@ class LabelSpec(_Model):
     attrs: dict[str, Any] = Field(default_factory=dict)
 
     @classmethod
-    def from_name(cls, name: str, attrs: dict[str, Any] | None = None) -> LabelSpec:
-        ny, np_ = parse_spec_name(name)
-        return cls(name=name, n_yaw=ny, n_pitch=np_, attrs=dict(attrs or {}))
+    def of(cls, spec: BinSpec, attrs: dict[str, Any] | None = None) -> LabelSpec:
+        """The record of resolution ``spec`` with the caller's ``attrs``."""
+        return cls(name=spec.name, n_yaw=spec.ny, n_pitch=spec.np, attrs=dict(attrs or {}))
 
-
-def spec_name(n_yaw: int, n_pitch: int) -> str:
-    """``labels/`` array name of a resolution: ``y{n_yaw}p{n_pitch}`` (:attr:`BinSpec.name`)."""
-    return BinSpec(n_yaw, n_pitch).name
-
-
-def parse_spec_name(name: str) -> tuple[int, int]:
-    """``"y8p4"`` -> ``(8, 4)`` (yaw bins, pitch bins)."""
-    spec = BinSpec.parse(name)
-    return spec.ny, spec.np
+    @property
+    def bins(self) -> BinSpec:
+        """The resolution this record describes."""
+        return BinSpec(self.n_yaw, self.n_pitch)
 
 
 def parse_version(version: str) -> tuple[int, int, int]:

@@ -37,12 +37,6 @@ def _summary(x: np.ndarray) -> dict[str, float | int | None]:
     }
 
 
-def _spec(spec: str | BinSpec | None) -> BinSpec | None:
-    if spec is None or isinstance(spec, BinSpec):
-        return spec
-    return BinSpec.parse(spec)
-
-
 def _objects_section(store: Store, done: np.ndarray) -> dict[str, Any]:
     fails = {i: r for i, r in store.failures.items() if not done[i]}
     failed = np.zeros_like(done)
@@ -179,17 +173,17 @@ def _read_whole(
     return out
 
 
-def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, Any]:
+def compute_stats(store: Store, spec: BinSpec | None = None) -> dict[str, Any]:
     """The store's statistics as a JSON-serialisable dict.
 
     Sections: ``objects`` (done, failed with reasons, pending, train/test), ``views`` (of done
     objects: with no points, points per view), ``grasps`` (of done objects: count and success
-    fraction), ``label_specs``, and with ``spec`` (e.g. ``"y8p4"``) ``bins``: successful grasps
+    fraction), ``label_specs``, and with ``spec`` (a resolution) ``bins``: successful grasps
     per ``[c_pitch][c_yaw]`` bin summed over views, the empty bins, and per view with points how
     many bins hold successful grasps; ``lineage``: the steps that made a derived store.
     ``bins.labelled`` is False when the store lacks ``spec``.
     """
-    bins = _spec(spec)
+    bins = spec
     done = store.done
     O, V, G = store.n_objects, store.n_views, store.n_grasps  # noqa: E741 - DESIGN.md's names
     broken = broken_objects(store, done)

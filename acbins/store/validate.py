@@ -41,7 +41,6 @@ from acbins.store.schema import (
     LabelSpec,
     RootAttrs,
     json_schemas,
-    parse_spec_name,
     parse_version,
 )
 
@@ -423,7 +422,7 @@ def _labels_defects(
     path: Path,
     i: int,
     label: str,
-    name: str,
+    spec: BinSpec,
     arr: zarr.Array,
     aspec: layout.ArraySpec,
     record: DoneRecord | None,
@@ -440,7 +439,6 @@ def _labels_defects(
     out: list[Defect] = []
     if record is not None and data_digest([lab]) != record.sha256:
         out.append(Defect(where, "differ from what the labeller recorded (sha256)", i))
-    spec = BinSpec.parse(name)
     unwritten = (lab == layout.LABEL_FILL).any(axis=-1)
     out += _count(
         where, "unwritten labels (fill value 255)", int(unwritten.sum()), unwritten.size, i
@@ -461,18 +459,21 @@ def _labels_defects(
     return out
 
 
-def _label_spec_defects(name: str, arr: zarr.Array) -> list[Defect]:
+def _label_spec_defects(name: str, arr: zarr.Array) -> tuple[BinSpec | None, list[Defect]]:
+    """The resolution stored under ``labels/{name}`` and what is wrong with its record (the
+    resolution is None where the name is not one)."""
     where = f"labels/{name}"
     try:
-        ny, np_ = parse_spec_name(name)
+        bins = BinSpec.parse(name)  # the store's spelling of a resolution: labels/y8p4
     except ValueError as e:
-        return [Defect(where, str(e))]
+        return None, [Defect(where, str(e))]
+    ny, np_ = bins.ny, bins.np
     if not (ny <= MAX_BINS_PER_AXIS and np_ <= MAX_BINS_PER_AXIS):
-        return [Defect(where, f"more than {MAX_BINS_PER_AXIS} bins on an axis")]
+        return None, [Defect(where, f"more than {MAX_BINS_PER_AXIS} bins on an axis")]
     try:
         spec = LabelSpec.model_validate(dict(arr.attrs))
     except ValueError as e:
-        return [Defect(where, f"attributes are not a label spec: {e}")]
+        return None, [Defect(where, f"attributes are not a label spec: {e}")]
     out = []
     if (spec.name, spec.n_yaw, spec.n_pitch) != (name, ny, np_):
         out.append(
@@ -482,7 +483,7 @@ def _label_spec_defects(name: str, arr: zarr.Array) -> list[Defect]:
                 f"pitch bins), not {name}",
             )
         )
-    ours = LabelSpec.from_name(name)
+    ours = LabelSpec.of(bins)
     for key in ("pitch", "yaw", "yaw_convention", "bin_index"):
         if getattr(spec, key) != getattr(ours, key):
             out.append(
@@ -490,7 +491,7 @@ def _label_spec_defects(name: str, arr: zarr.Array) -> list[Defect]:
                     where, f"{key} is {getattr(spec, key)!r}, this code uses {getattr(ours, key)!r}"
                 )
             )
-    return out
+    return bins, out
 
 
 def _label_names(path: Path) -> list[str]:
@@ -617,16 +618,16 @@ def validate(
     }
     for name in sorted(record_dirs - label_dirs):
         out.append(Defect(f"done/labels/{name}", "label records without a labels array"))
-    labels: list[tuple[str, zarr.Array, layout.ArraySpec, set[int]]] = []
+    labels: list[tuple[BinSpec, zarr.Array, layout.ArraySpec, set[int]]] = []
     for name in sorted(label_dirs):
         aspec = layout.label_array(name, c.objects, V, c.grasps)
         arr, defects = _structure(path, aspec, version)
         out += defects
         if arr is None:
             continue
-        spec_defects = _label_spec_defects(name, arr)
+        bins, spec_defects = _label_spec_defects(name, arr)
         out += spec_defects
-        if spec_defects:
+        if spec_defects or bins is None:
             continue
         ldone, defects = _record_defects(path, layout.DONE, DoneRecord, c.objects, ids, name)
         out += defects
@@ -638,7 +639,7 @@ def validate(
                     f"labels done for objects whose data are not done: {_listed(orphans)}",
                 )
             )
-        labels.append((name, arr, aspec, set(ldone)))
+        labels.append((bins, arr, aspec, set(ldone)))
 
     rng = np.random.default_rng(seed)
     sources = _source_meshes(attrs) if meshes else None
@@ -655,10 +656,11 @@ def validate(
                 cam = read_rows(arrays["views/camera_pose"], path, "views/camera_pose",
                                 data_specs["views/camera_pose"].rows(i, V))
                 out += _camera_defects(gfile, cam, name_of(i), i)
-        for name, arr, aspec, ldone in labels:
+        for bins, arr, aspec, ldone in labels:
             if i in ldone:
-                rec = records.get(path, layout.record_key(layout.DONE, i, name), DoneRecord)
-                out += _labels_defects(path, i, name_of(i), name, arr, aspec, rec, g7, V)
+                key = layout.record_key(layout.DONE, i, bins.name)
+                rec = records.get(path, key, DoneRecord)
+                out += _labels_defects(path, i, name_of(i), bins, arr, aspec, rec, g7, V)
     if attrs.lineage and data_ok:  # format 1.3: the steps that made a derived store
         out += [Defect(w, what) for w, what in lineage_defects(attrs, Store(path))]
     return out

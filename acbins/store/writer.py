@@ -26,6 +26,7 @@ import zarr
 from zarr.storage import LocalStore
 
 import acbins
+from acbins.bins import BinSpec
 from acbins.outputs import foreign_entries, is_empty_dir, remove_owned, resolved
 from acbins.seeds import object_seed
 from acbins.store import integrity, layout, records
@@ -382,14 +383,15 @@ def write_failure(
     stage: str,
     error: BaseException | str,
     *,
-    spec_name: str | None = None,
+    bins: BinSpec | None = None,
 ) -> FailureRecord:
     """Record that object ``index`` failed in ``stage`` (replacing an earlier failure record).
 
     ``error`` may be the exception (its type, message and traceback are kept) or a message.
-    With ``spec_name`` it is a failure of that label spec.
+    With ``bins`` it is a failure of that resolution's labels.
     """
     path = Path(path).absolute()
+    spec_name = None if bins is None else bins.name
     attrs = load_attrs(path)
     i = _check_index(path, attrs, index)
     if isinstance(error, BaseException):

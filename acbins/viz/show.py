@@ -25,7 +25,7 @@ from matplotlib.colors import hsv_to_rgb
 from matplotlib.figure import Figure
 
 from acbins import se3
-from acbins.bins import BinSpec
+from acbins.bins import DEFAULT_BINS, BinSpec
 from acbins.conventions import APPROACH_AXIS, CONTROL_POINTS
 from acbins.seeds import Stream, rng_for
 from acbins.store.errors import StoreError
@@ -201,7 +201,7 @@ def show_view(
     store: Store,
     index: int,
     view: int,
-    spec: BinSpec | str = "y8p4",
+    spec: BinSpec = DEFAULT_BINS,
     out: str | Path | None = None,
     *,
     max_grasps: int = 40,
@@ -213,7 +213,6 @@ def show_view(
     a PNG to ``out`` when given. Draws up to ``max_grasps`` successful grasps (a seeded random
     subset) and, with ``failed``, as many failed ones in grey; the sphere and grid count all
     successful grasps of the view."""
-    spec = BinSpec.parse(spec) if isinstance(spec, str) else spec
     v = store.view(index, view)
     success = store.grasps(index).success
     labels, source = view_labels(store, index, view, spec, v.grasps7)
