@@ -32,10 +32,12 @@ def check_labels(
     Exit code 1 when some object could not be checked (each is listed with the reason)."""
     from rich.table import Table
 
-    from acbins.grasps.check import JUDGES, check_source
+    from acbins.grasps.check import check_source
+    from acbins.grasps.judges import JUDGE_NAMES
 
-    if judge not in JUDGES:
-        typer.echo(f"error: --judge must be one of {', '.join(JUDGES)}, got {judge!r}", err=True)
+    if judge not in JUDGE_NAMES:
+        typer.echo(f"error: --judge must be one of {', '.join(JUDGE_NAMES)}, got {judge!r}",
+                   err=True)
         raise typer.Exit(2)
     n_files = _count(source) if limit is None else min(_count(source), limit)
     with progress_bar(disable=json_) as bar:

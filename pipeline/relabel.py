@@ -31,12 +31,12 @@ from typing import Any
 import numpy as np
 
 from acbins import __version__
+from acbins.grasps.judges import JUDGE_NAMES, QUALITY, JudgeName
 from acbins.pipeline import engine
 from acbins.pipeline.summary import RunSummary
 from acbins.sources.folder import list_grasp_files, object_id
 
 STATE_DIR = ".acbins-relabel"
-JUDGE_QUALITY = {"physics": "mujoco", "oracle": "oracle"}
 STAGE_READ, STAGE_JUDGE, STAGE_WRITE = "read", "judge", "write"
 
 
@@ -55,8 +55,9 @@ class RelabelSettings:
 
     @staticmethod
     def for_judge(judge: str, max_grasps: int | None = None) -> RelabelSettings:
-        if judge not in JUDGE_QUALITY:
-            raise RelabelRefused(f"--judge must be one of {sorted(JUDGE_QUALITY)}, got {judge!r}")
+        if judge not in JUDGE_NAMES:
+            raise RelabelRefused(f"--judge must be one of {sorted(JUDGE_NAMES)}, got {judge!r}")
+        judge = str(JudgeName(judge).value)
         physics: dict[str, Any] = {}
         if judge == "physics":
             from acbins.sim.decompose import DEFAULT_MAX_PIECES, DEFAULT_THRESHOLD
@@ -68,7 +69,7 @@ class RelabelSettings:
                 "shake": asdict(ShakeParams()),
                 "coacd": {"threshold": DEFAULT_THRESHOLD, "max_pieces": DEFAULT_MAX_PIECES},
             }
-        return RelabelSettings(judge, JUDGE_QUALITY[judge], max_grasps, physics)
+        return RelabelSettings(judge, QUALITY[judge], max_grasps, physics)
 
 
 @dataclass(frozen=True)
@@ -135,17 +136,12 @@ def _link(src: Path, dst: Path) -> None:
 
 
 def _judge(mesh, source, transforms: np.ndarray, settings: RelabelSettings, cache_dir):
-    """``(qualities dict of (G_judged,) arrays, error or None)``."""
-    if settings.judge == "oracle":
-        from acbins.grasps.oracle import GraspOracle
+    """``(qualities dict of (G_judged,) arrays, error or None)``: the oracle with the file's
+    friction, the physics judge with its density and friction."""
+    from acbins.grasps.judges import make_judge
 
-        ok = GraspOracle(mesh, friction=float(source.object_info.get("friction", 1.0))).label(
-            transforms)
-        return {"object_in_gripper": ok.astype(np.int8),
-                "reason": np.zeros(len(ok), np.uint8)}, None
-    from acbins.sim.judge import judge_grasps
-
-    r = judge_grasps(mesh, transforms, object_info=source.object_info, cache_dir=cache_dir)
+    judge = make_judge(settings.judge, mesh, object_info=source.object_info, cache_dir=cache_dir)
+    r = judge.judge(transforms)
     q = dict(r.qualities)
     q["reason"] = r.reason.astype(np.uint8)
     return q, r.error

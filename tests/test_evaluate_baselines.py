@@ -147,7 +147,9 @@ def test_judges_oracle_physics_and_both():
 
 
 def test_physics_unavailable_is_refused_clearly(monkeypatch):
-    monkeypatch.setattr(J, "PHYSICS_JUDGE", ("acbins_no_such_module", "judge_grasps"))
+    from acbins.grasps import judges as seam
+
+    monkeypatch.setattr(seam, "PHYSICS_JUDGE", ("acbins_no_such_module", "judge_grasps"))
     with pytest.raises(J.JudgeUnavailable, match="physics judge"):
         J.check_judge("both")
 

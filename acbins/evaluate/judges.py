@@ -13,55 +13,55 @@ judges of one object from its mesh:
   grasps of every trial (at most ``topk`` each), reported beside the oracle's top-k success as
   ``topk_success_physics``.
 
-The physics judge is found at :data:`PHYSICS_JUDGE` (module, class): a class built from the
-mesh whose ``judge(poses)`` returns a result with a ``success`` array; a test may instead pass
-a plain function ``f(mesh, poses) -> bool (N,)``. Where MuJoCo or CoACD cannot be imported,
-asking for it is refused with a clear error (exit code 2).
+Both come from the one judge seam, :func:`acbins.grasps.judges.make_judge`; a test may pass a
+plain function ``f(mesh, poses) -> bool (N,)`` as the physics judge. Where MuJoCo or CoACD cannot
+be imported, asking for it is refused with a clear error (exit code 2).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
 import trimesh
 
-from acbins.grasps.oracle import GraspOracle
+from acbins.grasps.judges import (
+    JUDGE_NAMES,
+    JudgeName,
+    JudgeUnavailable,
+    check_available,
+    make_judge,
+)
 
-JUDGES = ("oracle", "physics", "both")
-# where the physics judge lives: a class made from the mesh, with judge(poses).success
-PHYSICS_JUDGE = ("acbins.sim.judge", "PhysicsJudge")
+
+class EvaluateJudge(StrEnum):
+    """``acbins evaluate --judge``: the seam's judges, and ``both``."""
+
+    oracle = JudgeName.oracle.value
+    physics = JudgeName.physics.value
+    both = "both"
+
+
+JUDGES: tuple[str, ...] = (*JUDGE_NAMES, EvaluateJudge.both.value)
 
 Judge = Callable[[np.ndarray], np.ndarray]
 
 
-class JudgeUnavailable(ValueError):
-    """The asked judge cannot be used here (the physics judge is not installed)."""
-
-
 def physics_function() -> Callable[[trimesh.Trimesh, np.ndarray], np.ndarray]:
-    """``f(mesh, poses) -> success (N,)`` of the physics judge (see :data:`PHYSICS_JUDGE`),
-    building one judge per mesh and reusing it (its scene costs ~0.3 s, a grasp ~13 ms), or
-    :class:`JudgeUnavailable`."""
-    module, name = PHYSICS_JUDGE
-    try:
-        cls = getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as e:
-        raise JudgeUnavailable(
-            f"--judge physics/both needs the physics judge {module}.{name} (MuJoCo and CoACD), "
-            f"which cannot be imported here: {e}"
-        ) from None
+    """``f(mesh, poses) -> success (N,)`` of the physics judge, building one judge per mesh and
+    reusing it (its scene costs ~0.3 s, a grasp ~13 ms), or :class:`JudgeUnavailable`."""
+    check_available(JudgeName.physics.value)
     made: dict[int, Any] = {}
 
     def judge(mesh: trimesh.Trimesh, poses: np.ndarray) -> np.ndarray:
         key = id(mesh)
         if key not in made:
             made.clear()  # one object at a time: keep only the current mesh's scene
-            made[key] = (mesh, cls(mesh))
-        return np.asarray(made[key][1].judge(poses).success, dtype=bool)
+            made[key] = (mesh, make_judge(JudgeName.physics.value, mesh))
+        return made[key][1].label(poses)
 
     return judge
 
@@ -91,7 +91,7 @@ def make_judges(kind: str, mesh: trimesh.Trimesh,
     (default :func:`physics_function`; tests pass their own)."""
     check_judge(kind) if physics is None else None
     if kind == "oracle":
-        return Judges(kind, GraspOracle(mesh).label)
+        return Judges(kind, make_judge(JudgeName.oracle.value, mesh).label)
     fn = physics or physics_function()
 
     def phys(poses: np.ndarray) -> np.ndarray:
@@ -102,8 +102,8 @@ def make_judges(kind: str, mesh: trimesh.Trimesh,
 
     if kind == "physics":
         return Judges(kind, phys)
-    return Judges(kind, GraspOracle(mesh).label, phys)
+    return Judges(kind, make_judge(JudgeName.oracle.value, mesh).label, phys)
 
 
-__all__ = ["JUDGES", "PHYSICS_JUDGE", "JudgeUnavailable", "Judges", "check_judge",
+__all__ = ["JUDGES", "EvaluateJudge", "JudgeUnavailable", "Judges", "check_judge",
            "make_judges", "physics_function"]  # fmt: skip

@@ -14,7 +14,7 @@ import numpy as np
 
 from acbins.errors import SourceError
 from acbins.grasps.agreement import Agreement, confusion
-from acbins.grasps.oracle import GraspOracle
+from acbins.grasps.judges import JudgeName, check_available, make_judge
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files, object_id
 
@@ -45,9 +45,6 @@ class CheckReport:
         return out
 
 
-JUDGES = ("oracle", "physics")
-
-
 def check_source(
     root: str | Path,
     *,
@@ -57,17 +54,18 @@ def check_source(
     judge: str = "oracle",
     max_grasps: int | None = None,
 ) -> CheckReport:
-    """Label every grasp of every file under ``root/grasps`` with ``judge`` (``"oracle"``:
-    :class:`GraspOracle`; ``"physics"``: :func:`acbins.sim.judge.judge_grasps`, with the
-    file's own density and friction), on the scaled mesh in the object frame, and compare with
+    """Label every grasp of every file under ``root/grasps`` with ``judge``
+    (:func:`acbins.grasps.judges.make_judge`: ``"oracle"`` with cone ``friction``,
+    ``"physics"`` with the file's own density and friction), on the scaled mesh in the
+    object frame, and compare with
     the file's own success labels. ``max_grasps`` checks only each file's first K grasps.
 
     A file or mesh that cannot be read is recorded in ``failures`` and the others go on; for
     the physics judge, grasps it could not simulate count as predicted failures and are
     counted per reason in ``reasons``. ``on_object(id, ok)`` is called after each object.
     """
-    if judge not in JUDGES:
-        raise ValueError(f"judge must be one of {JUDGES}, got {judge!r}")
+    check_available(judge)  # JudgeUnavailable, a ValueError
+    physics = judge == JudgeName.physics
     files = list_grasp_files(root)[:limit]
     per_object = {}
     failures: dict[str, str] = {}
@@ -82,10 +80,11 @@ def check_source(
             mesh = load_mesh(source)
             transforms = source.transforms[:max_grasps]
             reference = source.success[:max_grasps]
-            if judge == "oracle":
-                predicted = GraspOracle(mesh, friction=friction).label(transforms)
-            else:
-                predicted = _physics(mesh, source, transforms, ours, flex, reasons, cost)
+            verdict = make_judge(judge, mesh, friction=friction,
+                                 object_info=source.object_info).judge(transforms)
+            if physics:
+                _physics(verdict, source, transforms, ours, flex, reasons, cost)
+            predicted = verdict.success
             per_object[oid] = confusion(predicted, reference)
         except SourceError as err:
             failures[oid] = str(err)
@@ -93,17 +92,16 @@ def check_source(
             failures[oid] = f"{path}: {type(err).__name__}: {err}"
         if on_object is not None:
             on_object(oid, oid not in failures)
-    motion = _motion_agreement(ours, flex) if judge == "physics" else {}
+    motion = _motion_agreement(ours, flex) if physics else {}
     if cost["grasps"]:
         cost["ms_per_grasp"] = 1000 * cost["sim_seconds"] / cost["grasps"]
     return CheckReport(Agreement(per_object), failures, friction, judge, motion,
-                       cost if judge == "physics" else {}, reasons)
+                       cost if physics else {}, reasons)
 
 
-def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
-    from acbins.sim.judge import judge_grasps
-
-    result = judge_grasps(mesh, transforms, object_info=source.object_info)
+def _physics(result, source, transforms, ours, flex, reasons, cost) -> None:
+    """Tally the physics judge's ``result`` of one file: its reasons, costs and motion
+    measures (beside the file's FleX ones); raise where the whole object failed."""
     if result.error:
         raise ValueError(f"{source.mesh_path}: {result.error}")
     for text, n in zip(*np.unique(result.reasons, return_counts=True), strict=True):
@@ -120,7 +118,6 @@ def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
             continue
         ours.setdefault(name, []).append(np.asarray(values, float))
         flex.setdefault(name, []).append(np.asarray(ref, float)[:G])
-    return result.success
 
 
 def _motion_agreement(ours: dict, flex: dict) -> dict[str, dict]:

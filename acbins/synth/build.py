@@ -21,8 +21,8 @@ random generator comes from ``(seed, mesh hash)``: a file does not depend on whi
 objects were built or in which order.
 
 ``judge="physics"`` labels the same candidates with the MuJoCo shake test instead
-(:func:`acbins.sim.judge_grasps`; the candidates are still screened by the oracle's collision
-check); the label is written where Acronym's is, as for the oracle.
+(:func:`acbins.grasps.judges.make_judge`; the candidates are still screened by the oracle's
+collision check); the label is written where Acronym's is, as for the oracle.
 
 A failure of one object (unreadable mesh, no faces, ...) is recorded with its error and the
 others go on.
@@ -43,6 +43,7 @@ import trimesh
 
 from acbins.errors import SourceError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
+from acbins.grasps.judges import check_available, make_judge
 from acbins.grasps.oracle import GraspOracle, Reason
 from acbins.outputs import refuse_overlap
 from acbins.seeds import Stream, rng_for
@@ -146,8 +147,7 @@ def synth_folder(
     (only those) are replaced. Raises :class:`SourceError` when ``meshes`` holds no mesh file.
     """
     out = Path(out)
-    if judge not in ("oracle", "physics"):
-        raise ValueError(f"judge must be 'oracle' or 'physics', got {judge!r}")
+    check_available(judge)  # JudgeUnavailable (a ValueError) before anything is written
     if grasps < 1:
         raise ValueError(f"grasps must be >= 1, got {grasps}")
     if seed < 0:
@@ -226,15 +226,10 @@ def _synth_object(
     order = rng.permutation(len(cand))
     poses, kind = cand.poses[order], cand.source[order]
     info = object_info(obj_mesh, friction=oracle.friction)
-    if judge == "physics":
-        from acbins.sim import judge_grasps
-
-        judged = judge_grasps(obj_mesh, poses, object_info=info)
-        if judged.error:
-            raise ValueError(f"physics judge: {judged.error}")
-        success = judged.success
-    else:
-        success = oracle.label(poses)
+    judged = make_judge(judge, obj_mesh, object_info=info, oracle=oracle).judge(poses)
+    if judged.error:
+        raise ValueError(f"{judge} judge: {judged.error}")
+    success = judged.success
 
     write_grasp_file(
         out / GRASP_DIR / f"{oid}.h5",
