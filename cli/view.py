@@ -65,9 +65,7 @@ def view(
         console.print(msg, highlight=False, markup=False, soft_wrap=True)
 
     def mesh_lookup(i: int):
-        from acbins.model.negatives import find_mesh
-
-        return find_mesh(viewer.store, i)
+        return viewer.store.mesh(i)
 
     notice = None
     if object_ is not None:

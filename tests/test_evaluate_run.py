@@ -170,7 +170,7 @@ def test_trial_metrics_hand_made():
 
 
 def test_evaluate_cli(setup, tmp_path, monkeypatch):
-    monkeypatch.setattr(R, "find_mesh", lambda store, i: sphere(i))
+    monkeypatch.setattr(S.Store, "mesh", lambda store, i: sphere(i))
     app = typer.Typer()
     app.command("evaluate")(evaluate)
     app.command("noop")(lambda: None)  # two commands: typer keeps the command name

@@ -4,8 +4,8 @@ A store holds one success label per grasp (``grasps/success``, from the quality 
 ``settings.quality``); the other judges' labels live in the source's grasp files, as
 ``grasps/qualities/<name>/object_in_gripper`` (``flex``: Acronym's FleX labels; ``mujoco``:
 what ``acbins relabel`` writes beside them). :func:`judge_grasps` reads, for each object, its
-grasp file from the store's source folder (``attrs.source.path``; the file of object id X is
-``grasps/X.h5`` as planned by :func:`acbins.sources.folder.list_grasp_files`) at the rows
+grasp file from the store's source folder (:meth:`acbins.store.reader.Store.source_files`) at
+the rows
 ``grasps/source_index`` names, and :func:`agreement_mask` marks the stored grasps on which the
 judges agree. Before trusting a file it checks that the file still gives the store's own labels
 (the store's quality at those rows equals ``grasps/success``): a source changed since the
@@ -23,7 +23,6 @@ import numpy as np
 from acbins.curate.errors import CurateError
 from acbins.errors import SourceError
 from acbins.sources.acronym import read_grasp_file, read_quality
-from acbins.sources.folder import list_grasp_files, object_id
 from acbins.store.errors import StoreError
 from acbins.store.reader import Store
 from acbins.store.table import read_column
@@ -99,7 +98,7 @@ def judge_grasps(
             "read from its grasp files); nothing was written"
         )
     try:
-        files = {object_id(p): p for p in list_grasp_files(root)}
+        files = store.source_files()
     except SourceError as e:
         raise CurateError(f"{e}; nothing was written") from None
     O, G = store.n_objects, store.n_grasps  # noqa: E741

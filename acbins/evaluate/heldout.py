@@ -18,12 +18,10 @@ given; without one every sample scores the same, and the AUC reported is success
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
-import trimesh
 
 from acbins import se3
 from acbins.bins import DEFAULT_BINS, BinSpec
@@ -31,9 +29,9 @@ from acbins.evaluate import metrics as M
 from acbins.evaluate.methods import score_grasps
 from acbins.grasps.oracle import GraspOracle
 from acbins.model.cvae import GraspCVAE, ModelConfig
-from acbins.model.negatives import find_mesh
 from acbins.sample import LoadedRun, choose_bins, sample_grasps
 from acbins.seeds import Stream, rng_for, seed_for
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store
 
 MIN_POINTS = 16
@@ -53,12 +51,12 @@ class HeldOutSampling:
         split: str = "test",
         objects: np.ndarray | None = None,
         evaluator: LoadedRun | None = None,
-        mesh_lookup: Callable[[int], trimesh.Trimesh | None] | None = None,
+        mesh_lookup: MeshLookup | None = None,
     ) -> None:
         self.spec, self.samples, self.seed = spec, int(samples), int(seed)
         self.evaluator = evaluator
         self.n_points = int(store.attrs.counts.points)
-        lookup = mesh_lookup or (lambda i: find_mesh(store, i))
+        lookup = mesh_lookup or store.mesh
         if objects is None:
             objs = np.flatnonzero(store.done & (store.objects.split == split))
         else:  # the run's validation objects (acbins.data.training_sets), in place of a split

@@ -58,7 +58,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import trimesh
 
 from acbins import se3
 from acbins.evaluate import metrics as M
@@ -81,16 +80,13 @@ from acbins.evaluate.samples import TrialSamples
 from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
-from acbins.model.negatives import find_mesh
 from acbins.progress import Progress
 from acbins.sample import LoadedRun, load_run, sample_grasps
 from acbins.seeds import Stream, rng_for, seed_for
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
 
 MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
-
-MeshLookup = Callable[[int], trimesh.Trimesh | None]
-
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -282,7 +278,7 @@ def run_evaluation(
     """Evaluate every method of ``cfg`` on its objects (see the module docstring).
 
     ``mesh_lookup(index)`` gives an object's mesh in the object frame (default
-    :func:`acbins.model.negatives.find_mesh`, through the store's source folder); an object
+    :meth:`acbins.store.reader.Store.mesh`, through the store's source folder); an object
     without one is skipped and listed in ``skipped``. ``progress(done, total, object_id)`` is
     called after each object, in the order objects finish.
 
@@ -299,7 +295,7 @@ def run_evaluation(
             " (worker processes find meshes through the store's source folder)"
         )
     store = open_store(cfg.store)
-    lookup = mesh_lookup or (lambda i: find_mesh(store, i))
+    lookup = mesh_lookup or store.mesh
     runs = _load_runs(cfg)  # in the driver too: bad runs fail before any process starts
     check_judge(cfg.judge)
     if cfg.refine not in REFINE_METHODS:
@@ -428,7 +424,7 @@ def _worker_object(i: int) -> _ObjectOutcome:
     if _WORKER is None:
         raise RuntimeError("_worker_object runs only in a process set up by _init_worker")
     ctx, store = _WORKER
-    return _object_outcome(ctx, store, i, lambda j: find_mesh(store, j))
+    return _object_outcome(ctx, store, i, store.mesh)
 
 
 # --- one object -------------------------------------------------------------------------------

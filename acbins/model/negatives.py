@@ -7,64 +7,24 @@ perturbed grasp may well succeed (it is then a positive), as the issue asks: nev
 fail. Poses are object-frame (metres) until :meth:`HardNegatives.for_view` puts them in a
 view's centred camera frame.
 
-The mesh: the store records each object's id and mesh hash, and its source folder
-(``attrs.source.path``, an Acronym-style folder). :func:`find_mesh` reads
-``<source>/grasps/<id>.h5`` (or .hdf5 / .json), loads the mesh it names with its scale, and
-checks its SHA-256 against ``objects/mesh_sha256``. An object whose mesh is unreachable (moved
-source, other hash) gets no hard negatives; the trainer says how many objects that is.
+The mesh: :meth:`acbins.store.reader.Store.mesh` (through the store's source folder, checked
+against ``objects/mesh_sha256``: :mod:`acbins.store.meshes`). An object whose mesh is
+unreachable (moved source, other hash) gets no hard negatives; the trainer says how many
+objects that is.
 """
 
 from __future__ import annotations
 
-import hashlib
-from collections.abc import Callable
-from pathlib import Path
-
 import numpy as np
-import trimesh
 
 from acbins import se3
 from acbins.grasps.oracle import GraspOracle
 from acbins.seeds import Stream, rng_for
-from acbins.sources.acronym import load_mesh, read_grasp_file
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store
 
 MAX_TRANSLATION = 0.03  # m, 6-DOF GraspNet's perturbation range
 MAX_ROTATION = 0.6  # rad
-
-MeshLookup = Callable[[int], trimesh.Trimesh | None]
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def find_mesh(store: Store, index: int) -> trimesh.Trimesh | None:
-    """Object ``index``'s mesh in the object frame (scale applied), found through the store's
-    source folder and checked against its recorded hash; None when unreachable."""
-    src = store.attrs.source
-    if src is None:
-        return None
-    oid = str(store.objects.id[index])
-    want = str(store.objects.mesh_sha256[index])
-    for suffix in (".h5", ".hdf5", ".json"):
-        path = Path(src.path) / "grasps" / f"{oid}{suffix}"
-        if path.is_file():
-            break
-    else:
-        return None
-    try:
-        gf = read_grasp_file(path)
-        if want and _sha256(gf.mesh_path) != want:
-            return None
-        return load_mesh(gf)
-    except (OSError, ValueError):
-        return None
-
 
 def perturb(poses: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` grasps ``(n, 4, 4)``, each one of ``poses (G, 4, 4)`` moved in its own grasp frame
@@ -85,7 +45,7 @@ class HardNegatives:
     """Per-object perturbed grasps with oracle labels, made on first use and kept.
 
     ``per_object`` perturbed grasps per object, seeded by ``(seed, object)``; ``lookup``
-    replaces :func:`find_mesh` (e.g. in tests).
+    replaces :meth:`Store.mesh <acbins.store.reader.Store.mesh>` (e.g. in tests).
     """
 
     def __init__(
@@ -96,7 +56,7 @@ class HardNegatives:
         lookup: MeshLookup | None = None,
     ) -> None:
         self.store, self.per_object, self.seed = store, int(per_object), int(seed)
-        self.lookup = lookup or (lambda i: find_mesh(store, i))
+        self.lookup = lookup or store.mesh
         self._cache: dict[int, tuple[np.ndarray, np.ndarray] | None] = {}
 
     def counts(self) -> tuple[int, int]:

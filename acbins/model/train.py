@@ -61,11 +61,12 @@ from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.losses import cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.monitors import bin_spread, latent_usage, monitor_batch
-from acbins.model.negatives import HardNegatives, MeshLookup
+from acbins.model.negatives import HardNegatives
 from acbins.model.plots import plot_metrics, read_metrics
 from acbins.model.pointnet2 import PointNet2Config
 from acbins.model.run_guard import check_run_folder
 from acbins.seeds import Stream, rng_for
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
 
 

@@ -12,7 +12,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import zarr
@@ -33,6 +33,9 @@ from acbins.store.schema import (
     strip_unknown,
 )
 from acbins.store.shards import ShardFile
+
+if TYPE_CHECKING:
+    import trimesh
 
 
 def load_attrs(path: str | Path) -> RootAttrs:
@@ -150,6 +153,7 @@ class Store:
         self._shards: dict[str, ShardFile | None] = {}
         self._pid = os.getpid()
         self._objects: ObjectTable | None = None
+        self._source_files: dict[str, Path] | None = None
 
     # -- pickling / fork: carry the path and the attributes, never open arrays ------------------
     def __getstate__(self) -> dict:
@@ -162,6 +166,7 @@ class Store:
         self._arrays = {}
         self._shards = {}
         self._pid = os.getpid()
+        self._source_files = None
 
     def __repr__(self) -> str:
         c = self.attrs.counts
@@ -239,6 +244,30 @@ class Store:
                 seed = np.array([object_seed(root, str(i)) for i in cols["id"]], np.int64)
             self._objects = ObjectTable(seed=seed, **cols)
         return self._objects
+
+    # -- where an object comes from (acbins.store.meshes) -----------------------------------
+    def source_files(self) -> dict[str, Path]:
+        """Object id -> grasp file of the store's source folder (listed once, then kept).
+        Raises :class:`~acbins.errors.SourceError` when there is no single source folder or
+        it cannot be listed."""
+        if self._source_files is None:
+            from acbins.store.meshes import source_files
+
+            self._source_files = source_files(self)
+        return self._source_files
+
+    def source_file(self, index: int) -> Path | None:
+        """Object ``index``'s grasp file in the source folder; None when not there."""
+        from acbins.store.meshes import source_file
+
+        return source_file(self, index)
+
+    def mesh(self, index: int) -> trimesh.Trimesh | None:
+        """Object ``index``'s mesh in the object frame (scale applied), checked against its
+        recorded hash; None when unreachable or changed."""
+        from acbins.store.meshes import object_mesh
+
+        return object_mesh(self, index)
 
     @property
     def done(self) -> np.ndarray:

@@ -501,15 +501,12 @@ def _label_names(path: Path) -> list[str]:
     return sorted(e.name for e in d.iterdir() if (e / "zarr.json").is_file())
 
 
-def _source_meshes(attrs: RootAttrs) -> dict[str, Path] | None:
-    """Object id -> grasp file of the store's source folder, or None when it is not there."""
-    from acbins.sources.folder import list_grasp_files, object_id
-
-    if attrs.source is None:
-        return None
+def _source_files(path: Path) -> dict[str, Path] | None:
+    """Object id -> grasp file of the store's source folder (:meth:`Store.source_files`), or
+    None when it is not there."""
     try:
-        return {object_id(p): p for p in list_grasp_files(attrs.source.path)}
-    except (OSError, ValueError):
+        return Store(path).source_files()
+    except (OSError, ValueError):  # SourceError is a ValueError
         return None
 
 
@@ -642,7 +639,7 @@ def validate(
         labels.append((bins, arr, aspec, set(ldone)))
 
     rng = np.random.default_rng(seed)
-    sources = _source_meshes(attrs) if meshes else None
+    sources = _source_files(path) if meshes else None
     for i in sorted(chosen):  # one object at a time: its data are read once
         g7 = None
         if data_ok:

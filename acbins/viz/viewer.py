@@ -30,11 +30,10 @@ import viser
 
 from acbins.bins import BinSpec
 from acbins.errors import AcbinsError
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
 from acbins.viz import scene as S
 from acbins.viz.show import bin_colors
-
-MeshLookup = Callable[[int], trimesh.Trimesh | None]
 
 
 class SavedTrial(Protocol):
