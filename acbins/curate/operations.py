@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from acbins.bins import BinSpec
-from acbins.curate import judges as jd
+from acbins.curate import qualities as jd
 from acbins.curate import select as sel
 from acbins.curate.derive import DeriveSummary, Mapper, Pick, derive_store, local_mapper
 from acbins.curate.errors import CurateError
