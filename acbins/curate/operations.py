@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from acbins.bins import BinSpec
-from acbins.curate import qualities as jd
+from acbins.curate import qualities as qual
 from acbins.curate import select as sel
 from acbins.curate.derive import DeriveSummary, Mapper, Pick, derive_store, local_mapper
 from acbins.curate.errors import CurateError
@@ -131,14 +131,14 @@ def selection_of(store: Store, f: SelectFilters, mapper: Mapper | None = None) -
         raise CurateError("--judges and --disagree go together (e.g. --judges flex,mujoco "
                           "--disagree exclude)")
     if f.judges is not None:
-        names = jd.parse_judges(f.judges)
-        if f.disagree not in jd.DISAGREE:
-            raise CurateError(f"--disagree must be one of {jd.DISAGREE}, got {f.disagree!r}")
+        names = qual.parse_judges(f.judges)
+        if f.disagree not in qual.DISAGREE:
+            raise CurateError(f"--disagree must be one of {qual.DISAGREE}, got {f.disagree!r}")
         pre = np.ones(O, dtype=bool)
         for m in obj:
             pre &= m
-        labels = jd.judge_grasps(store, names, pre, mapper or local_mapper)
-        grasp.append(jd.agreement_mask(labels, O, G, f.disagree))
+        labels = qual.read_judge_labels(store, names, pre, mapper or local_mapper)
+        grasp.append(qual.agreement_mask(labels, O, G, f.disagree))
     return sel.selection(obj, view, done, f.given(), grasp)
 
 

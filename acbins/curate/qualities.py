@@ -3,7 +3,7 @@
 A store holds one success label per grasp (``grasps/success``, from the quality named in
 ``settings.quality``); the other judges' labels live in the source's grasp files, as
 ``grasps/qualities/<name>/object_in_gripper`` (``flex``: Acronym's FleX labels; ``mujoco``:
-what ``acbins relabel`` writes beside them). :func:`judge_grasps` reads, for each object, its
+what ``acbins relabel`` writes beside them). :func:`read_judge_labels` reads, for each object, its
 grasp file from the store's source folder (:meth:`acbins.store.reader.Store.source_files`) at
 the rows
 ``grasps/source_index`` names, and :func:`agreement_mask` marks the stored grasps on which the
@@ -78,7 +78,7 @@ def parse_judges(text: str | Sequence[str]) -> tuple[str, ...]:
     return tuple(names)
 
 
-def judge_grasps(
+def read_judge_labels(
     store: Store, judges: Sequence[str], objects: np.ndarray, mapper
 ) -> dict[int, np.ndarray]:
     """Object index -> ``(J, G)`` bool labels of ``judges`` for the stored grasps of the done
