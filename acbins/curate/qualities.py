@@ -6,9 +6,9 @@ A store holds one success label per grasp (``grasps/success``, from the quality 
 what ``acbins relabel`` writes beside them). :func:`read_judge_labels` reads, for each object,
 its grasp file from the store's source folder (:meth:`acbins.store.reader.Store.source_files`)
 at the rows ``grasps/source_index`` names, and :func:`agreement_mask` marks the stored grasps
-on which the judges agree. Before trusting a file it checks that the file still gives the store's own labels
-(the store's quality at those rows equals ``grasps/success``): a source changed since the
-render is refused, not silently mixed in.
+on which the judges agree. Before trusting a file it checks that the file still gives the
+store's own labels (the store's quality at those rows equals ``grasps/success``): a source
+changed since the render is refused, not silently mixed in.
 """
 
 from __future__ import annotations
