@@ -6,7 +6,8 @@ are drawn from N(0, I) and decoded in the asked bin(s); the grasps are shifted b
 output is in the input's camera frame. Bin selection (GoNet): ``pca`` takes the bins of +v2
 then -v2 (the cloud's second principal axis; half the samples each), ``topdown`` the bin of the
 gravity direction, ``random`` one bin drawn uniformly, ``P,Y`` the bin ``[c_pitch, c_yaw]``.
-An evaluator run, when given, scores each grasp (success probability).
+An evaluator run, when given, scores each grasp (success probability; :func:`score_grasps`
+scores any grasps of a cloud).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.evaluator import GraspEvaluator
 
 DEFAULT_GRAVITY = (0.0, 1.0, 0.0)  # OpenCV camera, level: +y is down
+SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
 
 
 @dataclass
@@ -172,3 +174,28 @@ def sample_grasps(
         "in_bin": spec.flat(label) == bins,
         "scores": scores,
     }
+
+
+@torch.no_grad()
+def score_grasps(
+    evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0
+) -> np.ndarray:
+    """Evaluator success probabilities ``(M,)`` of camera-frame grasps ``poses (M, 4, 4)`` for
+    the camera-frame cloud ``points (N, 3)``; the cloud is resampled and centred as in training,
+    the grasps shifted alike, and scored in chunks of :data:`SCORE_CHUNK` (memory)."""
+    model = evaluator.model
+    if not isinstance(model, GraspEvaluator):
+        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
+    rng = np.random.default_rng(seed)
+    cloud = resample(np.asarray(points, dtype=np.float64), evaluator.n_points, rng)
+    shift = cloud.mean(axis=0)
+    device = next(model.parameters()).device
+    xyz = torch.from_numpy((cloud - shift).astype(np.float32))[None].to(device)
+    g7 = se3.pose_to_7(np.asarray(poses, dtype=np.float64))
+    g7[:, :3] -= shift
+    g7t = torch.from_numpy(g7.astype(np.float32)).to(device)
+    out = np.empty(len(g7))
+    for s in range(0, len(g7), SCORE_CHUNK):
+        logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
+        out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
+    return out

@@ -26,10 +26,9 @@ import torch
 from acbins import se3
 from acbins.bins import DEFAULT_BINS, BinSpec
 from acbins.evaluate import metrics as M
-from acbins.evaluate.methods import score_grasps
 from acbins.grasps.oracle import GraspOracle
 from acbins.model.cvae import GraspCVAE, ModelConfig
-from acbins.sample import LoadedRun, choose_bins, sample_grasps
+from acbins.sample import LoadedRun, choose_bins, sample_grasps, score_grasps
 from acbins.seeds import Stream, rng_for, seed_for
 from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store

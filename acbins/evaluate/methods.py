@@ -10,16 +10,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import torch
 
-from acbins import se3
 from acbins.bins import BinSpec
-from acbins.model.evaluator import GraspEvaluator
-from acbins.sample import LoadedRun, choose_bins, resample
+from acbins.sample import LoadedRun, choose_bins
 
 STRATEGIES = ("pca", "random", "topdown", "topdown+pca")
 OBJECT_GRAVITY = np.array([0.0, 0.0, -1.0])  # objects stand on their +z (Acronym, built-in)
-SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
 
 
 def gravity_in_camera(camera_pose: np.ndarray, gravity: np.ndarray = OBJECT_GRAVITY) -> np.ndarray:
@@ -44,31 +40,6 @@ def method_bins(
         top = choose_bins(spec, points, "topdown", k, gravity)
         return np.concatenate([top, choose_bins(spec, points, "pca", n - k)])
     return choose_bins(spec, points, strategy, n, gravity, rng)
-
-
-@torch.no_grad()
-def score_grasps(
-    evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0
-) -> np.ndarray:
-    """Evaluator success probabilities ``(M,)`` of camera-frame grasps ``poses (M, 4, 4)`` for
-    the camera-frame cloud ``points (N, 3)``; the cloud is resampled and centred as in training,
-    the grasps shifted alike, and scored in chunks of :data:`SCORE_CHUNK` (memory)."""
-    model = evaluator.model
-    if not isinstance(model, GraspEvaluator):
-        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
-    rng = np.random.default_rng(seed)
-    cloud = resample(np.asarray(points, dtype=np.float64), evaluator.n_points, rng)
-    shift = cloud.mean(axis=0)
-    device = next(model.parameters()).device
-    xyz = torch.from_numpy((cloud - shift).astype(np.float32))[None].to(device)
-    g7 = se3.pose_to_7(np.asarray(poses, dtype=np.float64))
-    g7[:, :3] -= shift
-    g7t = torch.from_numpy(g7.astype(np.float32)).to(device)
-    out = np.empty(len(g7))
-    for s in range(0, len(g7), SCORE_CHUNK):
-        logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
-        out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
-    return out
 
 
 def run_labels(runs: Sequence[LoadedRun]) -> list[str]:

@@ -72,7 +72,6 @@ from acbins.evaluate.methods import (
     method_bins,
     method_names,
     run_labels,
-    score_grasps,
 )
 from acbins.evaluate.refine import METHODS as REFINE_METHODS
 from acbins.evaluate.refine import refine_poses
@@ -81,7 +80,7 @@ from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
 from acbins.progress import Progress
-from acbins.sample import LoadedRun, load_run, sample_grasps
+from acbins.sample import LoadedRun, load_run, sample_grasps, score_grasps
 from acbins.seeds import Stream, rng_for, seed_for
 from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
