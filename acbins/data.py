@@ -30,7 +30,7 @@ key             shape, dtype   meaning
 Point order (``point_order``): ``stored`` keeps the store's order (farthest-point order from
 the renderer); ``shuffle`` permutes each view's valid points, seeded by ``(seed, epoch, object,
 view)``, before the padding repeats them, which is what evaluation and ``acbins sample`` feed
-the networks (:func:`acbins.sample.resample`: a random order, repeats past the cloud's end).
+the networks (:func:`acbins.model.sample.resample`: a random order, repeats past the cloud's end).
 PointNet++'s farthest-point sampling starts at point 0 and its ball query takes the first
 neighbours in index order, so the order matters; training uses ``shuffle`` (issue 13).
 

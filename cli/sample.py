@@ -1,5 +1,5 @@
 """`acbins sample`: decode grasps of a trained GoNet / GraspNet for a point cloud. The work is
-:mod:`acbins.sample`'s; this parses, writes the .npz and prints a summary."""
+:mod:`acbins.model.sample`'s; this parses, writes the .npz and prints a summary."""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def sample(
     import numpy as np
 
     from acbins.cli.console import console
-    from acbins.sample import choose_bins, load_cloud, load_run, parse_gravity, sample_grasps
+    from acbins.model.sample import choose_bins, load_cloud, load_run, parse_gravity, sample_grasps
 
     points = load_cloud(cloud)
     loaded = load_run(run, device)

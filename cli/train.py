@@ -220,8 +220,8 @@ def train(
 def _sample_monitor(cfg, evaluator_run: Path | None):
     """The held-out oracle monitor of a CVAE run (None when no held-out mesh is reachable)."""
     from acbins.data import training_sets
-    from acbins.evaluate.heldout import HeldOutSampling
-    from acbins.sample import load_run
+    from acbins.model.heldout import HeldOutSampling
+    from acbins.model.sample import load_run
     from acbins.store.reader import open_store
 
     store = open_store(cfg.store)

@@ -49,7 +49,7 @@ def view(
         if sample is not None:
             opts.sample = S.load_sample(sample)
             if cloud is not None:
-                from acbins.sample import load_cloud
+                from acbins.model.sample import load_cloud
 
                 opts.sample_cloud = load_cloud(cloud)
         if evaluation is not None:

@@ -1,4 +1,4 @@
-"""`acbins.evaluate.metrics` on hand-made cases whose answers are known."""
+"""`acbins.model.grasp_metrics` on hand-made cases whose answers are known."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from acbins import se3
 from acbins.bins import GROUND_TRUTH, BinSpec
-from acbins.evaluate import metrics as M
+from acbins.model import grasp_metrics as M
 
 
 def pose(t=(0.0, 0.0, 0.5), approach=(0.0, 0.0, 1.0)) -> np.ndarray:

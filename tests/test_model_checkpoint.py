@@ -12,7 +12,7 @@ import torch
 
 from acbins.model import checkpoint
 from acbins.model.checkpoint import Checkpoint, CheckpointError
-from acbins.sample import load_run
+from acbins.model.sample import load_run
 
 META = {
     "model_config": {"kind": "graspnet"}, "bin_spec": {"ny": 8, "np": 4, "name": "y8p4"},

@@ -1,4 +1,4 @@
-"""`acbins.model.monitors` and `acbins.evaluate.heldout`: the per-epoch held-out monitors, and
+"""`acbins.model.monitors` and `acbins.model.heldout`: the per-epoch held-out monitors, and
 the trainer's KL schedule, point order and best.pt choice."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from store_factory import make_store, sphere
 
 from acbins.bins import BinSpec
 from acbins.data import ViewDataset
-from acbins.evaluate.heldout import HeldOutSampling
 from acbins.model.cvae import GraspCVAE, ModelConfig
+from acbins.model.heldout import HeldOutSampling
 from acbins.model.monitors import (
     approach_spread_deg,
     bin_spread,

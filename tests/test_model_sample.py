@@ -1,4 +1,4 @@
-"""`acbins.sample` and the train / sample commands on a tiny store."""
+"""`acbins.model.sample` and the train / sample commands on a tiny store."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from acbins.bins import BinSpec
 from acbins.cli.sample import sample
 from acbins.cli.train import train
-from acbins.sample import choose_bins, load_cloud, load_run, sample_grasps
+from acbins.model.sample import choose_bins, load_cloud, load_run, sample_grasps
 
 torch.set_num_threads(1)
 SPEC = BinSpec(8, 4)

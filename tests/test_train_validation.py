@@ -14,8 +14,8 @@ from store_factory import make_store, sphere
 
 from acbins.bins import BinSpec
 from acbins.data import training_sets
-from acbins.evaluate.heldout import HeldOutSampling
 from acbins.model.cvae import ModelConfig
+from acbins.model.heldout import HeldOutSampling
 from acbins.model.train import TrainConfig, Trainer, TrainError, read_metrics
 from acbins.store.reader import open_store
 

@@ -122,8 +122,8 @@ def sample_file(fs, tmp_path_factory):
     import torch
 
     from acbins.model.cvae import ModelConfig
+    from acbins.model.sample import load_run, sample_grasps
     from acbins.model.train import TrainConfig, Trainer
-    from acbins.sample import load_run, sample_grasps
 
     torch.set_num_threads(1)
     root = tmp_path_factory.mktemp("run")

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from acbins.bins import GROUND_TRUTH
-from acbins.evaluate import metrics as M
+from acbins.model import grasp_metrics as M
 
 THRESHOLDS = np.linspace(0.0, 1.0, 51)  # score grid of the averaged success-coverage curves
 

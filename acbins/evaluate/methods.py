@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from acbins.bins import BinSpec
-from acbins.sample import LoadedRun, choose_bins
+from acbins.model.sample import LoadedRun, choose_bins
 
 STRATEGIES = ("pca", "random", "topdown", "topdown+pca")
 OBJECT_GRAVITY = np.array([0.0, 0.0, -1.0])  # objects stand on their +z (Acronym, built-in)

@@ -107,8 +107,8 @@ def evaluator_logits(evaluator, points: np.ndarray, seed: int = 0,
                      chunk: int = 64) -> tuple[LogitFn, np.ndarray]:  # fmt: skip
     """The evaluator run's logit function on centred grasps for the camera-frame cloud
     ``points``, and the centring shift ``(3,)`` (the cloud resampled and centred as
-    :func:`acbins.sample.score_grasps` does, with the same seed)."""
-    from acbins.sample import resample
+    :func:`acbins.model.sample.score_grasps` does, with the same seed)."""
+    from acbins.model.sample import resample
 
     model = evaluator.model
     rng = np.random.default_rng(seed)

@@ -25,7 +25,7 @@ Methods, for every GoNet run (label: its bin resolution, e.g. ``y8p4``):
 A GoNet sample is kept when it lands in the bin asked of it; a filtered GraspNet sample when it
 lands in any bin GoNet was asked. Coverage targets are the view's successful ground-truth
 grasps (the store's, in the camera frame) in the 16 x 8 ground-truth bins that overlap an asked
-bin (:func:`acbins.evaluate.metrics.coverage_targets`). Top-k success uses a seeded subset of
+bin (:func:`acbins.model.grasp_metrics.coverage_targets`). Top-k success uses a seeded subset of
 ``topk_samples`` of the samples (i.i.d. draws, so a subset is a smaller draw), then the ``topk``
 best-scored kept ones.
 
@@ -60,7 +60,6 @@ import numpy as np
 import torch
 
 from acbins import se3
-from acbins.evaluate import metrics as M
 from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
 from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, geometric_grasps
 from acbins.evaluate.claims import SEED_FREE, seed_groups, seed_key
@@ -77,10 +76,11 @@ from acbins.evaluate.refine import METHODS as REFINE_METHODS
 from acbins.evaluate.refine import refine_poses
 from acbins.evaluate.samples import TrialSamples
 from acbins.model import checkpoint
+from acbins.model import grasp_metrics as M
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
+from acbins.model.sample import LoadedRun, load_run, sample_grasps, score_grasps
 from acbins.progress import Progress
-from acbins.sample import LoadedRun, load_run, sample_grasps, score_grasps
 from acbins.seeds import Stream, rng_for, seed_for
 from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store

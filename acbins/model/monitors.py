@@ -14,8 +14,7 @@ epoch), in the views' centred camera frame (metres, as in training):
   the per-bin mean grasp spreads ~0.
 
 The sampling monitor judged by the oracle (coverage, success, success-coverage AUC on fixed
-views) lives in :mod:`acbins.evaluate.heldout`: it needs the evaluation's metrics, and model
-never imports evaluate; the trainer takes it as a callable.
+views) is :mod:`acbins.model.heldout` (with the paper's metrics, :mod:`acbins.model.grasp_metrics`).
 """
 
 from __future__ import annotations

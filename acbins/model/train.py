@@ -18,7 +18,7 @@ grasps fitted on the training split, and the chance in-bin fraction.
 A run folder holds ``config.json``, ``metrics.jsonl`` (one JSON object per step and per epoch),
 ``loss.png`` and the checkpoints ``last.pt`` / ``best.pt``. ``best.pt`` is chosen by
 ``select``: ``loss`` (lowest validation loss) or ``sample_auc`` (highest held-out sampling
-metric of the trainer's ``sample_monitor``, :mod:`acbins.evaluate.heldout`); ``auto`` is
+metric of the trainer's ``sample_monitor``, :mod:`acbins.model.heldout`); ``auto`` is
 ``sample_auc`` for a CVAE with a sample monitor, else ``loss``. The KL term follows
 ``kl_schedule`` (:mod:`acbins.model.klschedule`; ``constant`` 0.01 is the papers' and the
 dataclass default; :func:`preset_config`, which the CLI uses, gives GoNet :data:`GONET_KL`);

@@ -4,15 +4,15 @@ CVAE on a fixed small set of held-out views, success judged by the oracle (a few
 Built once per run (:class:`HeldOutSampling`): ``views`` held-out views (one per test object
 first, seeded by the run's seed), their clouds, successful ground-truth grasps (camera frame)
 and the objects' oracles. Each call samples ``samples`` grasps per view from the model as
-``acbins evaluate`` does (:func:`acbins.sample.sample_grasps`: the cloud resampled and centred,
-grasps shifted back into the camera frame): GoNet asks the PCA bins (+v2 / -v2, half each) and
-keeps the samples that land in them, its coverage targets the ground truth in the 16 x 8 bins
-overlapping the asked ones; GraspNet keeps every sample and targets all the ground truth.
+``acbins evaluate`` does (:func:`acbins.model.sample.sample_grasps`: the cloud resampled and
+centred, grasps shifted back into the camera frame): GoNet asks the PCA bins (+v2 / -v2, half
+each) and keeps the samples that land in them, its coverage targets the ground truth in the 16 x
+8 bins overlapping the asked ones; GraspNet keeps every sample and targets all the ground truth.
 Coverage: 2 cm and 10 degrees (GoNet's). The AUC ranks samples by an evaluator run when one is
-given; without one every sample scores the same, and the AUC reported is success x coverage
-(the area under the curve a ranking that carries no information traces on average:
-``auc_scores`` says which). Numbers are the means over the views. Used as the trainer's
-``sample_monitor`` (``acbins train`` builds it), so ``best.pt`` can be chosen by it.
+given; without one every sample scores the same, and the AUC reported is success x coverage (the
+area under the curve a ranking that carries no information traces on average: ``auc_scores``
+says which). Numbers are the means over the views. Used as the trainer's ``sample_monitor``
+(``acbins train`` builds it), so ``best.pt`` can be chosen by it.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ import torch
 
 from acbins import se3
 from acbins.bins import DEFAULT_BINS, BinSpec
-from acbins.evaluate import metrics as M
 from acbins.grasps.oracle import GraspOracle
+from acbins.model import grasp_metrics as M
 from acbins.model.cvae import GraspCVAE, ModelConfig
-from acbins.sample import LoadedRun, choose_bins, sample_grasps, score_grasps
+from acbins.model.sample import LoadedRun, choose_bins, sample_grasps, score_grasps
 from acbins.seeds import Stream, rng_for, seed_for
 from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store
