@@ -20,6 +20,10 @@ Streams (:class:`Stream`) name what is drawn; a stream's keys follow its name:
 * synth: the built-in shapes and their grasps; pictures (``acbins show``): the grasps drawn.
 * curate: ``acbins select``'s re-selection of an object's G grasps after a grasp filter (keyed
   by the store's root seed and the object id).
+
+Older than the streams, and kept so that their numbers do not change: torch's generators of a
+training run (:func:`train_torch_seed`, :func:`validation_torch_seed`) and ``acbins sample``'s
+random bin (:func:`sample_rng`).
 """
 
 from __future__ import annotations
@@ -78,3 +82,25 @@ def seed_for(stream: Stream, root_seed: int, *keys: str | int) -> int:
 def rng_for(stream: Stream, root_seed: int, *keys: str | int) -> np.random.Generator:
     """A numpy Generator seeded by :func:`seed_for`."""
     return np.random.default_rng(seed_for(stream, root_seed, *keys))
+
+
+# --- seeds older than the streams ---------------------------------------------------------------
+# A few draws were seeded from the root seed directly before the streams existed; their seeds are
+# kept (derived here, not in the callers) so that runs and outputs made before keep their numbers.
+
+
+def train_torch_seed(root_seed: int) -> int:
+    """Torch's generators of a training run (the model's initial weights, the training draws):
+    the run's seed itself."""
+    return int(root_seed)
+
+
+def validation_torch_seed(root_seed: int) -> int:
+    """Torch's generator of a training run's validation pass and its in-bin prior samples: the
+    run's seed + 1, so that every epoch validates on the same draws."""
+    return int(root_seed) + 1
+
+
+def sample_rng(root_seed: int) -> np.random.Generator:
+    """``acbins sample --seed S``'s draw of a ``random`` bin: a Generator of ``S`` itself."""
+    return np.random.default_rng(int(root_seed))

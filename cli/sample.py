@@ -1,5 +1,5 @@
 """`acbins sample`: decode grasps of a trained GoNet / GraspNet for a point cloud. The work is
-:mod:`acbins.model.sample`'s; this parses, writes the .npz and prints a summary."""
+:mod:`acbins.model.sample`'s; this parses and prints a summary."""
 
 from __future__ import annotations
 
@@ -45,20 +45,27 @@ def sample(
     import numpy as np
 
     from acbins.cli.console import console
-    from acbins.model.sample import choose_bins, load_cloud, load_run, parse_gravity, sample_grasps
+    from acbins.model.sample import (
+        choose_bins,
+        load_cloud,
+        load_run,
+        parse_gravity,
+        sample_grasps,
+        save_samples,
+    )
+    from acbins.seeds import sample_rng
 
     points = load_cloud(cloud)
     loaded = load_run(run, device)
     try:
         g = parse_gravity(gravity)
-        asked = choose_bins(loaded.spec, points, bins, n, g, np.random.default_rng(seed))
+        asked = choose_bins(loaded.spec, points, bins, n, g, sample_rng(seed))
     except ValueError as exc:
         console.print(f"[red]error:[/red] {exc}", highlight=False)
         raise typer.Exit(2) from None
     ev = load_run(evaluator, device) if evaluator is not None else None
     res = sample_grasps(loaded, points, asked, ev, seed)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, spec=loaded.spec.name, **res)
+    save_samples(out, loaded, res)
     uniq = ", ".join(str(b) for b in np.unique(asked))
     console.print(
         f"{n} grasps from {loaded.config.kind} ({loaded.checkpoint}); asked bins {uniq} of "

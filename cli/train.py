@@ -171,8 +171,6 @@ def train(
 
     Ctrl-C saves last.pt at the current step; --resume continues from it.
     """
-    import torch
-
     from acbins.cli.console import bin_spec_option, console, progress_bar
     from acbins.model.train import Trainer, TrainError, defaults_text, preset_config
 
@@ -186,15 +184,9 @@ def train(
         monitor_views=monitor_views, amp=amp, validation=validation,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
-    torch.manual_seed(seed)
-    monitor = None
-    if model.value != "evaluator" and monitor_views > 0 and select != "loss":
-        monitor = _sample_monitor(cfg, monitor_evaluator)
-        if monitor is None:
-            console.print("no held-out mesh reachable: no oracle monitor, best.pt by loss")
     try:
         trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
-                          sample_monitor=monitor)  # fmt: skip
+                          held_out_monitor=True, monitor_evaluator=monitor_evaluator)  # fmt: skip
     except TrainError as exc:
         console.print(f"[red]error:[/red] {exc}", highlight=False)
         raise typer.Exit(2) from None
@@ -216,18 +208,3 @@ def train(
         raise typer.Exit(130) from None
     console.print(f"done: {out / 'last.pt'}, best {out / 'best.pt'}", highlight=False)
 
-
-def _sample_monitor(cfg, evaluator_run: Path | None):
-    """The held-out oracle monitor of a CVAE run (None when no held-out mesh is reachable)."""
-    from acbins.data import training_sets
-    from acbins.model.heldout import HeldOutSampling
-    from acbins.model.sample import load_run
-    from acbins.store.reader import open_store
-
-    store = open_store(cfg.store)
-    ev = None if evaluator_run is None else load_run(evaluator_run, "cpu")
-    spec = cfg.spec if cfg.model == "gonet" else None
-    held = training_sets(store, cfg.validation, cfg.seed).validation  # --validation: 0..0.99
-    mon = HeldOutSampling(store, spec, views=cfg.monitor_views, seed=cfg.seed, objects=held,
-                          evaluator=ev)  # fmt: skip
-    return mon if len(mon) else None

@@ -176,6 +176,15 @@ def sample_grasps(
     }
 
 
+def save_samples(path: str | Path, run: LoadedRun, samples: dict[str, np.ndarray]) -> Path:
+    """Write :func:`sample_grasps`' output to the ``.npz`` at ``path`` (folders made), with the
+    run's resolution as ``spec`` (``y8p4``): what ``acbins view --sample`` reads."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, spec=run.spec.name, **samples)
+    return path
+
+
 @torch.no_grad()
 def score_grasps(
     evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0

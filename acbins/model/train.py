@@ -58,6 +58,7 @@ from acbins.errors import AcbinsError
 from acbins.model import checkpoint
 from acbins.model.config import TrainConfig
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
+from acbins.model.heldout import HeldOutSampling
 from acbins.model.losses import cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.monitors import bin_spread, latent_usage, monitor_batch
@@ -65,7 +66,8 @@ from acbins.model.negatives import HardNegatives
 from acbins.model.plots import plot_metrics, read_metrics
 from acbins.model.pointnet2 import PointNet2Config
 from acbins.model.run_guard import check_run_folder
-from acbins.seeds import Stream, rng_for
+from acbins.model.sample import load_run
+from acbins.seeds import Stream, rng_for, train_torch_seed, validation_torch_seed
 from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
 
@@ -209,9 +211,14 @@ class Trainer:
         log: Callable[[str], None] = print,
         mesh_lookup: MeshLookup | None = None,
         sample_monitor: Callable[[torch.nn.Module], dict[str, float]] | None = None,
+        held_out_monitor: bool = False,
+        monitor_evaluator: str | Path | None = None,
     ) -> None:
+        """``sample_monitor``: a callable of the model giving the held-out sampling numbers;
+        or, with ``held_out_monitor``, the trainer builds :class:`HeldOutSampling` itself (for
+        a CVAE with ``monitor_views`` and ``select`` other than ``loss``; ``monitor_evaluator``
+        a run whose evaluator ranks its samples), as ``acbins train`` asks."""
         self.cfg, self.log = cfg, log
-        self.sample_monitor = sample_monitor
         try:
             cfg.kl  # noqa: B018 -- validates the schedule before any work
         except ValueError as e:
@@ -223,16 +230,20 @@ class Trainer:
         self.store = open_store(cfg.store)
         check_store(self.store, cfg)
         self.device = resolve_device(cfg.device)
+        if held_out_monitor and sample_monitor is None:
+            # before the model's seed below: loading the evaluator draws from torch's generator
+            sample_monitor = self._held_out_monitor(monitor_evaluator)
+        self.sample_monitor = sample_monitor
         spec = cfg.spec if cfg.model == "gonet" else None
         if cfg.preset not in PRESETS:
             raise TrainError(f"unknown preset {cfg.preset!r}: {', '.join(PRESETS)}")
         self.model_config = model_config or PRESETS[cfg.preset].model_config(
             cfg.model, spec, cfg.width
         )
-        torch.manual_seed(cfg.seed)
+        torch.manual_seed(train_torch_seed(cfg.seed))
         self.model = build_model(self.model_config).to(self.device)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
-        self.gen = torch.Generator(device=self.device).manual_seed(cfg.seed)
+        self.gen = torch.Generator(device=self.device).manual_seed(train_torch_seed(cfg.seed))
         self.epoch, self.step, self.batch_in_epoch = 0, 0, 0
         self.best = math.inf
         k = cfg.grasps if cfg.model != "evaluator" else max(1, cfg.grasps // 2)
@@ -438,7 +449,7 @@ class Trainer:
         whose approach lies in the asked bin (``in_bin``)."""
         self.model.eval()
         gen_state = self.gen.get_state()
-        self.gen.manual_seed(self.cfg.seed + 1)
+        self.gen.manual_seed(validation_torch_seed(self.cfg.seed))
         sums: dict[str, float] = {}
         n = 0
         for batch in self._loader(self.val_set, None):
@@ -452,11 +463,27 @@ class Trainer:
         if isinstance(self.model, GraspCVAE):
             held = cvae_held_out(
                 self.model, self.val_set, self.cfg.spec, batch_size=self.cfg.batch_size,
-                device=self.device, seed=self.cfg.seed + 1,
+                device=self.device, seed=validation_torch_seed(self.cfg.seed),
             )  # fmt: skip
             out["in_bin"], out["prior_recon"] = held["in_bin"], held["prior_recon"]
             out.update(self.monitors())
         return out
+
+    def _held_out_monitor(self, evaluator_run: str | Path | None) -> HeldOutSampling | None:
+        """The held-out oracle monitor of a CVAE run (None where none is asked or no held-out
+        mesh is reachable)."""
+        cfg = self.cfg
+        if cfg.model == "evaluator" or cfg.monitor_views <= 0 or cfg.select == "loss":
+            return None
+        ev = None if evaluator_run is None else load_run(evaluator_run, "cpu")
+        spec = cfg.spec if cfg.model == "gonet" else None
+        held = training_sets(self.store, cfg.validation, cfg.seed).validation
+        mon = HeldOutSampling(self.store, spec, views=cfg.monitor_views, seed=cfg.seed,
+                              objects=held, evaluator=ev)  # fmt: skip
+        if len(mon):
+            return mon
+        self.log("no held-out mesh reachable: no oracle monitor, best.pt by loss")
+        return None
 
     def monitors(self) -> dict[str, Any]:
         """The held-out monitors (CVAEs): latent usage and in-bin spread on the fixed
