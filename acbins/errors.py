@@ -4,9 +4,22 @@ from __future__ import annotations
 
 from pathlib import Path
 
+# Exit codes of every command (the CLI's, in one place).
+EXIT_OK = 0  # everything asked is done
+EXIT_INCOMPLETE = 1  # the command ran, and lists what it could not do or what is wrong: objects
+# synth could not build or check-labels could not check, the defects validate found
+EXIT_USAGE = 2  # refused: bad options or input, a store made with other settings, in use, ...
+EXIT_FAILED = 3  # a pipeline run: some objects failed; each is recorded, the others are written
+EXIT_INTERRUPTED = 130  # Ctrl-C (training saved where it stopped)
+
 
 class AcbinsError(Exception):
-    """Base class of the errors acbins raises on purpose."""
+    """Base class of the errors acbins raises on purpose; the CLI prints one as a single
+    ``error:`` line and exits with :data:`EXIT_USAGE`."""
+
+
+class UsageError(AcbinsError, ValueError):
+    """Options that do not go together, or a value a command cannot use."""
 
 
 class PathError(AcbinsError, ValueError):

@@ -1,12 +1,21 @@
 """The `acbins` typer app. Each command lives in its own module and stays thin: it parses,
 calls the library or the pipeline, and prints. Heavy imports happen inside the commands so that
-`acbins --help` is instant."""
+`acbins --help` is instant.
+
+One error policy for every command (:class:`Commands`): acbins' own errors
+(:class:`acbins.errors.AcbinsError`: a bad file, a refused store, options that do not go
+together), the system's (``OSError``: a full disk, a folder not allowed) and pydantic's
+validation errors of a bad value print as one ``error:`` line, with exit code
+:data:`acbins.errors.EXIT_USAGE`, instead of a traceback; the commands raise them and never
+print them. Exit codes live in :mod:`acbins.errors`."""
 
 from __future__ import annotations
 
-import sys
+from typing import NoReturn
 
 import typer
+from rich.markup import escape
+from typer.core import TyperGroup
 
 from acbins import __version__
 from acbins.cli.check_labels import check_labels
@@ -24,9 +33,33 @@ from acbins.cli.synth import synth
 from acbins.cli.train import train
 from acbins.cli.validate import validate
 from acbins.cli.view import view
-from acbins.errors import AcbinsError, validation_message
+from acbins.errors import EXIT_USAGE, AcbinsError, validation_message
+
+
+def fail(message: str) -> NoReturn:
+    """Print ``error: message`` once, on stderr, and exit with :data:`EXIT_USAGE`."""
+    console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)
+    raise typer.Exit(EXIT_USAGE)
+
+
+class Commands(TyperGroup):
+    """acbins' commands, under the one error policy of the module docstring."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except AcbinsError as err:
+            fail(str(err))
+        except OSError as err:  # a full disk, a folder not allowed: the path and the reason
+            fail(str(err))
+        except ValueError as err:  # a pydantic ValidationError of a bad value: one sentence
+            if not callable(getattr(err, "errors", None)):
+                raise
+            fail(validation_message(err))
+
 
 app = typer.Typer(
+    cls=Commands,
     name="acbins",
     help="Datasets, models and evaluation for approach-constrained grasp learning (GoNet).",
     no_args_is_help=True,
@@ -69,15 +102,5 @@ app.command("export")(export)
 
 
 def main() -> None:
-    """Console-script entry point: acbins' own errors (a bad file, a refused store) print as one
-    line naming the file and what is wrong, with exit code 2, instead of a traceback."""
-    try:
-        app()
-    except AcbinsError as err:
-        console.print(f"[red]error:[/red] {err}", highlight=False)
-        sys.exit(2)
-    except ValueError as err:  # a pydantic ValidationError of a bad value: one sentence
-        if not callable(getattr(err, "errors", None)):
-            raise
-        console.print(f"[red]error:[/red] {validation_message(err)}", highlight=False)
-        sys.exit(2)
+    """Console-script entry point (errors: :class:`Commands`)."""
+    app()

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
-from acbins.cli.console import console, fmt_rate, progress_bar
+from acbins.cli.console import choice_option, console, fmt_rate, progress_bar
+from acbins.grasps.judges import JudgeName
 
 
 def check_labels(
@@ -19,9 +21,9 @@ def check_labels(
         1.0, help="Friction coefficient of the oracle's cone (Acronym's FleX used 1.0)."
     ),
     limit: int | None = typer.Option(None, help="Check only the first K objects."),
-    judge: str = typer.Option(
-        "oracle", help="oracle (geometric checks, fast) or physics (MuJoCo shake test)."
-    ),
+    judge: Annotated[JudgeName, choice_option(
+        JudgeName, "--judge", "oracle (geometric checks, fast) or physics (MuJoCo shake test)."
+    )] = JudgeName.oracle,
     max_grasps: int | None = typer.Option(None, help="Check only each file's first K grasps."),
 ) -> None:
     """Relabel a folder's grasps with a judge and print its agreement with the file labels:
@@ -32,18 +34,13 @@ def check_labels(
     Exit code 1 when some object could not be checked (each is listed with the reason)."""
     from rich.table import Table
 
+    from acbins.errors import EXIT_INCOMPLETE
     from acbins.grasps.check import check_source
-    from acbins.grasps.judges import JUDGE_NAMES
-
-    if judge not in JUDGE_NAMES:
-        typer.echo(f"error: --judge must be one of {', '.join(JUDGE_NAMES)}, got {judge!r}",
-                   err=True)
-        raise typer.Exit(2)
     n_files = _count(source) if limit is None else min(_count(source), limit)
     with progress_bar(disable=json_) as bar:
         task = bar.add_task("check-labels", total=n_files)
         report = check_source(
-            source, friction=friction, limit=limit, judge=judge, max_grasps=max_grasps,
+            source, friction=friction, limit=limit, judge=judge.value, max_grasps=max_grasps,
             on_object=lambda oid, ok: bar.advance(task),
         )
     if json_:
@@ -81,7 +78,7 @@ def check_labels(
         for oid, reason in report.failures.items():
             console.print(f"[red]failed[/red] {oid}: {reason}")
     if report.failures:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_INCOMPLETE)
 
 
 def _num(x: float | None) -> str:

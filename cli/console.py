@@ -5,7 +5,8 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator
-from typing import Annotated
+from enum import StrEnum
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -63,6 +64,26 @@ def progress_callback(description: str, disable: bool = False) -> Iterator[Progr
 
     with bar:
         yield tick
+
+
+def choice_option(choices: type[StrEnum], flag: str, help: str, **kwargs: Any) -> Any:
+    """A ``typer.Option`` of one of the names of ``choices`` (an Enum), listed in ``--help`` as
+    ``[a|b]``; anything else is refused as ``FLAG must be one of a, b, got 'x'`` (exit code 2).
+    The command receives the Enum member."""
+    names = [c.value for c in choices]
+
+    def parse(value: Any) -> StrEnum:
+        if isinstance(value, choices):
+            return value
+        try:
+            return choices(value)
+        except ValueError:
+            raise typer.BadParameter(
+                f"{flag} must be one of {', '.join(names)}, got {value!r}"
+            ) from None
+
+    return typer.Option(flag, parser=parse, metavar="[" + "|".join(names) + "]", help=help,
+                        **kwargs)  # fmt: skip
 
 
 def bin_spec_option(ny: int, np_: int):

@@ -13,8 +13,8 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
-from acbins.pipeline.summary import EXIT_USAGE
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option
+from acbins.curate.split import SplitBy
 
 Workers = Annotated[
     int | None,
@@ -27,16 +27,6 @@ Scheduler = Annotated[
     str | None, typer.Option(help="Run on an existing Dask cluster, e.g. tcp://host:8786.")
 ]
 Json = Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")]
-
-
-def _fail(exc: BaseException) -> None:
-    from rich.markup import escape
-
-    from acbins.cli.console import console
-
-    # one line, never wrapped: the paths in it are what a user copies
-    console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
-    raise typer.Exit(EXIT_USAGE) from None
 
 
 def _report(s, json_: bool) -> None:
@@ -143,7 +133,6 @@ def select(
     while it is read."""
     from acbins.cli.console import bin_spec_option
     from acbins.curate.operations import SelectFilters, select_store
-    from acbins.errors import AcbinsError
     from acbins.pipeline.curate import curate_mapper
 
     filters = SelectFilters(
@@ -158,11 +147,8 @@ def select(
         judges=tuple(judges.split(",")) if judges is not None else None,
         disagree=disagree,
     )
-    try:
-        with curate_mapper(workers, scheduler) as mapper:
-            s = select_store(store, out, filters, mapper=mapper)
-    except (AcbinsError, OSError) as exc:
-        _fail(exc)
+    with curate_mapper(workers, scheduler) as mapper:
+        s = select_store(store, out, filters, mapper=mapper)
     _report(s, json_)
 
 
@@ -170,9 +156,10 @@ def split(
     store: Annotated[Path, typer.Argument(help="The store to split.")],
     test: Annotated[float, typer.Option(help="Fraction of objects held out for testing.")] = 0.2,
     by: Annotated[
-        str,
-        typer.Option(help="object, or category (whole categories held out: unseen categories)."),
-    ] = "object",
+        SplitBy,
+        choice_option(SplitBy, "--by", "object, or category (whole categories held out: "
+                      "unseen categories)."),
+    ] = SplitBy.object,
     seed: Annotated[int, typer.Option(help="Seed of the split (the same seed, the same split).")]
     = 0,
     out: Annotated[
@@ -184,12 +171,8 @@ def split(
     """A new deterministic train/test split; training and evaluation read the store's
     objects/split."""
     from acbins.curate.operations import split_store
-    from acbins.errors import AcbinsError
 
-    try:
-        s = split_store(store, test=test, by=by, seed=seed, out=out)
-    except (AcbinsError, OSError) as exc:
-        _fail(exc)
+    s = split_store(store, test=test, by=by.value, seed=seed, out=out)
     _report(s, json_)
 
 
@@ -204,12 +187,8 @@ def merge(
     setting); the same object (mesh digest and scale) in two inputs is kept once and
     reported; label resolutions present in every input are kept."""
     from acbins.curate.operations import merge_stores
-    from acbins.errors import AcbinsError
     from acbins.pipeline.curate import curate_mapper
 
-    try:
-        with curate_mapper(workers, scheduler) as mapper:
-            s = merge_stores(list(stores), out, mapper=mapper)
-    except (AcbinsError, OSError) as exc:
-        _fail(exc)
+    with curate_mapper(workers, scheduler) as mapper:
+        s = merge_stores(list(stores), out, mapper=mapper)
     _report(s, json_)

@@ -9,6 +9,10 @@ from typing import Annotated
 
 import typer
 
+from acbins.cli.console import choice_option
+from acbins.evaluate.choices import RefineMethod
+from acbins.evaluate.judges import EvaluateJudge
+
 
 def evaluate(
     store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to evaluate on.")],
@@ -59,13 +63,13 @@ def evaluate(
         ),
     ] = True,
     judge: Annotated[
-        str,
-        typer.Option(
-            "--judge",
-            help="oracle (every sample), physics (the MuJoCo judge of acbins.sim, every kept "
+        EvaluateJudge,
+        choice_option(
+            EvaluateJudge, "--judge",
+            "oracle (every sample), physics (the MuJoCo judge of acbins.sim, every kept "
             "sample) or both (the oracle, and physics on every trial's top-k grasps).",
         ),
-    ] = "oracle",
+    ] = EvaluateJudge.oracle,
     refine_steps: Annotated[
         int,
         typer.Option(
@@ -75,8 +79,10 @@ def evaluate(
         ),
     ] = 0,
     refine: Annotated[
-        str, typer.Option("--refine", help="Refinement: gradient (capped steps) or metropolis.")
-    ] = "gradient",
+        RefineMethod,
+        choice_option(RefineMethod, "--refine", "Refinement: gradient (capped steps) or "
+                      "metropolis."),
+    ] = RefineMethod.gradient,
     save_samples: Annotated[
         bool,
         typer.Option(
@@ -99,6 +105,7 @@ def evaluate(
     and filtered to GoNet's bins): ratio kept, coverage, success, success-over-coverage AUC and
     top-k success, per object and view, success decided by the acbins oracle."""
     from acbins.cli.console import console, fmt_rate, progress_bar
+    from acbins.errors import AcbinsError, UsageError
     from acbins.evaluate.report import ORACLE_NOTE, write_report
     from acbins.evaluate.run import EvalConfig, run_evaluation
 
@@ -115,9 +122,9 @@ def evaluate(
         device=device,
         workers=workers,
         baselines=baselines,
-        judge=judge,
+        judge=judge.value,
         refine_steps=refine_steps,
-        refine=refine,
+        refine=refine.value,
         save_samples=save_samples,
         pool_ignore=tuple(pool_ignore or ()),
     )
@@ -129,9 +136,10 @@ def evaluate(
 
         try:
             result = run_evaluation(cfg, progress=tick)
-        except ValueError as exc:
-            console.print(f"[red]error:[/red] {exc}", highlight=False)
-            raise typer.Exit(2) from None
+        except ValueError as exc:  # the runner refuses bad options with ValueError
+            if isinstance(exc, AcbinsError):
+                raise
+            raise UsageError(str(exc)) from None
     paths = write_report(result, out)
     for m in result.methods:
         s = result.summary.get(m, {})

@@ -12,12 +12,15 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.curate import Json, Scheduler, _fail
+from acbins.cli.console import choice_option
+from acbins.cli.curate import Json, Scheduler
+from acbins.curate.formats import ExportFormat
 
 
 def export(
     store: Annotated[Path, typer.Argument(help="The store to export.")],
-    format_: Annotated[str, typer.Option("--format", help="webdataset or parquet.")],
+    format_: Annotated[ExportFormat, choice_option(ExportFormat, "--format",
+                                                   "webdataset or parquet.")],
     out: Annotated[Path, typer.Option("--out", help="The export folder (must not exist).")],
     ny: Annotated[
         int | None, typer.Option("--ny", help="Only this resolution's labels (with --np).")
@@ -39,20 +42,16 @@ def export(
     success, labels, object id and category; WebDataset tars or Parquet files, sharded."""
     from acbins.cli.console import bin_spec_option, console
     from acbins.curate.export import export_store
-    from acbins.errors import AcbinsError
     from acbins.pipeline.curate import curate_mapper
 
     if (ny is None) != (np_ is None):
         raise typer.BadParameter("give both --ny and --np, or neither", param_hint="--ny/--np")
     specs = None if ny is None else [bin_spec_option(ny, np_)]
-    try:
-        with curate_mapper(workers, scheduler, prefix="export") as mapper:
-            s = export_store(
-                store, out, format=format_, specs=specs, objects_per_shard=objects_per_shard,
-                include_empty=include_empty, mapper=mapper,
-            )
-    except (AcbinsError, OSError) as exc:
-        _fail(exc)
+    with curate_mapper(workers, scheduler, prefix="export") as mapper:
+        s = export_store(
+            store, out, format=format_.value, specs=specs, objects_per_shard=objects_per_shard,
+            include_empty=include_empty, mapper=mapper,
+        )
     if json_:
         d = {k: getattr(s, k) for k in ("format", "shards", "objects", "views", "bytes")}
         typer.echo(json.dumps({"path": str(s.path), **d, "seconds": s.seconds}, indent=2))

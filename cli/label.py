@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
-from acbins.pipeline.summary import EXIT_USAGE
+from acbins.errors import UsageError
 
 
 def label(
@@ -53,22 +53,16 @@ def label(
     in use).
     """
     from acbins.cli.console import bin_spec_option, console, progress_callback
-    from acbins.errors import AcbinsError
     from acbins.pipeline.label import run_label
 
     if workers is not None and scheduler:
-        console.print("[red]error:[/red] give --workers or --scheduler, not both")
-        raise typer.Exit(EXIT_USAGE)
+        raise UsageError("give --workers or --scheduler, not both")
     spec = bin_spec_option(ny, np_)
-    try:
-        with progress_callback(f"label {spec.name}", disable=json_ or no_progress) as tick:
-            s = run_label(
-                store, spec, overwrite=overwrite, workers=workers, scheduler=scheduler,
-                engine="cluster" if cluster else "auto", progress=tick,
-            )
-    except (AcbinsError, ValueError, OSError) as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
-        raise typer.Exit(EXIT_USAGE) from None
+    with progress_callback(f"label {spec.name}", disable=json_ or no_progress) as tick:
+        s = run_label(
+            store, spec, overwrite=overwrite, workers=workers, scheduler=scheduler,
+            engine="cluster" if cluster else "auto", progress=tick,
+        )
     if json_:
         typer.echo(json.dumps(s.as_dict(), indent=2))
     else:

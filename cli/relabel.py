@@ -10,7 +10,9 @@ from typing import Annotated
 
 import typer
 
-from acbins.pipeline.summary import EXIT_USAGE
+from acbins.cli.console import choice_option
+from acbins.errors import UsageError
+from acbins.grasps.judges import JudgeName
 
 MAX_LISTED = 20
 
@@ -21,8 +23,10 @@ def relabel(
         Path, typer.Option("--out", "-o", help="The Acronym-style folder to write (or resume).")
     ],
     judge: Annotated[
-        str, typer.Option(help="physics (MuJoCo shake test, quality 'mujoco') or oracle.")
-    ] = "physics",
+        JudgeName,
+        choice_option(JudgeName, "--judge", "physics (MuJoCo shake test, quality 'mujoco') or "
+                      "oracle."),
+    ] = JudgeName.physics,
     workers: Annotated[
         int | None, typer.Option(help="Local worker processes (default: the core count).")
     ] = None,
@@ -56,18 +60,13 @@ def relabel(
     Exit status 0: every object is done. 3: some failed (recorded in DIR/.acbins-relabel/failed
     with stage and error; a re-run retries them). 2: refused."""
     from acbins.cli.console import console
-    from acbins.pipeline.relabel import RelabelRefused, run_relabel
+    from acbins.pipeline.relabel import run_relabel
 
     if workers is not None and scheduler:
-        console.print("[red]error:[/red] give --workers or --scheduler, not both")
-        raise typer.Exit(EXIT_USAGE)
-    try:
-        summary = run_relabel(source, out, judge=judge, workers=workers, scheduler=scheduler,
-                              limit=limit, max_grasps=max_grasps, cache_dir=cache_dir,
-                              overwrite=overwrite)
-    except (RelabelRefused, OSError) as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
-        raise typer.Exit(EXIT_USAGE) from None
+        raise UsageError("give --workers or --scheduler, not both")
+    summary = run_relabel(source, out, judge=judge.value, workers=workers, scheduler=scheduler,
+                          limit=limit, max_grasps=max_grasps, cache_dir=cache_dir,
+                          overwrite=overwrite)
     if json_:
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:

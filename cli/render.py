@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.pipeline.summary import EXIT_USAGE
+from acbins.errors import AcbinsError, UsageError
 from acbins.store.schema import RenderSettings
 
 MAX_LISTED = 20
@@ -120,13 +120,12 @@ def render(
     refused (a store made with other settings, a store in use by another run, an unusable
     source, bad options).
     """
-    from acbins.cli.console import console, progress_callback
-    from acbins.errors import AcbinsError, validation_message
+    from acbins.cli.console import progress_callback
+    from acbins.errors import validation_message
     from acbins.pipeline.render import run_render
 
     if workers is not None and scheduler:
-        console.print("[red]error:[/red] give --workers or --scheduler, not both")
-        raise typer.Exit(EXIT_USAGE)
+        raise UsageError("give --workers or --scheduler, not both")
     settings = dict(
         views=views, grasps=grasps, points=points, width=width, height=height,
         yfov_deg=yfov, distance=distance, seed=seed, backend=backend.value,
@@ -138,10 +137,11 @@ def render(
                 source, out, settings, workers=workers, scheduler=scheduler, limit=limit,
                 overwrite=overwrite, progress=tick, allow_outside_source=allow_outside_source,
             )
-    except (AcbinsError, ValueError, OSError) as exc:
+    except ValueError as exc:
+        if isinstance(exc, AcbinsError):
+            raise
         # a bad option is one sentence naming it, not pydantic's report with its links
-        console.print(f"[red]error:[/red] {validation_message(exc, OPTIONS)}", highlight=False)
-        raise typer.Exit(EXIT_USAGE) from None
+        raise UsageError(validation_message(exc, OPTIONS)) from None
     if json_:
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:

@@ -57,12 +57,8 @@ def sample(
 
     points = load_cloud(cloud)
     loaded = load_run(run, device)
-    try:
-        g = parse_gravity(gravity)
-        asked = choose_bins(loaded.spec, points, bins, n, g, sample_rng(seed))
-    except ValueError as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
-        raise typer.Exit(2) from None
+    g = parse_gravity(gravity)
+    asked = choose_bins(loaded.spec, points, bins, n, g, sample_rng(seed))
     ev = load_run(evaluator, device) if evaluator is not None else None
     res = sample_grasps(loaded, points, asked, ev, seed)
     save_samples(out, loaded, res)

@@ -25,7 +25,7 @@ def show(
 ) -> None:
     """Draw one view: its point cloud, its grasps coloured by bin, and the bins' sphere."""
     from acbins.cli.console import bin_spec_option
-    from acbins.errors import AcbinsError
+    from acbins.errors import PathError
     from acbins.store import open_store
     from acbins.viz.show import resolve_object, show_view
 
@@ -48,13 +48,9 @@ def show(
             write_html(st, index, spec, html, view=view, max_grasps=max_grasps, failed=failed,
                        seed=seed)  # fmt: skip
             typer.echo(f"wrote {html}")
-    except AcbinsError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
     except OSError as e:  # a read-only or full folder: one sentence, not a traceback
         where = e.filename or out or html
-        typer.echo(f"error: {where}: cannot write the picture ({e.strerror or e})", err=True)
-        raise typer.Exit(2) from None
+        raise PathError(where, f"cannot write the picture ({e.strerror or e})") from None
 
 
 def picture_path(out: Path, store: Path, suffix: str = ".png") -> Path:

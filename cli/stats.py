@@ -146,24 +146,19 @@ def stats(
 ) -> None:
     """Objects, views, grasps and per-bin counts of a store: what to check before training."""
     from acbins.cli.console import bin_spec_option
-    from acbins.errors import AcbinsError
+    from acbins.errors import PathError
     from acbins.store import open_store
     from acbins.store.stats import compute_stats
 
     spec = bin_spec_option(ny, np_)
-    try:
-        s = compute_stats(open_store(store), spec)
-    except AcbinsError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
+    s = compute_stats(open_store(store), spec)
     if plot is not None:
         from acbins.viz.plots import plot_stats
 
         try:
             plot_stats(s, plot)
         except OSError as e:  # a read-only or full folder: one sentence, not a traceback
-            typer.echo(f"error: {plot}: cannot write the plot ({e.strerror or e})", err=True)
-            raise typer.Exit(2) from None
+            raise PathError(plot, f"cannot write the plot ({e.strerror or e})") from None
     if json_:
         typer.echo(json.dumps(s, indent=2))
     else:

@@ -9,7 +9,8 @@ from typing import Annotated
 
 import typer
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+from acbins.cli.console import choice_option
+from acbins.grasps.judges import JudgeName
 
 
 def synth(
@@ -63,10 +64,11 @@ def synth(
         ),
     ] = 2000,
     judge: Annotated[
-        str,
-        typer.Option(help="Who labels the grasps: oracle (geometric, fast) or physics (MuJoCo "
-                     "shake test; concave meshes are decomposed once, minutes each)."),
-    ] = "oracle",
+        JudgeName,
+        choice_option(JudgeName, "--judge", "Who labels the grasps: oracle (geometric, fast) "
+                      "or physics (MuJoCo shake test; concave meshes are decomposed once, "
+                      "minutes each)."),
+    ] = JudgeName.oracle,
     overwrite: Annotated[
         bool,
         typer.Option(
@@ -85,7 +87,7 @@ def synth(
     from rich.table import Table
 
     from acbins.cli.console import console, fmt_rate, progress_bar
-    from acbins.errors import SourceError
+    from acbins.errors import EXIT_INCOMPLETE
     from acbins.synth.build import Failure, synth_folder
 
     with progress_bar() as bar:
@@ -95,14 +97,10 @@ def synth(
             name = item.object if isinstance(item, Failure) else item.id
             bar.update(task, completed=done, total=total, description=f"synth {name[:40]}")
 
-        try:
-            report = synth_folder(
-                out, objects=objects, seed=seed, meshes=meshes, scale=scale, grasps=grasps,
-                overwrite=overwrite, progress=advance, judge=judge,
-            )
-        except (FileExistsError, SourceError, ValueError) as exc:
-            console.print(f"[red]error:[/red] {exc}", highlight=False)
-            raise typer.Exit(EXIT_USAGE) from None
+        report = synth_folder(
+            out, objects=objects, seed=seed, meshes=meshes, scale=scale, grasps=grasps,
+            overwrite=overwrite, progress=advance, judge=judge.value,
+        )
 
     table = Table(title=f"acbins synth -> {out}")
     # ids and paths are what a user copies: fold long ones, never cut them
@@ -132,4 +130,4 @@ def synth(
         for f_ in report.failures:
             failed.add_row(f_.object, f_.error)
         console.print(failed)
-        raise typer.Exit(EXIT_FAILED)
+        raise typer.Exit(EXIT_INCOMPLETE)

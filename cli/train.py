@@ -9,8 +9,8 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
-from acbins.model.config import TrainConfig
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option
+from acbins.model.config import KLScheduleKind, SelectBy, TrainConfig
 
 _D = TrainConfig(store="")  # the defaults of the options below: one home, the config type
 
@@ -70,10 +70,10 @@ def train(
         ),
     ] = None,
     kl_schedule: Annotated[
-        str | None,
-        typer.Option(
-            "--kl-schedule",
-            help="constant (the papers': eta always), warmup (linear from 0 over --kl-warmup "
+        KLScheduleKind | None,
+        choice_option(
+            KLScheduleKind, "--kl-schedule",
+            "constant (the papers': eta always), warmup (linear from 0 over --kl-warmup "
             "steps) or cyclical (ramps over --kl-ramp of every --kl-cycle steps). Default: "
             "warmup for GoNet (with --free-bits 0.5: docs/evaluation/issue13), constant for "
             "GraspNet; the papers' GoNet: --kl-schedule constant --kl-warmup 0 --free-bits 0.",
@@ -102,14 +102,14 @@ def train(
         ),
     ] = _D.point_order,
     select: Annotated[
-        str,
-        typer.Option(
-            "--select",
-            help="best.pt by: sample_auc (held-out success-coverage AUC of samples judged by "
+        SelectBy,
+        choice_option(
+            SelectBy, "--select",
+            "best.pt by: sample_auc (held-out success-coverage AUC of samples judged by "
             "the oracle), loss, or auto (sample_auc for GoNet/GraspNet when the store's meshes "
             "are reachable, else loss).",
         ),
-    ] = _D.select,
+    ] = SelectBy(_D.select),
     select_min_in_bin: Annotated[
         float,
         typer.Option(
@@ -172,24 +172,22 @@ def train(
     Ctrl-C saves last.pt at the current step; --resume continues from it.
     """
     from acbins.cli.console import bin_spec_option, console, progress_bar
-    from acbins.model.train import Trainer, TrainError, defaults_text, preset_config
+    from acbins.errors import EXIT_INTERRUPTED
+    from acbins.model.train import Trainer, defaults_text, preset_config
 
     cfg = preset_config(
         preset.value, store=str(store), model=model.value, out=str(out),
         bins=bin_spec_option(ny, np_),
         epochs=epochs, batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight,
-        kl_warmup=kl_warmup, kl_schedule=kl_schedule, kl_cycle=kl_cycle, kl_ramp=kl_ramp,
-        free_bits=free_bits, point_order=point_order, select=select,
+        kl_warmup=kl_warmup, kl_cycle=kl_cycle,
+        kl_schedule=None if kl_schedule is None else kl_schedule.value, kl_ramp=kl_ramp,
+        free_bits=free_bits, point_order=point_order, select=select.value,
         select_min_in_bin=select_min_in_bin,
         monitor_views=monitor_views, amp=amp, validation=validation,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
-    try:
-        trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
-                          held_out_monitor=True, monitor_evaluator=monitor_evaluator)  # fmt: skip
-    except TrainError as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
-        raise typer.Exit(2) from None
+    trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
+                      held_out_monitor=True, monitor_evaluator=monitor_evaluator)  # fmt: skip
     console.print(defaults_text(cfg), highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
@@ -205,6 +203,6 @@ def train(
     except KeyboardInterrupt:
         path = trainer.save()
         console.print(f"interrupted: saved {path}; continue with --resume", highlight=False)
-        raise typer.Exit(130) from None
+        raise typer.Exit(EXIT_INTERRUPTED) from None
     console.print(f"done: {out / 'last.pt'}, best {out / 'best.pt'}", highlight=False)
 

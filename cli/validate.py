@@ -27,6 +27,7 @@ def validate(
     ),
 ) -> None:
     """Check a store against its schema and against itself; name every defect."""
+    from acbins.errors import EXIT_INCOMPLETE, UsageError
     from acbins.store.errors import StoreVersionError
     from acbins.store.validate import check_schemas
     from acbins.store.validate import validate as run_validate
@@ -36,8 +37,7 @@ def validate(
             store, sample=None if all_views else sample, seed=seed, meshes=not no_meshes
         )
     except StoreVersionError as e:
-        typer.echo(f"refused: {e}", err=True)
-        raise typer.Exit(2) from None
+        raise UsageError(f"refused: {e}") from None
     if schemas is not None:
         defects += check_schemas(schemas)
     if not defects:
@@ -46,4 +46,4 @@ def validate(
     typer.echo(f"{store}: {len(defects)} defect{'s' * (len(defects) != 1)}")
     for d in defects:
         typer.echo(f"  {d}")
-    raise typer.Exit(1)
+    raise typer.Exit(EXIT_INCOMPLETE)

@@ -37,7 +37,7 @@ def view(
     """Serve a local web viewer of STORE: pick an object and a view, see its cloud, mesh and
     grasps (by bin or success), filter by bin, success and count, see the bin grid."""
     from acbins.cli.console import bin_spec_option, console
-    from acbins.errors import AcbinsError
+    from acbins.errors import AcbinsError, UsageError
     from acbins.viz import scene as S
     from acbins.viz.viewer import DatasetViewer, ViewerOptions
 
@@ -45,21 +45,17 @@ def view(
     if cloud is not None and sample is None:
         raise typer.BadParameter("--cloud is the cloud of a --sample file; give --sample too")
     opts = ViewerOptions(spec=spec, view=view_, max_count=max_count)
-    try:
-        if sample is not None:
-            opts.sample = S.load_sample(sample)
-            if cloud is not None:
-                from acbins.model.sample import load_cloud
+    if sample is not None:
+        opts.sample = S.load_sample(sample)
+        if cloud is not None:
+            from acbins.model.sample import load_cloud
 
-                opts.sample_cloud = load_cloud(cloud)
-        if evaluation is not None:
-            from acbins.evaluate.samples import open_samples
+            opts.sample_cloud = load_cloud(cloud)
+    if evaluation is not None:
+        from acbins.evaluate.samples import open_samples
 
-            opts.trials = S.load_trials(evaluation)
-            opts.trial_samples = open_samples(evaluation)  # None: the report saved none
-    except AcbinsError as e:
-        console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
+        opts.trials = S.load_trials(evaluation)
+        opts.trial_samples = open_samples(evaluation)  # None: the report saved none
 
     def log(msg: str) -> None:
         console.print(msg, highlight=False, markup=False, soft_wrap=True)
@@ -79,10 +75,7 @@ def view(
     try:
         viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log)
     except OSError as e:  # the address cannot be bound at all
-        console.print(
-            f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False, soft_wrap=True
-        )
-        raise typer.Exit(2) from None
+        raise UsageError(f"cannot serve on {host}:{port}: {e}") from None
     if notice is not None and viewer.error is None:
         viewer.report(notice)  # in the page and in the terminal
     bound = viewer.server.get_port()  # viser moves on to the next free port when one is taken

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from acbins import __version__
+from acbins.errors import UsageError
 from acbins.grasps.judges import JUDGE_NAMES, QUALITY, JudgeName
 from acbins.pipeline import engine
 from acbins.pipeline.summary import RunSummary
@@ -40,7 +41,7 @@ STATE_DIR = ".acbins-relabel"
 STAGE_READ, STAGE_JUDGE, STAGE_WRITE = "read", "judge", "write"
 
 
-class RelabelRefused(ValueError):
+class RelabelRefused(UsageError):
     """The run was refused (bad folders, or ``DIR`` made with other settings)."""
 
 

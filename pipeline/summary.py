@@ -1,20 +1,18 @@
-"""Exit codes of the pipeline's commands, the stage names failures are recorded with, and what
-their run summaries share."""
+"""The exit code of a pipeline run (codes: :mod:`acbins.errors`), the stage names failures are
+recorded with, and what their run summaries share."""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from acbins.errors import EXIT_FAILED, EXIT_OK
+
 STAGE_PLAN = "plan"
 STAGE_RENDER = "render"
 STAGE_TRANSFORM = "transform"
 STAGE_WRITE = "write"
 STAGE_LABEL = "label"
-
-EXIT_OK = 0  # every object is done
-EXIT_USAGE = 2  # refused: bad options, a store made with other settings, a store in use, ...
-EXIT_FAILED = 3  # some objects failed; each is recorded in the store, the others are written
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import typer
 from model_helpers import TINY
 from store_factory import labels_from_grasps7, make_store, object_data, object_entry, sphere
 from typer.testing import CliRunner
@@ -19,7 +18,7 @@ from typer.testing import CliRunner
 import acbins.store as S
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.cli.evaluate import evaluate
+from acbins.cli.app import app
 from acbins.evaluate import aggregate as A
 from acbins.evaluate import methods as Mth
 from acbins.evaluate import run as R
@@ -171,9 +170,6 @@ def test_trial_metrics_hand_made():
 
 def test_evaluate_cli(setup, tmp_path, monkeypatch):
     monkeypatch.setattr(S.Store, "mesh", lambda store, i: sphere(i))
-    app = typer.Typer()
-    app.command("evaluate")(evaluate)
-    app.command("noop")(lambda: None)  # two commands: typer keeps the command name
     out = tmp_path / "rep"
     res = CliRunner().invoke(
         app,
@@ -261,9 +257,6 @@ def test_evaluate_cli_workers_and_ablation(tmp_path, monkeypatch):
         return _hand_result(["y8p4", "y4p2"])
 
     monkeypatch.setattr(R, "run_evaluation", fake)
-    app = typer.Typer()
-    app.command("evaluate")(evaluate)
-    app.command("noop")(lambda: None)
     out = tmp_path / "rep"
     args = ["evaluate", "s.zarr", "--gonet", "a", "--gonet", "b", "--graspnet", "g",
             "--evaluator", "e", "--out", str(out)]  # fmt: skip

@@ -197,14 +197,9 @@ def test_bench_train_times_the_amp_path_on_the_cpu():
 
 
 def test_train_cli_takes_the_schedule_options_and_refuses_bad_ones(store, tmp_path):
-    import typer
     from typer.testing import CliRunner
 
-    from acbins.cli.train import train
-
-    app = typer.Typer()
-    app.command("train")(train)
-    app.command("noop")(lambda: None)
+    from acbins.cli.app import app
     base = ["train", str(store), "--preset", "cpu-small", "--device", "cpu", "--epochs", "1"]
     bad = CliRunner().invoke(app, [*base, "--kl-schedule", "warmup", "--kl-warmup", "0",
                                    "--out", str(tmp_path / "a")])  # fmt: skip

@@ -5,13 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-import typer
 from store_factory import make_store
 from typer.testing import CliRunner
 
 from acbins.bins import BinSpec
-from acbins.cli.sample import sample
-from acbins.cli.train import train
+from acbins.cli.app import app
 from acbins.model.sample import choose_bins, load_cloud, load_run, sample_grasps
 
 torch.set_num_threads(1)
@@ -47,9 +45,6 @@ def test_load_cloud_formats(tmp_path):
 
 def test_train_then_sample_cli(tmp_path):
     store = make_store(tmp_path / "s.zarr", n_objects=3, n_grasps=20).path
-    app = typer.Typer()
-    app.command("train")(train)
-    app.command("sample")(sample)
     runner = CliRunner()
     for kind in ("gonet", "evaluator"):
         res = runner.invoke(

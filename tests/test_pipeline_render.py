@@ -12,10 +12,10 @@ from zarr.storage import LocalStore
 
 import acbins.store as S
 from acbins import se3
+from acbins.errors import EXIT_FAILED, EXIT_OK
 from acbins.pipeline import engine
 from acbins.pipeline import render as render_mod
 from acbins.pipeline.render import run_render
-from acbins.pipeline.summary import EXIT_FAILED, EXIT_OK
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.store import StoreLocked, StoreMismatch, store_lock
 

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import typer
 from matplotlib.image import imread
 from store_factory import labels_from_grasps7, make_store
 from typer.testing import CliRunner
 
 from acbins.bins import BinSpec
-from acbins.cli.show import show as show_command
+from acbins.cli.app import app
 from acbins.store import StoreError
 from acbins.viz.show import (
     MARKER_POINTS,
@@ -26,12 +25,6 @@ from acbins.viz.show import (
 def fs(tmp_path_factory):
     p = tmp_path_factory.mktemp("show") / "s.zarr"
     return make_store(p, n_objects=3, n_grasps=40, n_points=256, pending=(2,))
-
-
-def cli():
-    app = typer.Typer()
-    app.command()(show_command)
-    return app
 
 
 def test_bin_colours_are_distinct_and_follow_yaw():
@@ -91,10 +84,10 @@ def test_resolve_object(fs):
 def test_cli(fs, tmp_path):
     out = tmp_path / "c.png"
     args = [str(fs.path), "--object", fs.objects[1].id, "--view", "2", "--out", str(out)]
-    r = CliRunner().invoke(cli(), [*args, "--ny", "16", "--np", "8", "--failed"])
+    r = CliRunner().invoke(app, ["show", *args, "--ny", "16", "--np", "8", "--failed"])
     assert r.exit_code == 0, r.output
     assert imread(out).shape[0] > 200
-    r = CliRunner().invoke(cli(), [str(fs.path), "--object", "2", "--out", str(out)])
+    r = CliRunner().invoke(app, ["show", str(fs.path), "--object", "2", "--out", str(out)])
     assert r.exit_code == 2 and "no done-record" in r.output  # object 2 is pending
-    r = CliRunner().invoke(cli(), [*args, "--np", "0"])
+    r = CliRunner().invoke(app, ["show", *args, "--np", "0"])
     assert r.exit_code == 2 and "pitch bins (--np)" in r.output

@@ -6,13 +6,12 @@ import json
 
 import numpy as np
 import pytest
-import typer
 from matplotlib.image import imread
 from store_factory import make_store
 from typer.testing import CliRunner
 
 from acbins.bins import BinSpec
-from acbins.cli.stats import stats as stats_command
+from acbins.cli.app import app
 from acbins.store.stats import compute_stats
 
 
@@ -20,12 +19,6 @@ from acbins.store.stats import compute_stats
 def fs(tmp_path):
     # objects 0 and 2 done (2 is the test split), 1 failed, 3 pending
     return make_store(tmp_path / "s.zarr", n_objects=4, failed=(1,), pending=(3,))
-
-
-def cli():
-    app = typer.Typer()
-    app.command()(stats_command)
-    return app
 
 
 def test_object_view_and_grasp_numbers(fs):
@@ -107,14 +100,14 @@ def test_empty_store_has_no_medians(tmp_path):
 
 
 def test_cli_json_equals_library(fs):
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "8", "--np", "4", "--json"])
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--ny", "8", "--np", "4", "--json"])
     assert r.exit_code == 0, r.output
     assert json.loads(r.output) == compute_stats(fs.open(), BinSpec(8, 4))
 
 
 def test_cli_table_and_plot(fs, tmp_path):
     png = tmp_path / "plots" / "stats.png"
-    r = CliRunner().invoke(cli(), [str(fs.path), "--plot", str(png)], env={"COLUMNS": "200"})
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--plot", str(png)], env={"COLUMNS": "200"})
     assert r.exit_code == 0, r.output
     assert "synthetic failure of object 1" in r.output
     assert "successful grasps per bin" in r.output and "empty bins:" in r.output
@@ -125,10 +118,11 @@ def test_cli_table_and_plot(fs, tmp_path):
 
 def test_cli_plot_without_labels_and_bad_inputs(fs, tmp_path):
     png = tmp_path / "s.png"
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "16", "--np", "8", "--plot", str(png)])
+    args = ["stats", str(fs.path), "--ny", "16", "--np", "8", "--plot", str(png)]
+    r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     assert "labels y16p8 are not in the store" in r.output and imread(png).size > 0
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "0"])
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--ny", "0"])
     assert r.exit_code == 2 and "yaw bins (--ny)" in r.output
-    r = CliRunner().invoke(cli(), [str(tmp_path / "nothing.zarr")])
+    r = CliRunner().invoke(app, ["stats", str(tmp_path / "nothing.zarr")])
     assert r.exit_code == 2 and "no zarr store here" in r.output

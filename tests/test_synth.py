@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-import typer
 from typer.testing import CliRunner
 
+from acbins.cli.app import app
 from acbins.grasps.oracle import GraspOracle
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files
@@ -185,19 +185,10 @@ def test_obj_bytes_are_stable_and_round_trip(tmp_path):
 # --- the command -----------------------------------------------------------------------------
 
 
-def _app() -> typer.Typer:
-    from acbins.cli.synth import synth
-
-    app = typer.Typer()
-    app.command("synth")(synth)
-    app.command("noop")(lambda: None)  # two commands, so "synth" is a subcommand as in acbins
-    return app
-
-
 def test_cli_writes_and_summarises(tmp_path):
     out = tmp_path / "out"
     result = CliRunner().invoke(
-        _app(),
+        app,
         ["synth", str(out), "--objects", "2", "--seed", "1", "--grasps", "60"],
         env={"COLUMNS": "300"},
     )
@@ -207,7 +198,7 @@ def test_cli_writes_and_summarises(tmp_path):
     for f in list_grasp_files(out):
         assert f.stem in result.output  # whole ids, not cut short
     # a second run into the same folder is refused without --overwrite
-    again = CliRunner().invoke(_app(), ["synth", str(out), "--objects", "1", "--grasps", "10"])
+    again = CliRunner().invoke(app, ["synth", str(out), "--objects", "1", "--grasps", "10"])
     assert again.exit_code == 2 and "overwrite" in again.output
 
 
@@ -217,7 +208,7 @@ def test_cli_exit_code_1_when_an_object_fails(tmp_path):
     trimesh.creation.box(extents=[0.04, 0.05, 0.06]).export(meshes / "good.stl")
     (meshes / "bad.ply").write_bytes(b"ply\nnonsense")
     result = CliRunner().invoke(
-        _app(),
+        app,
         ["synth", str(tmp_path / "out"), "--meshes", str(meshes), "--grasps", "40"],
         env={"COLUMNS": "300"},
     )
@@ -227,7 +218,7 @@ def test_cli_exit_code_1_when_an_object_fails(tmp_path):
 
 
 def test_cli_help_documents_the_exit_codes():
-    result = CliRunner().invoke(_app(), ["synth", "--help"])
+    result = CliRunner().invoke(app, ["synth", "--help"])
     assert result.exit_code == 0
     assert "--meshes" in result.output and "--overwrite" in result.output
     assert "some objects failed" in " ".join(result.output.split())

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
 import zarr
 from store_factory import make_store
 from typer.testing import CliRunner
@@ -18,7 +17,7 @@ from zarr.storage import LocalStore
 import acbins.store as S
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.cli.validate import validate as validate_command
+from acbins.cli.app import app
 from acbins.store.validate import Defect, check_schemas, format_report, label_mismatches, validate
 
 SCHEMAS = Path(__file__).resolve().parents[1] / "schemas"
@@ -52,15 +51,10 @@ def report(path: Path, **kw) -> str:
     return format_report(validate(path, **kw))
 
 
-def cli():
-    app = typer.Typer()
-    app.command()(validate_command)
-    return app
-
-
 def test_the_factory_store_is_valid(fs):
     assert validate(fs.path, sample=None) == []
-    r = CliRunner().invoke(cli(), [str(fs.path), "--all-views", "--schemas", str(SCHEMAS)])
+    args = ["validate", str(fs.path), "--all-views", "--schemas", str(SCHEMAS)]
+    r = CliRunner().invoke(app, args)
     assert r.exit_code == 0 and "valid" in r.output
 
 
@@ -91,14 +85,14 @@ def test_newer_major_version_is_refused(fs):
     edit_json(fs.path / "zarr.json", lambda d: d["attributes"].update(format_version="2.0.0"))
     with pytest.raises(S.StoreVersionError, match="newer than this acbins reads"):
         validate(fs.path)
-    r = CliRunner().invoke(cli(), [str(fs.path)])
+    r = CliRunner().invoke(app, ["validate", str(fs.path)])
     assert r.exit_code == 2 and "refused" in r.output and "upgrade acbins" in r.output
 
 
 def test_not_a_store(tmp_path):
     (d,) = validate(tmp_path)
     assert "no zarr store here" in str(d)
-    r = CliRunner().invoke(cli(), [str(tmp_path)])
+    r = CliRunner().invoke(app, ["validate", str(tmp_path)])
     assert r.exit_code == 1 and "no zarr store here" in r.output
 
 
@@ -321,7 +315,7 @@ def test_cli_names_every_defect(fs, tmp_path):
     (fs.path / "views/grasps/c/2/0/0").unlink()
     bad = tmp_path / "schemas"
     bad.mkdir()
-    r = CliRunner().invoke(cli(), [str(fs.path), "--schemas", str(bad)])
+    r = CliRunner().invoke(app, ["validate", str(fs.path), "--schemas", str(bad)])
     assert r.exit_code == 1
     ds = validate(fs.path) + check_schemas(bad)
     assert f"{len(ds)} defects" in r.output

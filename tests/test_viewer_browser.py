@@ -26,11 +26,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
 from store_factory import make_store
 from typer.testing import CliRunner
 
-from acbins.cli.show import show as show_command
+from acbins.cli.app import app
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 # software WebGL in a headless browser without a GPU (viser's three.js needs WebGL)
@@ -244,9 +243,7 @@ def test_view_of_a_missing_then_a_failed_object_says_why(browser, small_store):
 
 # --- show --html --------------------------------------------------------------------------------
 def write_html(store: Path, out: Path, *args: str) -> Path:
-    app = typer.Typer()
-    app.command()(show_command)
-    r = CliRunner().invoke(app, [str(store), "--object", "0", "--html", str(out), *args])
+    r = CliRunner().invoke(app, ["show", str(store), "--object", "0", "--html", str(out), *args])
     assert r.exit_code == 0, r.output
     return out
 

@@ -330,15 +330,9 @@ def test_viewer_of_a_missing_store_serves_the_reason(tmp_path):
 
 # --- the CLI's refusals ---------------------------------------------------------------------------
 def test_cli_refusals(fs, tmp_path):
-    import typer
     from typer.testing import CliRunner
 
-    from acbins.cli.show import show
-    from acbins.cli.view import view
-
-    app = typer.Typer()
-    app.command("show")(show)
-    app.command("view")(view)
+    from acbins.cli.app import app
     r = CliRunner().invoke(app, ["show", str(fs.path), "--object", "0"])
     assert r.exit_code == 2 and "--out FILE.png, --html FILE.html or both" in r.output
     r = CliRunner().invoke(app, ["show", str(fs.path), "--object", "2", "--html", "x.html"])

@@ -46,13 +46,13 @@ import numpy as np
 from acbins.bins import BinSpec
 from acbins.curate.derive import Mapper, _read, local_mapper
 from acbins.curate.errors import CurateError
+from acbins.curate.formats import FORMATS
 from acbins.curate.output import check_output
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
 from acbins.store.lineage import store_identity
 from acbins.store.lock import store_lock
 from acbins.store.reader import Store
 
-FORMATS: tuple[str, ...] = ("webdataset", "parquet")
 OBJECTS_PER_SHARD = 10  # ~1000 views, ~45 MB of tar at V=100, G=1000, N=1024
 EXPORT_VERSION = "1.0.0"
 _BLOCK = tarfile.BLOCKSIZE

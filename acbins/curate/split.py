@@ -10,14 +10,23 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Sequence
+from enum import StrEnum
 from typing import Literal
 
 import numpy as np
 
 from acbins.curate.errors import CurateError
 
+
+class SplitBy(StrEnum):
+    """What a split holds out: objects, or whole categories (unseen categories)."""
+
+    object = "object"
+    category = "category"
+
+
 By = Literal["object", "category"]
-BY: tuple[str, ...] = ("object", "category")
+BY: tuple[str, ...] = tuple(b.value for b in SplitBy)
 
 
 def _rank(keys: Sequence[str], seed: int) -> np.ndarray:

@@ -23,10 +23,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import trimesh
 
 from acbins.grasps.judges import (
     JUDGE_NAMES,
@@ -35,6 +34,9 @@ from acbins.grasps.judges import (
     check_available,
     make_judge,
 )
+
+if TYPE_CHECKING:  # the CLI reads EvaluateJudge for --help: no trimesh then
+    import trimesh
 
 
 class EvaluateJudge(StrEnum):

@@ -28,10 +28,11 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from acbins.evaluate.choices import METHODS
+
 MAX_TRANSLATION_STEP = 0.01  # m per gradient step (6-DOF GraspNet)
 MAX_ROTATION_STEP = 0.1  # rad per gradient step
 METROPOLIS_SIGMA = (0.005, 0.05)  # m, rad: proposal spreads
-METHODS = ("gradient", "metropolis")
 
 LogitFn = Callable[[torch.Tensor], torch.Tensor]  # (M, 7) grasps -> (M,) success logits
 

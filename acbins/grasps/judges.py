@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from acbins.errors import UsageError
+
 if TYPE_CHECKING:  # fcl and trimesh load on first use: the CLI reads JudgeName for --help
     import trimesh
 
@@ -47,7 +49,7 @@ QUALITY: dict[str, str] = {"oracle": "oracle", "physics": "mujoco"}
 PHYSICS_JUDGE = ("acbins.sim.judge", "PhysicsJudge")
 
 
-class JudgeUnavailable(ValueError):
+class JudgeUnavailable(UsageError):
     """The asked judge is unknown, or cannot be used here (the physics judge not installed)."""
 
 

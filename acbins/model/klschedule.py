@@ -24,7 +24,9 @@ from dataclasses import dataclass
 
 import torch
 
-KINDS = ("constant", "warmup", "cyclical")
+from acbins.model.config import KLScheduleKind
+
+KINDS: tuple[str, ...] = tuple(k.value for k in KLScheduleKind)
 
 
 @dataclass(frozen=True)

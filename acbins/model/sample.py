@@ -20,7 +20,7 @@ import torch
 
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.errors import SourceError
+from acbins.errors import SourceError, UsageError
 from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.evaluator import GraspEvaluator
@@ -94,9 +94,12 @@ def load_run(run: str | Path, device: str | torch.device = "cpu") -> LoadedRun:
 
 def parse_gravity(text: str | None) -> np.ndarray:
     """``"X,Y,Z"`` -> unit gravity ``(3,)`` in the camera frame (default: +y, a level camera)."""
-    g = np.asarray(DEFAULT_GRAVITY if text is None else [float(v) for v in text.split(",")])
+    try:
+        g = np.asarray(DEFAULT_GRAVITY if text is None else [float(v) for v in text.split(",")])
+    except ValueError:
+        g = np.zeros(0)
     if g.shape != (3,) or not np.isfinite(g).all() or np.linalg.norm(g) == 0:
-        raise ValueError(f"gravity must be three numbers X,Y,Z, not all zero; got {text!r}")
+        raise UsageError(f"gravity must be three numbers X,Y,Z, not all zero; got {text!r}")
     return g / np.linalg.norm(g)
 
 
@@ -122,8 +125,12 @@ def choose_bins(
     try:
         p, y = (int(v) for v in how.split(","))
     except ValueError:
-        raise ValueError(f"--bins must be pca, topdown, random or P,Y; got {how!r}") from None
-    return np.full(n, int(spec.flat(np.array([p, y]))), dtype=np.int64)
+        raise UsageError(f"--bins must be pca, topdown, random or P,Y; got {how!r}") from None
+    try:
+        flat = int(spec.flat(np.array([p, y])))
+    except ValueError as e:  # outside the run's bins
+        raise UsageError(f"--bins {how}: {e}") from None
+    return np.full(n, flat, dtype=np.int64)
 
 
 def resample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -56,7 +56,7 @@ from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset, training_sets
 from acbins.errors import AcbinsError
 from acbins.model import checkpoint
-from acbins.model.config import TrainConfig
+from acbins.model.config import SelectBy, TrainConfig
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.heldout import HeldOutSampling
 from acbins.model.losses import cvae_loss, evaluator_loss
@@ -223,7 +223,7 @@ class Trainer:
             cfg.kl  # noqa: B018 -- validates the schedule before any work
         except ValueError as e:
             raise TrainError(str(e)) from None
-        if cfg.select not in ("auto", "loss", "sample_auc"):
+        if cfg.select not in tuple(SelectBy):
             raise TrainError(f"--select must be auto, loss or sample_auc, got {cfg.select!r}")
         self.out = Path(cfg.out)
         check_run_folder(self.out, cfg.store)  # a user's folder, or the store: refused now

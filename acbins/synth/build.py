@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from acbins.errors import SourceError
+from acbins.errors import SourceError, UsageError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
 from acbins.grasps.judges import check_available, make_judge
 from acbins.grasps.oracle import GraspOracle, Reason
@@ -147,16 +147,16 @@ def synth_folder(
     (only those) are replaced. Raises :class:`SourceError` when ``meshes`` holds no mesh file.
     """
     out = Path(out)
-    check_available(judge)  # JudgeUnavailable (a ValueError) before anything is written
+    check_available(judge)  # JudgeUnavailable before anything is written
     if grasps < 1:
-        raise ValueError(f"grasps must be >= 1, got {grasps}")
+        raise UsageError(f"grasps must be >= 1, got {grasps}")
     if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+        raise UsageError(f"seed must be >= 0, got {seed}")
     if not (np.isfinite(scale) and scale > 0):
-        raise ValueError(f"scale must be a finite number > 0, got {scale}")
+        raise UsageError(f"scale must be a finite number > 0, got {scale}")
     if meshes is None:
         if objects < 1:
-            raise ValueError(f"objects must be >= 1, got {objects}")
+            raise UsageError(f"objects must be >= 1, got {objects}")
         jobs = [_builtin_job(i, seed) for i in range(objects)]
     else:
         # the two folders written (and, with overwrite, emptied) must not hold the meshes read
