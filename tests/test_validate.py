@@ -18,7 +18,8 @@ import acbins.store as S
 from acbins import se3
 from acbins.bins import BinSpec
 from acbins.cli.app import app
-from acbins.store.validate import Defect, check_schemas, format_report, label_mismatches, validate
+from acbins.store.check_labels import label_mismatches
+from acbins.store.validate import Defect, check_schemas, format_report, validate
 
 SCHEMAS = Path(__file__).resolve().parents[1] / "schemas"
 

@@ -46,6 +46,7 @@ from zarr.storage import LocalStore
 
 import acbins
 from acbins.store import integrity, layout, records
+from acbins.store.defects import CORE
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
 from acbins.store.lineage import store_counts, store_identity, sum_counts
 from acbins.store.reader import Store
@@ -59,7 +60,6 @@ from acbins.store.schema import (
 )
 from acbins.store.shards import ShardFile
 from acbins.store.table import read_column
-from acbins.store.validate import CORE
 from acbins.store.writer import create_array
 
 T = TypeVar("T")
