@@ -54,7 +54,7 @@ def measure(
     from acbins.bins import BinSpec
     from acbins.model.cvae import build_model
     from acbins.model.losses import cvae_loss
-    from acbins.model.train import PRESETS
+    from acbins.model.presets import PRESETS
     from benchmarks.common import repeat
 
     torch.manual_seed(0)

@@ -173,7 +173,8 @@ def train(
     """
     from acbins.cli.console import bin_spec_option, console, progress_bar
     from acbins.errors import EXIT_INTERRUPTED
-    from acbins.model.train import Trainer, defaults_text, preset_config
+    from acbins.model.presets import defaults_text, preset_config
+    from acbins.model.train import Trainer
 
     cfg = preset_config(
         preset.value, store=str(store), model=model.value, out=str(out),

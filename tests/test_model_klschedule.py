@@ -68,7 +68,7 @@ def test_mask_and_no_free_bits_match_the_plain_kl():
 
 
 def test_gonet_defaults_to_warmup_and_free_bits_graspnet_to_the_papers_constant():
-    from acbins.model.train import GONET_KL, preset_config
+    from acbins.model.presets import GONET_KL, preset_config
 
     g = preset_config("cpu-small", store="x", model="gonet")
     assert (g.kl_schedule, g.kl_warmup, g.free_bits) == ("warmup", 1000, 0.5) == tuple(

@@ -26,7 +26,8 @@ from acbins.model.metrics import (
     mean_grasp_baselines,
 )
 from acbins.model.pointnet2 import PointNet2
-from acbins.model.train import PRESETS, Trainer, TrainError, preset_config, read_metrics
+from acbins.model.presets import PRESETS, preset_config
+from acbins.model.train import Trainer, TrainError, read_metrics
 
 torch.set_num_threads(1)
 SPEC = BinSpec(8, 4)

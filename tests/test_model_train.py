@@ -141,7 +141,7 @@ def test_a_time_limit_stops_with_a_validation_and_resumes(store, tmp_path):
 
 
 def test_cpu_small_evaluator_has_batchnorm_and_the_grasp_frame():
-    from acbins.model.train import PRESETS
+    from acbins.model.presets import PRESETS
 
     p = PRESETS["cpu-small"]
     ev = p.model_config("evaluator", None, None)

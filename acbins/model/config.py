@@ -8,11 +8,16 @@ from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
 from acbins.bins import DEFAULT_BINS, BinSpec
+from acbins.errors import AcbinsError
 
 if TYPE_CHECKING:
     from acbins.model.klschedule import KLSchedule
 
 KL_WEIGHT = 0.01  # 6-DOF GraspNet and GoNet: constant KL weight
+
+
+class TrainError(AcbinsError):
+    """A training run that cannot start: wrong store, labels or run folder."""
 
 
 class KLScheduleKind(StrEnum):

@@ -21,7 +21,8 @@ A run folder holds ``config.json``, ``metrics.jsonl`` (one JSON object per step 
 metric of the trainer's ``sample_monitor``, :mod:`acbins.model.heldout`); ``auto`` is
 ``sample_auc`` for a CVAE with a sample monitor, else ``loss``. The KL term follows
 ``kl_schedule`` (:mod:`acbins.model.klschedule`; ``constant`` 0.01 is the papers' and the
-dataclass default; :func:`preset_config`, which the CLI uses, gives GoNet :data:`GONET_KL`);
+dataclass default; :func:`acbins.model.presets.preset_config`, which the CLI uses, gives GoNet
+:data:`~acbins.model.presets.GONET_KL`);
 the CVAEs' validations add the latent monitors of :mod:`acbins.model.monitors` (KL per
 dimension, active units, the spread of samples within one bin). ``point_order`` ``shuffle``
 (default) permutes each view's points as evaluation does (:mod:`acbins.data`). ``amp``:
@@ -43,7 +44,6 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,92 +54,22 @@ from torch.utils.data import DataLoader, Sampler
 from acbins import se3
 from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset, training_sets
-from acbins.errors import AcbinsError
 from acbins.model import checkpoint
-from acbins.model.config import SelectBy, TrainConfig
+from acbins.model.config import SelectBy, TrainConfig, TrainError
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
+from acbins.model.device import resolve_device
 from acbins.model.heldout import HeldOutSampling
 from acbins.model.losses import cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.monitors import bin_spread, latent_usage, monitor_batch
 from acbins.model.negatives import HardNegatives
 from acbins.model.plots import plot_metrics, read_metrics
-from acbins.model.pointnet2 import PointNet2Config
+from acbins.model.presets import PRESETS
 from acbins.model.run_guard import check_run_folder
 from acbins.model.sample import load_run
 from acbins.seeds import Stream, rng_for, train_torch_seed, validation_torch_seed
 from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
-
-
-class TrainError(AcbinsError):
-    """A training run that cannot start: wrong store, labels or run folder."""
-
-
-@dataclass(frozen=True)
-class Preset:
-    """A named model size with the training settings it was measured with."""
-
-    backbone: PointNet2Config
-    copies_head: bool  # the per-copy features also into the FC heads (cvae.py: a deviation)
-    lr: float
-    batch_size: int
-    grasps: int
-    about: str
-    grasp_frame: bool = False  # the evaluator's input in each grasp's frame (a deviation)
-    # The evaluator has no path from its input to its head other than PointNet++: without
-    # BatchNorm, the small net's logits hardly varied with the input (0.0418 +- 0.0002 at init)
-    # and it never left the class prior; with it, it learns (docs/evaluation/README.md).
-    evaluator_norm: bool | None = None  # None: the backbone's own setting
-
-    def model_config(self, kind: str, spec: BinSpec | None, width: float | None) -> ModelConfig:
-        bb = self.backbone if width is None else replace(self.backbone, width=float(width))
-        if kind == "evaluator" and self.evaluator_norm is not None:
-            bb = replace(bb, norm=self.evaluator_norm)
-        return ModelConfig(
-            kind, None if spec is None else spec.ny, None if spec is None else spec.np,
-            backbone=bb, copies_head=self.copies_head and kind != "evaluator",
-            grasp_frame=self.grasp_frame and kind == "evaluator",
-        )  # fmt: skip
-
-
-PRESETS: dict[str, Preset] = {
-    "paper": Preset(PointNet2Config(), False, 2e-4, 8, 64, "6-DOF GraspNet's sizes"),
-    # measured on 1 CPU core (docs/learning.md): ~1,000 grasps/s, vs ~40 at paper size x 0.125
-    "cpu-small": Preset(
-        PointNet2Config(
-            sa1=(32, 0.04, 16, (64, 64, 128)), sa2=(8, 0.08, 16, (128, 128, 256)), width=0.25,
-            norm=False,
-        ),
-        True, 1e-3, 8, 16,
-        "SA 32/16 and 8/16 centres/neighbours, width 0.25, no BatchNorm, copies into the heads"
-        ", evaluator in the grasp frame with BatchNorm",
-        grasp_frame=True,
-        evaluator_norm=True,
-    ),
-}  # fmt: skip
-
-
-# GoNet's KL defaults since issue 13's run (docs/evaluation/issue13): on 30 held-out objects,
-# 3 seeds, coverage 31.6% vs 8.2% and AUC +0.12 over the papers' constant 0.01, which
-# collapsed the posterior, at 98.8% in bin. GraspNet keeps the papers' constant weight.
-GONET_KL: dict[str, Any] = {"kl_schedule": "warmup", "kl_warmup": 1000, "free_bits": 0.5}
-
-
-def preset_config(preset: str = "paper", **given: Any) -> TrainConfig:
-    """A :class:`TrainConfig` with ``preset``'s lr, views per step, grasps per view and width
-    (and, for GoNet, :data:`GONET_KL`), overridden by the ``given`` settings that are not
-    None."""
-    if preset not in PRESETS:
-        raise TrainError(f"unknown preset {preset!r}: {', '.join(PRESETS)}")
-    p = PRESETS[preset]
-    base: dict[str, Any] = {
-        "lr": p.lr, "batch_size": p.batch_size, "grasps": p.grasps, "width": p.backbone.width
-    }  # fmt: skip
-    if given.get("model", "gonet") == "gonet":
-        base.update(GONET_KL)
-    base.update({k: v for k, v in given.items() if v is not None})
-    return TrainConfig(preset=preset, **base)
 
 
 def store_identity(store: Store) -> dict[str, Any]:
@@ -155,13 +85,6 @@ def store_identity(store: Store) -> dict[str, Any]:
     }
 
 
-def resolve_device(device: str) -> torch.device:
-    """``auto`` -> CUDA when available, else CPU."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise TrainError("--device cuda asked, but torch sees no CUDA device")
-    return torch.device(device)
 
 
 def poses_to_7(pose: torch.Tensor) -> torch.Tensor:
@@ -656,28 +579,15 @@ def _val_text(val: dict[str, Any]) -> str:
     return ", ".join(f"val {k} {v:.4f}" for k, v in val.items() if isinstance(v, int | float))
 
 
-def defaults_text(cfg: TrainConfig) -> str:
-    """The settings a run starts with, one line (printed at start)."""
-    return (
-        f"{cfg.model}: Adam lr {cfg.lr:g}, {cfg.grasps} grasps/view, {cfg.batch_size} views/step, "
-        + cfg.kl.describe()
-        + f", points {cfg.point_order}, best.pt by {cfg.select}, bins {cfg.spec.name}, preset "
-        f"{cfg.preset}, width "
-        f"{PRESETS[cfg.preset].backbone.width if cfg.width is None else cfg.width:g}, "
-        f"{cfg.epochs} epochs, seed {cfg.seed}"
-    )
 
 
 __all__ = [
     "PRESETS",
-    "Preset",
     "TrainConfig",
     "TrainError",
     "Trainer",
     "check_store",
-    "defaults_text",
     "plot_metrics",
-    "preset_config",
     "read_metrics",
     "store_identity",
 ]
