@@ -1,12 +1,16 @@
 """The import rule of DESIGN.md, as code: which part of acbins may import which.
 
-    cli -> pipeline | evaluate -> model (data, sample, viz) -> store
-        -> sources, render, grasps, synth, sim -> core (conventions, se3, bins, errors, ...)
+    cli -> pipeline | evaluate | pick -> model, data, viz, curate -> store
+        -> sources, render, sim, grasps, synth -> core (conventions, se3, bins, errors, ...)
 
 A module may import its own part and the parts of lower layers, never a higher one; pipeline
 and evaluate do not import each other, and the pipeline imports nothing of the model layer.
-Every import counts, function-level ones included; the repository's ``pipeline/`` and ``cli/``
-folders are the ``acbins.pipeline`` and ``acbins.cli`` packages.
+Where a layer has an order (:data:`ORDER`: the core, the sources layer and the model layer),
+a part imports only the parts before it in that order (``grasps`` may import ``sim`` and
+``sources``, ``synth`` may import ``grasps``; ``model`` may import ``data``; never the other
+way, and parts of one rank never import each other). Every import counts, function-level ones
+included; the repository's ``pipeline/`` and ``cli/`` folders are the ``acbins.pipeline`` and
+``acbins.cli`` packages.
 """
 
 from __future__ import annotations
@@ -22,15 +26,28 @@ LAYERS: dict[str, int] = {
          "label_kernel", "outputs"),
         0,
     ),
-    **dict.fromkeys(("sources", "render", "grasps", "synth", "sim"), 1),
+    **dict.fromkeys(("sources", "render", "sim", "grasps", "synth"), 1),
     "store": 2,
-    **dict.fromkeys(("model", "data", "sample", "viz", "curate"), 3),
-    **dict.fromkeys(("pipeline", "evaluate"), 4),
+    **dict.fromkeys(("model", "data", "viz", "curate"), 3),
+    **dict.fromkeys(("pipeline", "evaluate", "pick"), 4),
     "cli": 5,
+}  # fmt: skip
+# part -> rank within its layer, for the layers that have an order: a part imports only parts
+# of a lower rank in its own layer
+ORDER: dict[str, int] = {
+    **dict.fromkeys(("__init__", "conventions", "errors", "seeds", "progress"), 0),
+    **dict.fromkeys(("se3", "outputs"), 1),
+    **dict.fromkeys(("bins", "gripper"), 2),
+    "label_kernel": 3,
+    **dict.fromkeys(("sources", "render", "sim"), 0),
+    "grasps": 1,
+    "synth": 2,
+    "data": 0,
+    **dict.fromkeys(("model", "viz", "curate"), 1),
 }  # fmt: skip
 FORBIDDEN = {
     ("pipeline", "evaluate"), ("evaluate", "pipeline"),
-    ("pipeline", "model"), ("pipeline", "data"), ("pipeline", "sample"),
+    ("pipeline", "model"), ("pipeline", "data"),
 }  # fmt: skip
 FOLDERS = {"acbins": "acbins", "pipeline": "acbins.pipeline", "cli": "acbins.cli"}
 
@@ -117,4 +134,9 @@ def violations(root: Path) -> list[Arrow]:
                                      f"{dst} (layer {LAYERS[dst]}), a higher layer"))  # fmt: skip
                 elif (src, dst) in FORBIDDEN:
                     out.append(Arrow(rel, line, target, f"{src} never imports {dst}"))
+                elif (LAYERS[dst] == LAYERS[src] and src in ORDER and dst in ORDER
+                      and ORDER[dst] >= ORDER[src]):
+                    out.append(Arrow(rel, line, target, f"{src} (rank {ORDER[src]} of layer "
+                                     f"{LAYERS[src]}) imports {dst} (rank {ORDER[dst]}), not "
+                                     "before it"))  # fmt: skip
     return out

@@ -32,14 +32,20 @@ def test_the_check_catches_upward_and_forbidden_arrows_even_inside_functions(tmp
         "acbins/model/__init__.py": "",
         "acbins/model/y.py": "from . import z\nfrom ..store import x\n",
         "acbins/newpart.py": "",
+        "acbins/sources/__init__.py": "from acbins.grasps import oracle\n",
+        "acbins/grasps/__init__.py": "from acbins import sources\n",
+        "acbins/model/w.py": "import acbins.viz\n", "acbins/viz/__init__.py": "",
     })  # fmt: skip
     got = {(a.source, a.target) for a in violations(root)}
     assert ("acbins/store/x.py", "acbins.cli.console") in got  # function-level, upward
     assert ("acbins/data.py", "acbins.pipeline") in got  # acbins/ never imports the pipeline
     assert ("pipeline/render.py", "acbins.model.cvae") in got  # pipeline never imports model
     assert ("acbins/newpart.py", "acbins.newpart") in got  # a part the rule does not place
+    assert ("acbins/sources/__init__.py", "acbins.grasps") in got  # later in its layer's order
+    assert ("acbins/model/w.py", "acbins.viz") in got  # one rank: neither imports the other
     # allowed: downward arrows, relative imports inside a package and into a lower layer
-    assert not {s for s, _ in got} & {"pipeline/label.py", "acbins/model/y.py"}
+    assert not {s for s, _ in got} & {"pipeline/label.py", "acbins/model/y.py",
+                                      "acbins/grasps/__init__.py"}  # fmt: skip
 
 
 def test_the_check_reads_relative_imports(tmp_path):
