@@ -190,6 +190,8 @@ def train(
     trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
                       held_out_monitor=True, monitor_evaluator=monitor_evaluator)  # fmt: skip
     console.print(defaults_text(cfg), highlight=False)
+    if trainer.sets.warning:
+        console.print(f"[yellow]warning:[/yellow] {trainer.sets.warning}", highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
         f"{len(trainer.val_set)} validation views ({len(trainer.sets.validation)} objects "
