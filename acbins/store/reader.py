@@ -19,8 +19,9 @@ import zarr
 from pydantic import ValidationError
 from zarr.storage import LocalStore
 
+from acbins.errors import SourceError
 from acbins.seeds import object_seed
-from acbins.store import layout, records
+from acbins.store import layout, meshes, records
 from acbins.store.errors import StoreError, StoreVersionError
 from acbins.store.integrity import read_rows
 from acbins.store.schema import (
@@ -251,23 +252,26 @@ class Store:
         Raises :class:`~acbins.errors.SourceError` when there is no single source folder or
         it cannot be listed."""
         if self._source_files is None:
-            from acbins.store.meshes import source_files
-
-            self._source_files = source_files(self)
+            if self.attrs.source is None:
+                raise SourceError(self.path, "the store records no single source folder")
+            self._source_files = meshes.source_files(self.attrs.source.path)
         return self._source_files
 
     def source_file(self, index: int) -> Path | None:
         """Object ``index``'s grasp file in the source folder; None when not there."""
-        from acbins.store.meshes import source_file
-
-        return source_file(self, index)
+        try:
+            files = self.source_files()
+        except (OSError, ValueError):  # SourceError is a ValueError
+            return None
+        return files.get(str(self.objects.id[index]))
 
     def mesh(self, index: int) -> trimesh.Trimesh | None:
         """Object ``index``'s mesh in the object frame (scale applied), checked against its
         recorded hash; None when unreachable or changed."""
-        from acbins.store.meshes import object_mesh
-
-        return object_mesh(self, index)
+        path = self.source_file(index)
+        if path is None:
+            return None
+        return meshes.checked_mesh(path, str(self.objects.mesh_sha256[index]))
 
     @property
     def done(self) -> np.ndarray:
