@@ -10,7 +10,8 @@ from typing import Annotated
 import typer
 
 from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option
-from acbins.model.config import KLScheduleKind, SelectBy, TrainConfig
+from acbins.model.choices import KLScheduleKind, SelectBy
+from acbins.model.config import TrainConfig
 
 _D = TrainConfig(store="")  # the defaults of the options below: one home, the config type
 

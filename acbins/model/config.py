@@ -4,7 +4,6 @@ its defaults from here, so ``acbins --help`` stays fast."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
 from acbins.bins import DEFAULT_BINS, BinSpec
@@ -18,23 +17,6 @@ KL_WEIGHT = 0.01  # 6-DOF GraspNet and GoNet: constant KL weight
 
 class TrainError(AcbinsError):
     """A training run that cannot start: wrong store, labels or run folder."""
-
-
-class KLScheduleKind(StrEnum):
-    """How the KL weight moves over training (:mod:`acbins.model.klschedule`)."""
-
-    constant = "constant"
-    warmup = "warmup"
-    cyclical = "cyclical"
-
-
-class SelectBy(StrEnum):
-    """What ``best.pt`` is chosen by: the validation loss, the held-out sampling AUC, or
-    ``auto`` (the AUC for a CVAE with a sample monitor, else the loss)."""
-
-    auto = "auto"
-    loss = "loss"
-    sample_auc = "sample_auc"
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import torch
 
-from acbins.model.config import KLScheduleKind
+from acbins.model.choices import KLScheduleKind
 
 KINDS: tuple[str, ...] = tuple(k.value for k in KLScheduleKind)
 

@@ -55,7 +55,8 @@ from acbins import se3
 from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset, training_sets
 from acbins.model import checkpoint
-from acbins.model.config import SelectBy, TrainConfig, TrainError
+from acbins.model.choices import SelectBy
+from acbins.model.config import TrainConfig, TrainError
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.device import resolve_device
 from acbins.model.heldout import HeldOutSampling
