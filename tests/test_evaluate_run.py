@@ -419,3 +419,14 @@ def test_figure_grids_fill_rows_of_three_and_hide_the_rest():
         w, h = fig.get_size_inches()
         assert (w, h) == (4.0 * shape[1], 3.0 * shape[0])  # never a strip wider than 3 panels
         plt.close(fig)
+
+
+def test_the_store_finds_each_objects_source_file_and_checked_mesh(tmp_path):
+    path = make_sourced_store(tmp_path, n_objects=3, missing=(0,))
+    st = S.open(path)
+    assert st.source_file(0) is None and st.mesh(0) is None  # no grasp file of object 0
+    assert st.source_file(1).name == f"{st.objects.id[1]}.h5"
+    np.testing.assert_allclose(st.mesh(1).vertices, sphere(1).vertices, atol=1e-6)
+    obj = tmp_path / "src" / "meshes" / "Sphere" / "2.obj"
+    obj.write_text(obj.read_text() + "\n# edited\n")  # another file than the one rendered
+    assert S.open(path).mesh(2) is None
