@@ -89,10 +89,12 @@ def render(
         float, typer.Option(help="Fraction of objects held out as the test split.")
     ] = _D.split_test,
     quality: Annotated[
-        str,
-        typer.Option(help="Which grasp quality becomes grasps/success: flex (Acronym's labels) "
-                     "or one that `acbins relabel` added, e.g. mujoco. Recorded in the store."),
-    ] = _D.quality,
+        str | None,
+        typer.Option(help="Which grasp quality becomes grasps/success: flex (Acronym's labels), "
+                     "oracle or mujoco (acbins synth's, or added by `acbins relabel`). Default: "
+                     "the one the source's files hold their labels in (flex for Acronym's). "
+                     "Recorded in the store."),
+    ] = None,
     overwrite: Annotated[
         bool,
         typer.Option(help="Replace a store made with other settings instead of refusing it."),
@@ -157,11 +159,15 @@ def _print(summary) -> None:
 
     s = summary
     table = Table(title=f"acbins render -> {s.store}")
-    for col in ("objects", "done", "failed", "skipped", "pending", "seconds", "views/s"):
+    # the rate is of the compute phase only; the start-up (cluster, plan, store) is apart
+    compute = s.timings.get("compute", 0.0)
+    for col in ("objects", "done", "failed", "skipped", "pending", "start-up s", "compute s",
+                "views/s (compute)", "total s"):
         table.add_column(col, justify="right")
     table.add_row(
         str(s.objects), str(s.done), str(len(s.failed)), str(s.skipped), str(s.pending),
-        f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
+        f"{max(s.seconds - compute, 0.0):.1f}", f"{compute:.1f}", f"{s.views_per_s:.0f}",
+        f"{s.seconds:.1f}",
     )
     console.print(table)
     if s.splits:

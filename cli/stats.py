@@ -143,6 +143,9 @@ def stats(
     plot: Path | None = typer.Option(
         None, "--plot", help="Write the per-bin heatmap and histograms to this PNG."
     ),
+    quick: bool = typer.Option(
+        False, "--quick", help="Check shard files by size only, not by crc32c (no full read)."
+    ),
 ) -> None:
     """Objects, views, grasps and per-bin counts of a store: what to check before training."""
     from acbins.cli.console import bin_spec_option
@@ -151,7 +154,7 @@ def stats(
     from acbins.store.stats import compute_stats
 
     spec = bin_spec_option(ny, np_)
-    s = compute_stats(open_store(store), spec)
+    s = compute_stats(open_store(store), spec, deep=not quick)
     if plot is not None:
         from acbins.viz.plots import plot_stats
 

@@ -29,10 +29,12 @@ class Kind(StrEnum):
 
 def train(
     store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to train from.")],
-    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     out: Annotated[
-        Path, typer.Option("--out", help="Run folder: metrics.jsonl, loss.png, last/best.pt.")
-    ] = Path(_D.out),
+        Path,
+        typer.Option("--out", help="Run folder (required): metrics.jsonl, loss.png, "
+                     "last/best.pt."),
+    ],
+    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     ny: NyOption = DEFAULT_NY,
     np_: NpOption = DEFAULT_NP,
     epochs: Annotated[int, typer.Option("--epochs", min=1)] = _D.epochs,
@@ -188,6 +190,7 @@ def train(
         monitor_views=monitor_views, amp=amp, validation=validation,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
+    # the Trainer refuses --lr nan and the like (check_values) before anything starts
     trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
                       held_out_monitor=True, monitor_evaluator=monitor_evaluator)  # fmt: skip
     console.print(defaults_text(cfg), highlight=False)

@@ -56,7 +56,7 @@ from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset, training_sets
 from acbins.model import checkpoint
 from acbins.model.choices import SelectBy
-from acbins.model.config import TrainConfig, TrainError
+from acbins.model.config import TrainConfig, TrainError, check_values
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.device import resolve_device
 from acbins.model.heldout import HeldOutSampling
@@ -142,7 +142,7 @@ class Trainer:
         or, with ``held_out_monitor``, the trainer builds :class:`HeldOutSampling` itself (for
         a CVAE with ``monitor_views`` and ``select`` other than ``loss``; ``monitor_evaluator``
         a run whose evaluator ranks its samples), as ``acbins train`` asks."""
-        self.cfg, self.log = cfg, log
+        self.cfg, self.log = check_values(cfg), log  # --lr nan and the like: refused now
         try:
             cfg.kl  # noqa: B018 -- validates the schedule before any work
         except ValueError as e:

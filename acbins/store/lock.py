@@ -117,8 +117,12 @@ class StoreLock:
     start time) when another live process holds it.
     """
 
-    def __init__(self, store: str | Path) -> None:
+    def __init__(self, store: str | Path, *, what: str = "store", recover: bool = True) -> None:
         self.store = Path(store).absolute()
+        self.what = what  # names the locked output in messages ("store", "relabel output")
+        # a store's lock, once taken, finishes an interrupted in-place replacement of it
+        # (acbins.store.swap.recover): every writing command goes through here first
+        self.recover = recover
         self.path = lock_path(self.store)
         self.holder: LockHolder | None = None
         self._fd: int | None = None
@@ -135,10 +139,21 @@ class StoreLock:
         deadline = time.monotonic() + 10.0
         while True:
             if self._try_create():
+                if self.recover:
+                    self._recover()
                 return self
             self._check_existing()  # raises if held; returns after removing a stale lock
             if time.monotonic() > deadline:  # pragma: no cover - only under pathological churn
                 raise StoreLocked(self.store, f"could not take the lock {self.path}")
+
+    def _recover(self) -> None:
+        from acbins.store import swap  # imports nothing of the lock's
+
+        try:
+            swap.recover(self.store)
+        except BaseException:
+            self.release()
+            raise
 
     def _try_create(self) -> bool:
         try:
@@ -181,8 +196,8 @@ class StoreLock:
             elif holder.host != here:
                 raise StoreLocked(
                     self.store,
-                    f"store is locked by {holder.describe()} (another host; cannot tell if it is "
-                    f"alive). If no run is writing this store, remove {self.path}",
+                    f"{self.what} is locked by {holder.describe()} (another host; cannot tell if "
+                    f"it is alive). If no run is writing this {self.what}, remove {self.path}",
                 )
             elif _pid_alive(holder.pid):
                 # Alive but no flock: a filesystem without flock support, or a process that
@@ -198,7 +213,8 @@ class StoreLock:
         holder = holder or read_holder(self.store)
         who = holder.describe() if holder else "another process"
         return StoreLocked(
-            self.store, f"store is in use by {who} (lock file {self.path}); wait for it to finish"
+            self.store,
+            f"{self.what} is in use by {who} (lock file {self.path}); wait for it to finish",
         )
 
     def release(self) -> None:
