@@ -201,7 +201,8 @@ def train(
         f"{len(trainer.val_set)} validation views ({len(trainer.sets.validation)} objects "
         f"from the {trainer.sets.validation_from} split); "
         f"{sum(p.numel() for p in trainer.model.parameters()):,} parameters"
-        + (f"; resumed at epoch {trainer.epoch}, step {trainer.step}" if resume else ""),
+        + (f"; resumed at epoch {trainer.epoch}, step {trainer.step}" if resume else "")
+        + f"; one line an epoch, every metric in {trainer.out / 'metrics.jsonl'}",
         highlight=False,
     )
     try:

@@ -27,6 +27,10 @@ def trained(tmp_path_factory):
         "--batch-size", "4", "--grasps", "8", "--width", "0.0625", "--device", "cpu",
     ])
     assert res.exit_code == 0, res.output
+    # a compact epoch line; the full record is in metrics.jsonl
+    (epoch,) = [ln for ln in res.output.splitlines() if ln.startswith("epoch 1:")]
+    assert len(epoch) < 120 and "val loss" in epoch and "in_bin" in epoch, epoch
+    assert "metrics.jsonl" in " ".join(res.output.split())
     return store, root / "gonet"
 
 

@@ -541,7 +541,10 @@ class Trainer:
                     have, lack = self.hard.counts()
                     last["hard_objects"], last["hard_objects_without_mesh"] = have, lack
                 self._checkpoint(log, last, val)
-                self.log(f"epoch {self.epoch}: train {last['train_loss']:.4f}, " + _val_text(val))
+                self.log(
+                    f"epoch {self.epoch}: train {last['train_loss']:.4f}, " + _val_text(val)
+                    + (" (best)" if last["is_best"] else "")
+                )
                 plot_metrics(metrics, self.out / "loss.png")
         return last
 
@@ -576,9 +579,15 @@ class Trainer:
         return rec
 
 
+# what an epoch's line shows; every other number goes to metrics.jsonl only
+HEADLINE = ("loss", "accuracy", "in_bin", "sample_auc", "sample_in_bin")
+
+
 def _val_text(val: dict[str, Any]) -> str:
-    """The scalar validation numbers, one line (lists such as ``kl_per_dim`` left out)."""
-    return ", ".join(f"val {k} {v:.4f}" for k, v in val.items() if isinstance(v, int | float))
+    """The headline validation numbers (:data:`HEADLINE`), one short line; the rest of
+    ``val`` is in the run's metrics.jsonl."""
+    shown = [f"{k} {val[k]:.4f}" for k in HEADLINE if isinstance(val.get(k), int | float)]
+    return "val " + ", ".join(shown) if shown else "val -"
 
 
 
