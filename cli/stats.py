@@ -9,7 +9,7 @@ from typing import Any
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 
 
 def _fmt(x: float | int | None, digits: int = 1) -> str:
@@ -137,8 +137,8 @@ def _print_lineage(con, steps: list[dict[str, Any]]) -> None:
 
 def stats(
     store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     json_: bool = typer.Option(False, "--json", help="Print the statistics as JSON."),
     plot: Path | None = typer.Option(
         None, "--plot", help="Write the per-bin heatmap and histograms to this PNG."
@@ -149,24 +149,19 @@ def stats(
 ) -> None:
     """Objects, views, grasps and per-bin counts of a store: what to check before training."""
     from acbins.cli.console import bin_spec_option
-    from acbins.errors import AcbinsError
+    from acbins.errors import PathError
     from acbins.store import open_store
     from acbins.store.stats import compute_stats
 
     spec = bin_spec_option(ny, np_)
-    try:
-        s = compute_stats(open_store(store), spec, deep=not quick)
-    except AcbinsError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
+    s = compute_stats(open_store(store), spec, deep=not quick)
     if plot is not None:
         from acbins.viz.plots import plot_stats
 
         try:
             plot_stats(s, plot)
         except OSError as e:  # a read-only or full folder: one sentence, not a traceback
-            typer.echo(f"error: {plot}: cannot write the plot ({e.strerror or e})", err=True)
-            raise typer.Exit(2) from None
+            raise PathError(plot, f"cannot write the plot ({e.strerror or e})") from None
     if json_:
         typer.echo(json.dumps(s, indent=2))
     else:

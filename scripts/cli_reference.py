@@ -74,10 +74,11 @@ def render() -> str:
         "",
         "Reference, generated from the commands themselves by `python scripts/cli_reference.py`",
         "(do not edit by hand; `--check` says whether this page is current). `acbins CMD --help`",
-        "prints the same. Exit codes: 0 done; 2 refused (bad options, a store made with other",
-        "settings, a store in use, a file that cannot be read: the message names it); where",
-        "some objects failed and the others are done, the code each command's text below",
-        "gives (3 for render, label and relabel).",
+        "prints the same. Exit codes (`acbins.errors`): 0 done; 1 the command ran and lists what",
+        "it could not do (synth, check-labels, validate); 2 refused (bad options, a store made",
+        "with other settings, a store in use, a file that cannot be read: the message names",
+        "it); 3 a pipeline run in which some objects failed (recorded; the others are done);",
+        "130 interrupted (Ctrl-C).",
         "",
     ]
     for heading, names in WORKFLOW:

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import typer
 from model_helpers import TINY
 from store_factory import labels_from_grasps7, make_store, object_data, object_entry, sphere
 from typer.testing import CliRunner
@@ -19,7 +18,7 @@ from typer.testing import CliRunner
 import acbins.store as S
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.cli.evaluate import evaluate
+from acbins.cli.app import app
 from acbins.evaluate import aggregate as A
 from acbins.evaluate import methods as Mth
 from acbins.evaluate import run as R
@@ -64,7 +63,7 @@ def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] 
         oid, category, _, split, scale = object_entry(i)
         if i not in missing:
             write_grasp_file(src / "grasps" / f"{oid}.h5", d["pose"], d["success"], mesh_file, 1.0)
-        sha = hashlib.sha256((src / mesh_file).read_bytes()).hexdigest()  # find_mesh checks it
+        sha = hashlib.sha256((src / mesh_file).read_bytes()).hexdigest()  # Store.mesh checks it
         entries.append((oid, category, sha, split, scale))
         data[i] = d
     settings = {"views": n_views, "grasps": n_grasps, "points": n_points, "seed": 0}
@@ -74,9 +73,9 @@ def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] 
         S.write_object(path, i, S.ObjectData(**d))
     for name in ("y8p4", "y4p2"):
         spec = BinSpec.parse(name)
-        S.create_labels(path, name, {"bins": spec.as_dict()})
+        S.create_labels(path, spec, {"bins": spec.as_dict()})
         for i, d in data.items():
-            S.write_labels(path, name, i, labels_from_grasps7(d["grasps7"], spec))
+            S.write_labels(path, spec, i, labels_from_grasps7(d["grasps7"], spec))
     return path
 
 
@@ -174,10 +173,7 @@ def test_trial_metrics_hand_made():
 
 
 def test_evaluate_cli(setup, tmp_path, monkeypatch):
-    monkeypatch.setattr(R, "find_mesh", lambda store, i: sphere(i))
-    app = typer.Typer()
-    app.command("evaluate")(evaluate)
-    app.command("noop")(lambda: None)  # two commands: typer keeps the command name
+    monkeypatch.setattr(S.Store, "mesh", lambda store, i: sphere(i))
     out = tmp_path / "rep"
     res = CliRunner().invoke(
         app,
@@ -265,9 +261,6 @@ def test_evaluate_cli_workers_and_ablation(tmp_path, monkeypatch):
         return _hand_result(["y8p4", "y4p2"])
 
     monkeypatch.setattr(R, "run_evaluation", fake)
-    app = typer.Typer()
-    app.command("evaluate")(evaluate)
-    app.command("noop")(lambda: None)
     out = tmp_path / "rep"
     args = ["evaluate", "s.zarr", "--gonet", "a", "--gonet", "b", "--graspnet", "g",
             "--evaluator", "e", "--out", str(out)]  # fmt: skip
@@ -426,3 +419,14 @@ def test_figure_grids_fill_rows_of_three_and_hide_the_rest():
         w, h = fig.get_size_inches()
         assert (w, h) == (4.0 * shape[1], 3.0 * shape[0])  # never a strip wider than 3 panels
         plt.close(fig)
+
+
+def test_the_store_finds_each_objects_source_file_and_checked_mesh(tmp_path):
+    path = make_sourced_store(tmp_path, n_objects=3, missing=(0,))
+    st = S.open(path)
+    assert st.source_file(0) is None and st.mesh(0) is None  # no grasp file of object 0
+    assert st.source_file(1).name == f"{st.objects.id[1]}.h5"
+    np.testing.assert_allclose(st.mesh(1).vertices, sphere(1).vertices, atol=1e-6)
+    obj = tmp_path / "src" / "meshes" / "Sphere" / "2.obj"
+    obj.write_text(obj.read_text() + "\n# edited\n")  # another file than the one rendered
+    assert S.open(path).mesh(2) is None

@@ -1,4 +1,4 @@
-"""`acbins.model.monitors` and `acbins.evaluate.heldout`: the per-epoch held-out monitors, and
+"""`acbins.model.monitors` and `acbins.model.heldout`: the per-epoch held-out monitors, and
 the trainer's KL schedule, point order and best.pt choice."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from store_factory import make_store, sphere
 
 from acbins.bins import BinSpec
 from acbins.data import ViewDataset
-from acbins.evaluate.heldout import HeldOutSampling
 from acbins.model.cvae import GraspCVAE, ModelConfig
+from acbins.model.heldout import HeldOutSampling
 from acbins.model.monitors import (
     approach_spread_deg,
     bin_spread,
@@ -197,14 +197,9 @@ def test_bench_train_times_the_amp_path_on_the_cpu():
 
 
 def test_train_cli_takes_the_schedule_options_and_refuses_bad_ones(store, tmp_path):
-    import typer
     from typer.testing import CliRunner
 
-    from acbins.cli.train import train
-
-    app = typer.Typer()
-    app.command("train")(train)
-    app.command("noop")(lambda: None)
+    from acbins.cli.app import app
     base = ["train", str(store), "--preset", "cpu-small", "--device", "cpu", "--epochs", "1"]
     bad = CliRunner().invoke(app, [*base, "--kl-schedule", "warmup", "--kl-warmup", "0",
                                    "--out", str(tmp_path / "a")])  # fmt: skip

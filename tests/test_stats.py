@@ -6,12 +6,12 @@ import json
 
 import numpy as np
 import pytest
-import typer
 from matplotlib.image import imread
 from store_factory import make_store
 from typer.testing import CliRunner
 
-from acbins.cli.stats import stats as stats_command
+from acbins.bins import BinSpec
+from acbins.cli.app import app
 from acbins.store.stats import compute_stats
 
 
@@ -21,14 +21,8 @@ def fs(tmp_path):
     return make_store(tmp_path / "s.zarr", n_objects=4, failed=(1,), pending=(3,))
 
 
-def cli():
-    app = typer.Typer()
-    app.command()(stats_command)
-    return app
-
-
 def test_object_view_and_grasp_numbers(fs):
-    s = compute_stats(fs.open(), "y8p4")
+    s = compute_stats(fs.open(), BinSpec(8, 4))
     o = s["objects"]
     assert (o["total"], o["done"], o["failed"], o["pending"]) == (4, 2, 1, 1)
     assert o["splits"] == {"train": {"total": 3, "done": 1}, "test": {"total": 1, "done": 1}}
@@ -51,7 +45,7 @@ def test_object_view_and_grasp_numbers(fs):
 
 
 def test_bin_table_matches_a_plain_loop(fs):
-    s = compute_stats(fs.open(), "y8p4")["bins"]
+    s = compute_stats(fs.open(), BinSpec(8, 4))["bins"]
     assert s["labelled"] and s["objects"] == 2 and (s["ny"], s["np"]) == (8, 4)
     table = np.zeros((4, 8), dtype=int)
     per_view = []
@@ -79,7 +73,7 @@ def test_bin_table_matches_a_plain_loop(fs):
 
 def test_unlabelled_resolution_and_no_spec(fs):
     st = fs.open()
-    b = compute_stats(st, "y16p8")["bins"]
+    b = compute_stats(st, BinSpec(16, 8))["bins"]
     assert b == {"spec": "y16p8", "ny": 16, "np": 8, "labelled": False, "available": ["y8p4"]}
     assert "bins" not in compute_stats(st)
 
@@ -90,23 +84,23 @@ def test_quick_reads_neither_points_nor_poses_the_default_checks_their_crc32c(fs
     from store_factory import FactoryStore
 
     fs = FactoryStore(shutil.copytree(fs.path, tmp_path / "c.zarr"), fs.objects)
-    want = compute_stats(fs.open(), "y8p4", deep=False)
+    want = compute_stats(fs.open(), BinSpec(8, 4), deep=False)
     # garbage of the same size (deleting them would now be reported as broken objects): any
     # read of these shards would fail its checksum
     for name in ("views/points", "views/grasps", "views/camera_pose", "grasps/pose"):
         for f in (fs.path / name / "c").rglob("*"):
             if f.is_file():
                 f.write_bytes(bytes(255 - b for b in f.read_bytes()))
-    got = compute_stats(fs.open(), "y8p4", deep=False)
+    got = compute_stats(fs.open(), BinSpec(8, 4), deep=False)
     assert got == want  # sizes only: nothing of these shards read
-    deep = compute_stats(fs.open(), "y8p4")  # the default: each listed file's crc32c
+    deep = compute_stats(fs.open(), BinSpec(8, 4))  # the default: each listed file's crc32c
     assert {b["index"] for b in deep["broken"]} == set(np.flatnonzero(fs.open().done).tolist())
     assert all("crc32c" in b["problem"] for b in deep["broken"])
 
 
 def test_empty_store_has_no_medians(tmp_path):
     fs = make_store(tmp_path / "e.zarr", n_objects=2, pending=(0, 1))
-    s = compute_stats(fs.open(), "y8p4")
+    s = compute_stats(fs.open(), BinSpec(8, 4))
     assert s["objects"]["done"] == 0 and s["views"]["total"] == 0
     assert s["views"]["points"]["median"] is None and s["grasps"]["success_fraction"] is None
     assert s["bins"]["objects"] == 0 and s["bins"]["n_empty_bins"] == 32
@@ -114,14 +108,14 @@ def test_empty_store_has_no_medians(tmp_path):
 
 
 def test_cli_json_equals_library(fs):
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "8", "--np", "4", "--json"])
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--ny", "8", "--np", "4", "--json"])
     assert r.exit_code == 0, r.output
-    assert json.loads(r.output) == compute_stats(fs.open(), "y8p4")
+    assert json.loads(r.output) == compute_stats(fs.open(), BinSpec(8, 4))
 
 
 def test_cli_table_and_plot(fs, tmp_path):
     png = tmp_path / "plots" / "stats.png"
-    r = CliRunner().invoke(cli(), [str(fs.path), "--plot", str(png)], env={"COLUMNS": "200"})
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--plot", str(png)], env={"COLUMNS": "200"})
     assert r.exit_code == 0, r.output
     assert "synthetic failure of object 1" in r.output
     assert "successful grasps per bin" in r.output and "empty bins:" in r.output
@@ -132,17 +126,18 @@ def test_cli_table_and_plot(fs, tmp_path):
 
 def test_cli_plot_without_labels_and_bad_inputs(fs, tmp_path):
     png = tmp_path / "s.png"
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "16", "--np", "8", "--plot", str(png)])
+    args = ["stats", str(fs.path), "--ny", "16", "--np", "8", "--plot", str(png)]
+    r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     assert "labels y16p8 are not in the store" in r.output and imread(png).size > 0
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "0"])
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--ny", "0"])
     assert r.exit_code == 2 and "yaw bins (--ny)" in r.output
-    r = CliRunner().invoke(cli(), [str(tmp_path / "nothing.zarr")])
+    r = CliRunner().invoke(app, ["stats", str(tmp_path / "nothing.zarr")])
     assert r.exit_code == 2 and "no zarr store here" in r.output
 
 
 def test_full_views_are_counted_and_ticks_sit_on_bin_edges(fs, tmp_path):
-    s = compute_stats(fs.open(), "y8p4")
+    s = compute_stats(fs.open(), BinSpec(8, 4))
     n = np.concatenate([fs.open().views(i).n_points for i in fs.data])
     assert s["views"]["full"] == int((n == 64).sum()) and s["views"]["points_max"] == 64
 

@@ -21,8 +21,8 @@ random generator comes from ``(seed, mesh hash)``: a file does not depend on whi
 objects were built or in which order.
 
 ``judge="physics"`` labels the same candidates with the MuJoCo shake test instead
-(:func:`acbins.sim.judge_grasps`; the candidates are still screened by the oracle's collision
-check). The labels are named for their judge, never FleX's (DESIGN.md):
+(:func:`acbins.grasps.judges.make_judge`; the candidates are still screened by the oracle's
+collision check). The labels are named for their judge, never FleX's (DESIGN.md):
 ``grasps/qualities/oracle/`` or ``grasps/qualities/mujoco/``, with the judge and its parameters
 recorded in the group's attributes (:func:`acbins.sources.acronym.write_grasp_file`).
 
@@ -43,8 +43,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from acbins.errors import SourceError
+from acbins.errors import SourceError, UsageError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
+from acbins.grasps.judges import QUALITY, check_available, make_judge
 from acbins.grasps.oracle import GraspOracle, Reason
 from acbins.outputs import refuse_overlap
 from acbins.seeds import Stream, rng_for
@@ -148,17 +149,16 @@ def synth_folder(
     (only those) are replaced. Raises :class:`SourceError` when ``meshes`` holds no mesh file.
     """
     out = Path(out)
-    if judge not in ("oracle", "physics"):
-        raise ValueError(f"judge must be 'oracle' or 'physics', got {judge!r}")
+    check_available(judge)  # JudgeUnavailable before anything is written
     if grasps < 1:
-        raise ValueError(f"grasps must be >= 1, got {grasps}")
+        raise UsageError(f"grasps must be >= 1, got {grasps}")
     if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+        raise UsageError(f"seed must be >= 0, got {seed}")
     if not (np.isfinite(scale) and scale > 0):
-        raise ValueError(f"scale must be a finite number > 0, got {scale}")
+        raise UsageError(f"scale must be a finite number > 0, got {scale}")
     if meshes is None:
         if objects < 1:
-            raise ValueError(f"objects must be >= 1, got {objects}")
+            raise UsageError(f"objects must be >= 1, got {objects}")
         jobs = [_builtin_job(i, seed) for i in range(objects)]
     else:
         # the two folders written (and, with overwrite, emptied) must not hold the meshes read
@@ -229,15 +229,10 @@ def _synth_object(
     poses, kind = cand.poses[order], cand.source[order]
     info = object_info(obj_mesh, friction=oracle.friction)
     quality, params = judge_record(judge, oracle)
-    if judge == "physics":
-        from acbins.sim import judge_grasps
-
-        judged = judge_grasps(obj_mesh, poses, object_info=info)
-        if judged.error:
-            raise ValueError(f"physics judge: {judged.error}")
-        success = judged.success
-    else:
-        success = oracle.label(poses)
+    judged = make_judge(judge, obj_mesh, object_info=info, oracle=oracle).judge(poses)
+    if judged.error:
+        raise ValueError(f"{judge} judge: {judged.error}")
+    success = judged.success
 
     write_grasp_file(
         out / GRASP_DIR / f"{oid}.h5",
@@ -266,7 +261,6 @@ def _synth_object(
     )
 
 
-JUDGE_QUALITY = {"oracle": "oracle", "physics": "mujoco"}  # judge -> its quality group
 
 
 def judge_record(judge: str, oracle: GraspOracle) -> tuple[str, dict]:
@@ -286,7 +280,7 @@ def judge_record(judge: str, oracle: GraspOracle) -> tuple[str, dict]:
     else:
         params.update(friction=oracle.friction, opening=oracle.opening,
                       min_width=oracle.min_width)
-    return JUDGE_QUALITY[judge], params
+    return QUALITY[judge], params
 
 
 def object_info(mesh: trimesh.Trimesh, friction: float) -> dict[str, np.ndarray | float]:
