@@ -242,6 +242,65 @@ def test_view_of_a_missing_then_a_failed_object_says_why(browser, small_store):
     assert "synthetic failure of object 2" in proc.output
 
 
+def huge_second_object(path: Path, scale: float = 8.0):
+    """A store of two objects: object 0 the factory's 5 cm sphere, object 1 its cloud blown up
+    ``scale`` times about its centre (a table-sized object at the same camera distance)."""
+    import store_factory as F
+
+    import acbins.store as S
+
+    fs = make_store(path, n_objects=2, n_views=2, n_grasps=20, n_points=400, pending=(1,))
+    d = F.object_data(1, 2, 20, 400, 0, set())
+    for v in range(2):
+        n = int(d["n_points"][v])
+        c = d["points"][v, :n].mean(axis=0)
+        d["points"][v, :n] = c + scale * (d["points"][v, :n] - c)
+    S.write_object(path, 1, S.ObjectData(**d))
+    return fs
+
+
+def drawn_box(img: np.ndarray) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)`` of the pixels that differ from the background."""
+    flat = img.reshape(-1, 3)
+    colours, counts = np.unique(flat, axis=0, return_counts=True)
+    bg = colours[np.argmax(counts)]
+    ys, xs = np.nonzero(np.abs(img - bg).sum(axis=-1) > 30)
+    return int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())
+
+
+@pytest.mark.slow  # 8-15 s: starts `acbins view`, a WebGL page and two redraws
+def test_view_refits_the_camera_when_the_object_changes_and_shows_a_legend(browser, tmp_path):
+    fs = huge_second_object(tmp_path / "big.zarr")
+    left = {"x": 0, "y": 160, "width": 860, "height": 640}  # SCENE_CLIP: left of the panel
+    with acbins_view(str(fs.path)) as (url, _), page_of(browser) as page:
+        page.goto(url)
+        page.wait_for_selector("#acbins-bin-grid", timeout=30_000)
+        legend = page.locator("#acbins-legend")
+        legend.get_by_text("hue = yaw bin").wait_for(timeout=10_000)
+        assert "yaw 0-45°" in legend.inner_text()
+        assert page.locator("#acbins-bin-grid th").all_inner_texts()[1].replace("\n", "") == (
+            "0-45°")  # fmt: skip
+        small = settled_shot(page, left)
+        assert drawn_fraction(small) > 0.003, "the first object is not drawn"
+        page.locator('input[role=combobox][value^="0: "]').click()
+        page.get_by_role("option", name=f"1: {fs.objects[1].id}", exact=False).click()
+        page.get_by_text(f"id {fs.objects[1].id}").wait_for(timeout=10_000)
+        time.sleep(1.0)  # the camera's move is animated
+        big = settled_shot(page, left)
+        x0, y0, x1, y1 = drawn_box(big)
+        # the whole object is in view, left of the panel (and not a speck)
+        assert x0 > 5 and x1 < left["width"] - 5, (x0, x1)
+        assert y1 < left["height"] - 5, (y0, y1)
+        assert x1 - x0 > 0.25 * left["width"], (x0, x1)
+        # colour by success: the legend follows
+        page.locator('input[role=combobox][value="bin"]').click()
+        page.get_by_role("option", name="success", exact=True).click()
+        legend.get_by_text("grasps by success").wait_for(timeout=10_000)
+        assert "succeeded" in legend.inner_text() and "failed" in legend.inner_text()
+        page.screenshot(path=tmp_path / "refit.png")
+        assert page.errors == [], page.errors
+
+
 # --- show --html --------------------------------------------------------------------------------
 def write_html(store: Path, out: Path, *args: str) -> Path:
     app = typer.Typer()
@@ -263,7 +322,16 @@ def test_html_file_draws_offline_and_follows_view_and_bin(browser, small_store, 
         page.wait_for_selector("body[data-ready='1']", timeout=10_000)
         first = settled_shot(page, HTML_CLIP)
         assert drawn_fraction(first) > 0.01, "the scene is blank"
-        assert page.evaluate("window.acbinsDrawn") == {"view": 0, "points": 512, "grasps": 40}
+        assert page.evaluate("window.acbinsDrawn") == {"view": 0, "points": 512, "grasps": 40,
+                                                       "mesh": 0}  # fmt: skip
+        assert "not reachable" in page.inner_text("#meshnote")
+        heads = [t.replace("\n", "") for t in page.locator("#grid th").all_inner_texts()]
+        assert heads[1:3] == ["0-45°", "45-90°"] and heads[9] == "0-45°"  # yaw, then pitch
+        assert "hue = yaw bin" in page.inner_text("#legend")
+        page.select_option("#sc", "success")
+        legend = page.inner_text("#legend")
+        assert "succeeded" in legend and "failed" in legend
+        page.select_option("#sc", "bin")
 
         page.select_option("#sv", "2")
         second = settled_shot(page, HTML_CLIP)
@@ -277,6 +345,30 @@ def test_html_file_draws_offline_and_follows_view_and_bin(browser, small_store, 
         assert changed(second, third) > 0.001
         assert page.errors == [], page.errors
         assert requests == [f.as_uri()], f"the file fetched more than itself: {requests}"
+
+
+def test_html_file_draws_the_embedded_mesh(browser, small_store, tmp_path):
+    import store_factory as F
+    import trimesh
+
+    from acbins.bins import BinSpec
+    from acbins.viz.html import write_html as write_page
+
+    st = small_store.open()
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=F.RADIUS)  # the object's sphere
+    mesh.apply_translation(F.centre_of(0))
+    f = write_page(st, 0, BinSpec(8, 4), tmp_path / "m.html", mesh=mesh, max_grasps=0)
+    with page_of(browser) as page:
+        page.goto(f.as_uri())
+        page.wait_for_selector("body[data-ready='1']", timeout=10_000)
+        with_mesh = settled_shot(page, HTML_CLIP)
+        assert page.evaluate("window.acbinsDrawn")["mesh"] > 500  # most of its 1280 faces
+        assert "mesh: 1280 faces" in page.inner_text("#meshnote")
+        page.click("#sh")  # mesh off
+        without = settled_shot(page, HTML_CLIP)
+        assert page.evaluate("window.acbinsDrawn")["mesh"] == 0
+        assert changed(with_mesh, without) > 0.005, "the mesh drew nothing"
+        assert page.errors == [], page.errors
 
 
 def write_evaluation(fs, out: Path, n: int = 40) -> None:
@@ -317,14 +409,14 @@ def test_view_steps_an_evaluations_saved_samples(browser, small_store, tmp_path)
     ):
         page.goto(url)
         page.wait_for_selector("#acbins-bin-grid", timeout=30_000)
-        page.get_by_text("green kept and succeeded").wait_for(timeout=10_000)
+        page.get_by_text("black kept and succeeded").wait_for(timeout=10_000)
         page.get_by_text("view 0 of 4: 512 points").wait_for(timeout=10_000)
         first = settled_shot(page, SCENE_CLIP)
         # pick the second method: its trial (object 1, view 2) with its 40 samples
         page.locator('input[role=combobox][value="gonet[y8p4]/pca"]').click()
         page.get_by_role("option", name="graspnet", exact=True).click()
-        page.get_by_text("samples of 40: 13 kept, succeeded (green), 14 kept, failed (red), "
-                         "13 rejected (orange); drawn 40").wait_for(timeout=10_000)  # fmt: skip
+        page.get_by_text("samples of 40: 13 kept, succeeded (black), 14 kept, failed (grey), "
+                         "13 rejected (light grey); drawn 40").wait_for(timeout=10_000)  # fmt: skip
         page.get_by_text("view 2 of 4").wait_for(timeout=10_000)
         second = settled_shot(page, SCENE_CLIP)
         assert drawn_fraction(second) > 0.01, "the scene is blank"

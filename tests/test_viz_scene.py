@@ -115,6 +115,80 @@ def test_bin_name_and_grid():
     assert g.shape == (4, 8) and g[1, 3] == 11
 
 
+def test_grid_headers_in_degrees_as_show_reads_them():
+    yaw, pitch = S.bin_headers(SPEC)
+    assert yaw[:2] == ["0-45°", "45-90°"] and yaw[-1] == "315-360°" and len(yaw) == 8
+    assert pitch == ["0-45°", "45-90°", "90-135°", "135-180°"]
+    y16, p3 = S.bin_headers(BinSpec(16, 3))
+    assert y16[1] == "22.5-45°" and y16[-1] == "337.5-360°" and p3[1] == "60-120°"
+    from acbins.viz.viewer import _grid_html
+
+    page = _grid_html(SPEC, np.arange(32), None)
+    assert "<th>45-<br>90°</th>" in page and "<th>135-180°</th>" in page
+    assert "<th>3</th>" not in page  # no bare indices left in the headers
+
+
+def test_short_id_keeps_both_ends_and_short_ids_whole():
+    long = "Table_" + "3f" * 30 + "_0.0123456789"
+    cut = S.short_id(long)
+    assert len(cut) <= 36 and cut.startswith("Table_3f") and cut.endswith(long[-12:])
+    assert "…" in cut and S.short_id("Mug_1") == "Mug_1"
+    info = S.ObjectInfo(4, long, "Table", "test", "done")
+    assert info.label == f"4: {cut} (test)"
+
+
+def test_overlay_colours_never_read_as_a_bin_or_a_success_colour():
+    def chroma(c):  # max - min of RGB: 0 for a grey, how coloured a colour is
+        return np.ptp(np.atleast_2d(c), axis=1)
+
+    # every bin is clearly coloured (its palest, darkest row too), every overlay class grey
+    for spec in (SPEC, BinSpec(16, 4), BinSpec(4, 2), BinSpec(8, 8)):
+        assert chroma(bin_colors(spec)).min() > 0.2, spec.name
+    assert chroma(S.SAMPLE_CLASS_RGB).max() < 0.01
+    # the three classes differ from each other and from the white page
+    d = np.abs(S.SAMPLE_CLASS_RGB[:, None] - S.SAMPLE_CLASS_RGB[None]).sum(-1)
+    assert d[np.triu_indices(3, 1)].min() > 0.5 and S.SAMPLE_CLASS_RGB.max() < 0.85
+
+
+def test_legend_entries_and_html_name_every_colour():
+    from acbins.viz.viewer import legend_html
+
+    e = S.legend_entries("bin", SPEC)
+    assert [t for t, _ in e][:2] == ["yaw 0-45°", "yaw 45-90°"] and len(e) == 8
+    np.testing.assert_allclose([c for _, c in e], bin_colors(SPEC)[:8])
+    assert [t for t, _ in S.legend_entries("success", SPEC)] == ["succeeded", "failed"]
+    page = legend_html(SPEC, "success", overlay="trial samples")
+    for t in ("succeeded", "failed", "trial samples", *S.SAMPLE_CLASSES):
+        assert t in page
+    assert page.count("background:rgb(") == 5
+    r, g, b = np.round(S.OVERLAY_OK_RGB * 255).astype(int)
+    assert f"background:rgb({r},{g},{b})" in page
+
+
+@pytest.mark.parametrize("hidden", [0.0, 0.33])
+@pytest.mark.parametrize("scale", [0.05, 1.5])
+def test_fit_camera_sees_every_point_left_of_the_panel(hidden, scale):
+    rng = np.random.default_rng(0)
+    pts = np.array([0.1, -0.05, 0.8]) + scale * rng.uniform(-1, 1, (500, 3))
+    yfov, aspect = np.radians(45), 1.6
+    eye, look, right = S.fit_camera(pts, yfov=yfov, aspect=aspect, hidden_right=hidden)
+    fwd = (look - eye) / np.linalg.norm(look - eye)
+    up = np.cross(right, fwd)
+    rel = pts - eye
+    z = rel @ fwd
+    assert (z > 0).all()
+    tn = np.tan(yfov / 2)
+    u = (rel @ right) / z / (tn * aspect)  # -1 .. 1 across the screen's width
+    v = (rel @ up) / z / tn
+    assert (np.abs(v) < 1).all() and (u > -1).all()
+    assert (u < 1 - 2 * hidden).all()  # nothing behind the panel
+    # and it is not a tiny speck: the cloud spans a good part of what is visible
+    assert np.ptp(u) > 0.3 * (2 - 2 * hidden) or np.ptp(v) > 0.6
+    # from the store camera's side: the eye is on the origin's side of the centre
+    c = 0.5 * (pts.min(0) + pts.max(0))
+    assert np.dot(eye - c, -c) > 0
+
+
 # --- an `acbins sample` output and an `acbins evaluate` report ----------------------------------
 @pytest.fixture(scope="module")
 def sample_file(fs, tmp_path_factory):
@@ -217,6 +291,43 @@ def test_html_document_holds_every_view(fs, tmp_path):
         scene_document(st, 2, SPEC)
 
 
+def test_cluster_decimate_keeps_the_shape_under_the_cap():
+    import trimesh
+
+    from acbins.viz.decimate import cluster_decimate
+
+    m = trimesh.creation.icosphere(subdivisions=5, radius=0.1)  # 20480 faces
+    v, f, cells = cluster_decimate(m.vertices, m.faces, 2000)
+    assert 200 < len(f) <= 2000 and cells > 1
+    assert f.min() == 0 and f.max() == len(v) - 1  # every vertex used, indices in range
+    r = np.linalg.norm(v, axis=1)  # the silhouette within about a cell
+    assert np.abs(r - 0.1).max() < 0.2 / cells * 2
+    same = cluster_decimate(m.vertices, m.faces, 30000)
+    assert same[2] == 0 and len(same[1]) == 20480
+
+
+def test_html_document_embeds_the_mesh_capped_and_says_so(fs):
+    import trimesh
+
+    from acbins.viz.html import mesh_document
+
+    st = fs.open()
+    small = trimesh.creation.icosphere(subdivisions=2, radius=0.05)
+    doc = scene_document(st, 1, SPEC, mesh=small)
+    m = doc["mesh"]
+    assert m["n_faces"] == 320 and "320 faces" in m["note"] and "decimated" not in m["note"]
+    np.testing.assert_allclose(_dec(m["vertices"], "f4").reshape(-1, 3), small.vertices,
+                               atol=1e-6)  # fmt: skip
+    sc = S.view_scene(st, 1, 2, SPEC)  # the page moves it with the view's to_camera rows
+    T = np.vstack([np.reshape(doc["views"][2]["to_camera"], (3, 4)), [0, 0, 0, 1]])
+    np.testing.assert_allclose(se3.transform_points(T, small.vertices),
+                               S.mesh_in_camera(small.vertices, sc.camera_pose), atol=1e-9)
+    big = trimesh.creation.icosphere(subdivisions=5, radius=0.05)
+    m = mesh_document(big.vertices, big.faces, "x", max_faces=1000)
+    assert m["n_faces"] <= 1000 and "decimated from 20480 faces" in m["note"]
+    assert "not reachable" in scene_document(st, 1, SPEC)["mesh"]["note"]
+
+
 # --- the viser app, in process -------------------------------------------------------------------
 def _port() -> int:
     with socket.socket() as s:
@@ -239,7 +350,7 @@ def test_viewer_filters_overlay_and_trials(fs, sample_file, tmp_path):
         n_ok = int(sc.success.sum())
         assert f"drawn {n_ok} " in v.g_info.content
         assert v.drawn == {"cloud": len(sc.points), "grasps": n_ok, "mesh": 0, "sample": 12,
-                       "trial": 0}  # fmt: skip
+                       "trial": 0, "others": 0, "frusta": 0}  # fmt: skip
         v.g_cloud.value = False
         v.g_sample.value = False
         v.redraw()
@@ -316,6 +427,57 @@ def test_viewer_looks_the_mesh_up_once(fs):
         v.close()
 
 
+def test_object_views_are_every_view_in_the_object_frame(fs):
+    st = fs.open()
+    ov = S.object_views(st, 0)
+    d = fs.data[0]
+    assert ov.camera_poses.shape == (3, 4, 4) and [len(p) for p in ov.points] == list(
+        d["n_points"])  # fmt: skip
+    for v in range(3):  # the factory's points are samples of a sphere about the object centre
+        n = d["n_points"][v]
+        want = se3.transform_points(d["camera_pose"][v], d["points"][v][:n])
+        np.testing.assert_allclose(ov.points[v], want, atol=1e-5)  # float32 storage
+    with pytest.raises(S.SceneError, match="synthetic failure"):
+        S.object_views(st, 2)
+
+
+def test_viewer_object_frame_draws_every_camera_and_refits_per_object(fs):
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    v = DatasetViewer(fs.path, ViewerOptions(SPEC), port=_port(), log=print)
+    try:
+        fits = v.fits
+        look0 = np.array(v.server.initial_camera.look_at)
+        v.g_view.value = 1  # camera frame: another view is another frame, refit
+        v.redraw()
+        assert v.fits == fits + 1
+        v.g_frame.value = True
+        v.redraw()
+        sc = v.scene
+        n = [int(k) for k in fs.data[0]["n_points"]]
+        assert v.drawn["frusta"] == 3 and v.drawn["cloud"] == n[1]
+        assert v.drawn["others"] == n[0] + n[2]
+        assert "object frame: 3 cameras" in v.g_info.content
+        assert v.fits == fits + 2
+        # the object frame's look-at is near the object's centre, not the camera frame's
+        centre = S.object_views(fs.open(), 0).centre
+        assert np.linalg.norm(np.array(v.server.initial_camera.look_at) - centre) < 0.5
+        assert not np.allclose(v.server.initial_camera.look_at, look0)
+        v.g_view.value = 2  # stepping views highlights another camera: no refit
+        v.redraw()
+        assert v.fits == fits + 2 and v.drawn["cloud"] == n[2]
+        assert v.drawn["others"] == n[0] + n[1]
+        v.g_object.value = v.infos[1].label  # another object: refit
+        v.redraw()
+        assert v.fits == fits + 3 and v.scene.info.index == 1
+        v.g_frame.value = False
+        v.redraw()
+        assert v.drawn["frusta"] == 0 and v.drawn["others"] == 0 and v._n_frusta == 0
+        assert sc is not None
+    finally:
+        v.close()
+
+
 def test_viewer_of_a_missing_store_serves_the_reason(tmp_path):
     from acbins.viz.viewer import DatasetViewer, ViewerOptions
 
@@ -360,11 +522,12 @@ def test_trial_drawing_classes_colours_and_counts():
     success = np.array([1, 0, -1, 1, -1], dtype=np.int8)  # as saved: -1 where not kept
     d = S.trial_drawing(poses, kept, success)
     assert d.classes.tolist() == [0, 1, 2, 0, 2] and d.counts.tolist() == [2, 1, 2]
-    np.testing.assert_array_equal(d.colours[0], S.GOOD_RGB)
-    np.testing.assert_array_equal(d.colours[1], S.BAD_RGB)
+    np.testing.assert_array_equal(d.colours[0], S.OVERLAY_OK_RGB)
+    np.testing.assert_array_equal(d.colours[1], S.OVERLAY_FAILED_RGB)
     np.testing.assert_array_equal(d.colours[2], S.REJECTED_RGB)
     np.testing.assert_array_equal(d.poses, poses)
-    assert d.summary() == "2 kept, succeeded (green), 1 kept, failed (red), 2 rejected (orange)"
+    assert d.summary() == (
+        "2 kept, succeeded (black), 1 kept, failed (grey), 2 rejected (light grey)")
     # without the rejected ones: the kept alone are drawn, the counts still count all
     k = S.trial_drawing(poses, kept, success, rejected=False)
     assert k.poses[:, 0, 3].tolist() == [0, 1, 3] and k.counts.tolist() == [2, 1, 2]
@@ -408,14 +571,14 @@ def test_viewer_draws_a_trials_saved_samples(fs, tmp_path):
     logged: list[str] = []
     v = DatasetViewer(fs.path, opts, port=_port(), log=logged.append)
     try:
-        assert "green kept and succeeded" in v.g_trial_note.content
+        assert "black kept and succeeded" in v.g_trial_note.content
         assert v.drawn["trial"] == 0 and v.drawn["grasps"] > 0  # nothing stepped to yet
         v.g_trial.value = 1
         v._goto_trial()
         assert v.scene.info.index == 1 and v.scene.view == 1
         assert v.drawn["trial"] == 10 and v.drawn["grasps"] == 0  # the trial's samples alone
-        want = (f"{counts[0]} kept, succeeded (green), {counts[1]} kept, failed (red), "
-                f"{counts[2]} rejected (orange); drawn 10")  # fmt: skip
+        want = (f"{counts[0]} kept, succeeded (black), {counts[1]} kept, failed (grey), "
+                f"{counts[2]} rejected (light grey); drawn 10")  # fmt: skip
         assert want in v.g_trial_counts.content
         v.g_rejected.value = False
         v.redraw()

@@ -6,7 +6,9 @@ view's valid points, its grasps as 4x4 poses, their success labels and their pit
 grippers are drawn as 6-DOF GraspNet's control-point wireframe (:func:`acbins.gripper.
 control_points`): base -> between the finger bases, across the finger bases, each finger to
 its tip. Colours: a bin's colour is :func:`acbins.viz.show.bin_colors`' (hue = yaw bin, shade =
-pitch bin), the same as ``acbins show``'s PNG; by success, green succeeds and red fails.
+pitch bin), the same as ``acbins show``'s PNG; by success, green succeeds and red fails. Samples
+drawn over the dataset's grasps (an ``acbins sample`` overlay, an evaluation trial's samples)
+are achromatic (black / grey / light grey, drawn thicker), since every hue is some bin's hue.
 
 Also here: reading an ``acbins sample`` output (.npz) and the trials of an ``acbins evaluate``
 report (``report.json``; it holds per-trial metrics and asked bins; the samples themselves are
@@ -39,7 +41,10 @@ ColourBy = Literal["bin", "success"]
 
 GOOD_RGB = np.array([0.10, 0.70, 0.25])  # a successful grasp / a sample kept in its bin
 BAD_RGB = np.array([0.85, 0.15, 0.15])  # a failed grasp / a sample outside its asked bin
-REJECTED_RGB = np.array([0.95, 0.62, 0.10])  # an evaluation sample outside its asked bin(s)
+# Overlay samples: no hue, so that they never read as a bin's colour (bin hues cover the circle)
+OVERLAY_OK_RGB = np.array([0.05, 0.05, 0.05])  # kept (in its bin) and succeeded: black
+OVERLAY_FAILED_RGB = np.array([0.50, 0.50, 0.50])  # kept and failed: grey
+REJECTED_RGB = np.array([0.78, 0.78, 0.78])  # outside its asked bin(s): light grey
 # wireframe: pairs of indices into [6 control points, finger-base midpoint (index 6)]
 WIRE_SEGMENTS = ((0, 6), (2, 3), (2, 4), (3, 5))
 
@@ -64,9 +69,10 @@ class ObjectInfo:
 
     @property
     def label(self) -> str:
-        """``"3: Mug_1a2b... (test)"``, with the state when the object has no data."""
+        """``"3: Mug_1a2b... (test)"``, with the state when the object has no data; a long id is
+        cut in the middle (:func:`short_id`; the index keeps labels unique)."""
         tail = "" if self.state == "done" else f" [{self.state}]"
-        return f"{self.index}: {self.id} ({self.split}){tail}"
+        return f"{self.index}: {short_id(self.id)} ({self.split}){tail}"
 
 
 def _info(store: Store, i: int, done: bool, failure) -> ObjectInfo:
@@ -128,9 +134,7 @@ def _mask(success: np.ndarray, which: SuccessFilter) -> np.ndarray:
     raise ValueError(f"success filter must be all, success or failed, got {which!r}")
 
 
-def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
-    """View ``view`` of object ``index`` as a :class:`ViewScene`; :class:`SceneError` naming
-    the store when the object failed, has no data yet or the indices are out of range."""
+def _object_with_data(store: Store, index: int) -> ObjectInfo:
     if not 0 <= int(index) < store.n_objects:
         raise SceneError(f"{store.path}: object {index} out of range [0, {store.n_objects})")
     info = object_infos_one(store, int(index))
@@ -138,6 +142,13 @@ def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
         raise SceneError(f"{store.path}: object {info.id} failed ({info.failure}); no data")
     if info.state == "pending":
         raise SceneError(f"{store.path}: object {info.id} has no data yet (no done-record)")
+    return info
+
+
+def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
+    """View ``view`` of object ``index`` as a :class:`ViewScene`; :class:`SceneError` naming
+    the store when the object failed, has no data yet or the indices are out of range."""
+    info = _object_with_data(store, index)
     if not 0 <= int(view) < store.n_views:
         raise SceneError(f"{store.path}: view {view} out of range [0, {store.n_views})")
     try:
@@ -159,6 +170,40 @@ def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
         label_source=source,
         camera_pose=np.asarray(v.camera_pose, dtype=np.float64),
     )
+
+
+@dataclass(frozen=True)
+class ObjectViews:
+    """Every view of one object in its object frame (metres): ``camera_poses (V, 4, 4)`` (each
+    camera in the object frame, OpenCV axes) and ``points`` (V arrays ``(n_v, 3)``: each view's
+    valid points moved into the object frame)."""
+
+    camera_poses: np.ndarray
+    points: list[np.ndarray]
+
+    @property
+    def centre(self) -> np.ndarray:
+        """The middle of the bounding box of every view's points (the origin without any)."""
+        p = [q for q in self.points if len(q)]
+        if not p:
+            return np.zeros(3)
+        a = np.concatenate(p)
+        return 0.5 * (a.min(axis=0) + a.max(axis=0))
+
+
+def object_views(store: Store, index: int) -> ObjectViews:
+    """:class:`ObjectViews` of object ``index`` (one read of its view arrays);
+    :class:`SceneError` as :func:`view_scene` when it has no data."""
+    _object_with_data(store, index)
+    try:
+        b = store.views(int(index))
+    except StoreError as e:
+        raise SceneError(str(e)) from None
+    poses = np.asarray(b.camera_pose, dtype=np.float64)
+    pts = [se3.transform_points(poses[v], np.asarray(b.points[v][: int(b.n_points[v])],
+                                                      dtype=np.float64))
+           for v in range(len(poses))]  # fmt: skip
+    return ObjectViews(poses, pts)
 
 
 # --- choosing and drawing grasps ----------------------------------------------------------------
@@ -229,6 +274,84 @@ def bin_name(spec: BinSpec, flat: int) -> str:
     iv = np.degrees(spec.intervals(int(flat)))
     cp, cy = divmod(int(flat), spec.ny)
     return f"pitch {cp} [{iv[0, 0]:.0f}-{iv[0, 1]:.0f}°), yaw {cy} [{iv[1, 0]:.0f}-{iv[1, 1]:.0f}°)"
+
+
+def degree_range(lo: float, hi: float) -> str:
+    """``"0-45°"`` of an interval in radians (whole degrees where whole, else one decimal)."""
+    a, b = np.degrees([lo, hi])
+    return f"{round(float(a), 1):g}-{round(float(b), 1):g}°"
+
+
+def bin_headers(spec: BinSpec) -> tuple[list[str], list[str]]:
+    """The grid's column (yaw bins) and row (pitch bins) headers in degrees, as ``acbins
+    show``'s grid reads: ``(["0-45°", ...], ["0-45°", ...])``."""
+    iv = np.stack([spec.intervals(f) for f in range(spec.n_bins)])  # (n_bins, 2, 2) radians
+    yaw = [degree_range(*iv[y, 1]) for y in range(spec.ny)]
+    pitch = [degree_range(*iv[p * spec.ny, 0]) for p in range(spec.np)]
+    return yaw, pitch
+
+
+def short_id(text: str, limit: int = 36) -> str:
+    """``text`` cut to about ``limit`` characters with an ellipsis in the middle (its start and
+    its end kept: long Acronym ids differ in their hash tail)."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    tail = max(limit // 3, 4)
+    return f"{text[: limit - tail - 1]}…{text[-tail:]}"
+
+
+def legend_entries(by: ColourBy, spec: BinSpec) -> list[tuple[str, np.ndarray]]:
+    """``(text, rgb in [0, 1])`` of each colour a grasp drawing coloured ``by`` uses: by bin, one
+    entry per yaw bin (its hue at the lowest pitch bin; lower rows are paler and darker), by
+    success green and red."""
+    if by == "success":
+        return [("succeeded", GOOD_RGB), ("failed", BAD_RGB)]
+    yaw, _ = bin_headers(spec)
+    cols = bin_colors(spec)
+    return [(f"yaw {yaw[y]}", cols[y]) for y in range(spec.ny)]
+
+
+def fit_camera(
+    points: np.ndarray,
+    *,
+    yfov: float,
+    aspect: float,
+    toward: np.ndarray | None = None,
+    hidden_right: float = 0.0,
+    margin: float = 1.15,
+    up: tuple[float, float, float] = (0.0, -1.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A camera that sees all of ``points (N, 3)``: ``(eye, look_at, right)``, same frame and
+    units as the points. It looks at their bounding box's centre from the direction of
+    ``toward`` (a point, e.g. the store's camera; default the origin) at the distance where the
+    box's bounding sphere fits the vertical field ``yfov`` (radians) and the visible width: the
+    screen is ``aspect`` (width / height) wide, its right ``hidden_right`` fraction hidden
+    behind a panel, so the look-at point is moved right by half the hidden part and the object
+    sits in the middle of what is visible. ``up`` is the page's up (camera frame: -y)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        raise ValueError("no points to fit the camera to")
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    c = 0.5 * (lo + hi)
+    r = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
+    to = np.zeros(3) if toward is None else np.asarray(toward, dtype=np.float64)
+    d_dir = to - c
+    n = float(np.linalg.norm(d_dir))
+    d_dir = np.array([0.0, 0.0, -1.0]) if n < 1e-9 else d_dir / n
+    t = math.tan(0.5 * yfov)
+    vis = max(1.0 - float(hidden_right), 0.1)
+    half = min(0.5 * yfov, math.atan(t * aspect * vis))
+    dist = margin * r / math.sin(half)
+    fwd = -d_dir
+    right = np.cross(fwd, np.asarray(up, dtype=np.float64))
+    if np.linalg.norm(right) < 1e-9:
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    # half the hidden width, in tangent units at the centre's depth
+    shift = dist * t * aspect * float(hidden_right)
+    look = c + right * shift
+    return look + d_dir * dist, look, right
 
 
 # --- an `acbins sample` output ------------------------------------------------------------------
@@ -338,7 +461,8 @@ def load_trials(report: str | Path) -> list[Trial]:
 
 # --- an evaluation trial's saved samples --------------------------------------------------------
 SAMPLE_CLASSES = ("kept, succeeded", "kept, failed", "rejected")  # index = class of a sample
-SAMPLE_CLASS_RGB = np.stack([GOOD_RGB, BAD_RGB, REJECTED_RGB])
+SAMPLE_CLASS_RGB = np.stack([OVERLAY_OK_RGB, OVERLAY_FAILED_RGB, REJECTED_RGB])
+SAMPLE_CLASS_NAMES = ("black", "grey", "light grey")  # the colour of each class, for text
 
 
 @dataclass(frozen=True)
@@ -354,8 +478,8 @@ class TrialDrawing:
     counts: np.ndarray
 
     def summary(self) -> str:
-        """``"12 kept, succeeded (green), 3 kept, failed (red), 45 rejected (orange)"``."""
-        names = ("green", "red", "orange")
+        """``"12 kept, succeeded (black), 3 kept, failed (grey), 45 rejected (light grey)"``."""
+        names = SAMPLE_CLASS_NAMES
         return ", ".join(f"{int(n)} {c} ({k})" for n, c, k in
                          zip(self.counts, SAMPLE_CLASSES, names, strict=True))  # fmt: skip
 

@@ -28,6 +28,7 @@ import numpy as np
 import trimesh
 import viser
 
+from acbins import se3
 from acbins.bins import BinSpec
 from acbins.errors import AcbinsError
 from acbins.store.reader import Store, open_store
@@ -56,6 +57,8 @@ Log = Callable[[str], None]
 
 POINT_SIZE = 0.002  # m: visible at 0.7-0.9 m viewing distance, small next to a 5 cm object
 LINE_THICKNESS = 2.0  # screen pixels
+OVERLAY_THICKNESS = 3.5  # samples over the dataset's grasps: thicker, and achromatic
+PANEL_PX = 420  # viser's "large" control panel over the canvas's right side (CSS pixels)
 ALL_BINS = "all bins"
 
 
@@ -88,12 +91,42 @@ def _rgb255(c: np.ndarray) -> np.ndarray:
     return np.clip(np.round(np.asarray(c) * 255), 0, 255).astype(np.uint8)
 
 
+def _swatch(rgb: np.ndarray, text: str) -> str:
+    r, g, b = _rgb255(rgb)
+    return (f'<span style="white-space:nowrap;margin-right:6px"><span style="display:inline-block;'
+            f'width:10px;height:10px;background:rgb({r},{g},{b});border:1px solid #888;'
+            f'vertical-align:middle"></span> {_t(text)}</span>')  # fmt: skip
+
+
+def legend_html(spec: BinSpec, by: str, *, overlay: str | None = None) -> str:
+    """The legend of what is drawn: the grasps' colours (``by`` bin or success) and, with an
+    ``overlay`` (its title), the overlay samples' three classes."""
+    if by == "bin":
+        head = "grasps by bin: hue = yaw bin, rows of the grid (pitch bins) paler and darker"
+    else:
+        head = "grasps by success"
+    parts = [f"<b>{_t(head)}</b><br>",
+             " ".join(_swatch(c, t) for t, c in S.legend_entries(by, spec))]  # fmt: skip
+    if overlay is not None:
+        parts += [f"<br><b>{_t(overlay)}</b> (thicker, no hue)<br>",
+                  " ".join(_swatch(c, t) for t, c in
+                           zip(S.SAMPLE_CLASSES, S.SAMPLE_CLASS_RGB, strict=True))]  # fmt: skip
+    return f'<div id="acbins-legend" style="font-size:11px">{"".join(parts)}</div>'
+
+
+def _header(text: str) -> str:
+    """A degree range as a two-line grid header (``0-`` over ``45°``): narrow columns."""
+    a, _, b = text.partition("-")
+    return f"{_t(a)}-<br>{_t(b)}"
+
+
 def _grid_html(spec: BinSpec, counts: np.ndarray, selected: int | None, asked=()) -> str:
-    """The pitch x yaw grid of ``counts`` as an HTML table, cells in the bins' colours; the
-    selected bin is outlined, bins asked by an evaluation trial are starred."""
+    """The pitch x yaw grid of ``counts`` as an HTML table, cells in the bins' colours, headers
+    in degrees; the selected bin is outlined, bins asked by an evaluation trial are starred."""
     cols = _rgb255(bin_colors(spec))
     grid = S.bin_grid(spec, counts)
-    head = "".join(f"<th>{y}</th>" for y in range(spec.ny))
+    yaw, pitch = S.bin_headers(spec)
+    head = "".join(f"<th>{_header(y)}</th>" for y in yaw)
     rows = []
     for p in range(spec.np):
         cells = []
@@ -108,10 +141,10 @@ def _grid_html(spec: BinSpec, counts: np.ndarray, selected: int | None, asked=()
                 f'style="background:rgb({r},{g},{b});border:{border};text-align:center;'
                 f'padding:1px 2px">{n}{star}</td>'
             )
-        rows.append(f"<tr><th>{p}</th>{''.join(cells)}</tr>")
+        rows.append(f"<tr><th>{_t(pitch[p])}</th>{''.join(cells)}</tr>")
     return (
         f'<div style="font-size:11px"><b>successful grasps per bin ({spec.name})</b><br>'
-        "rows: pitch bin, columns: yaw bin"
+        "rows: pitch (from the optical axis), columns: yaw (about it, from +x)"
         f'<table id="acbins-bin-grid" style="border-collapse:collapse;font-size:10px">'
         f"<tr><th></th>{head}</tr>{''.join(rows)}</table></div>"
     )
@@ -145,7 +178,7 @@ class DatasetViewer:
         self.infos: list[S.ObjectInfo] = []
         # what the scene holds now: points, grippers, mesh faces, sample grippers (for tests)
         self.drawn: dict[str, int] = {"cloud": 0, "grasps": 0, "mesh": 0, "sample": 0,
-                                      "trial": 0}  # fmt: skip
+                                      "trial": 0, "others": 0, "frusta": 0}  # fmt: skip
         try:
             self.store = open_store(self.path)
             self.infos = S.object_infos(self.store)
@@ -164,8 +197,17 @@ class DatasetViewer:
         if self.error is not None:
             self.report(self.error)
             return
+        self._fitted: tuple[int, int] | None = None
+        self._fit_toward: np.ndarray | None = None
+        self._object_frame = False
+        self._T: np.ndarray | None = None  # camera -> object frame while in the object frame
+        self._views_cache: dict[int, S.ObjectViews] = {}
+        self._n_frusta = 0
+        self.fits = 0  # camera fits so far (for tests)
         self._build_gui()
         self.redraw()
+        # a page that connects later gets the fit of what is drawn once its size is known
+        self.server.on_client_connect(self._on_connect)
 
     # -- public ------------------------------------------------------------------------------
     @property
@@ -176,6 +218,14 @@ class DatasetViewer:
     def close(self) -> None:
         """Stop the server (its threads and sockets)."""
         self.server.stop()
+
+    def _on_connect(self, client) -> None:
+        @client.camera.on_update
+        def _first(_cam) -> None:  # its first camera report: its canvas size is known
+            if not getattr(client, "_acbins_fitted", False):
+                client._acbins_fitted = True
+                with self._lock:
+                    self.fit_camera([client])
 
     # -- GUI -----------------------------------------------------------------------------------
     def report(self, message: str | None) -> None:
@@ -201,6 +251,11 @@ class DatasetViewer:
                 "view", 0, max(st.n_views - 1, 1), 1, min(self.opt.view, st.n_views - 1),
                 disabled=st.n_views < 2,
             )  # fmt: skip
+            self.g_frame = gui.add_checkbox(
+                "object frame", False,
+                hint="every view's cloud in the object's frame with every camera's frustum; "
+                     "the view slider highlights one camera and its cloud",
+            )  # fmt: skip
             self.g_info = gui.add_html("")
         with gui.add_folder("grasps"):
             self.g_which = gui.add_dropdown(
@@ -216,8 +271,9 @@ class DatasetViewer:
                 "mesh", False, disabled=self.mesh_lookup is None,
                 hint="the object mesh, found through the store's source folder",
             )  # fmt: skip
+        self.g_legend = gui.add_html("")
         self.g_grid = gui.add_html("")
-        for h in (self.g_object, self.g_view, self.g_which, self.g_colour, self.g_bin,
+        for h in (self.g_object, self.g_view, self.g_frame, self.g_which, self.g_colour, self.g_bin,
                   self.g_max, self.g_cloud, self.g_mesh):  # fmt: skip
             h.on_update(lambda _e: self.redraw())
         self.g_sample = None
@@ -227,8 +283,8 @@ class DatasetViewer:
                 self.g_sample = gui.add_checkbox("show sample grasps", True)
                 gui.add_html(_box(
                     f"<code>{_t(s.path.name)}</code>: {len(s.poses)} grasps of "
-                    f"{_t(s.spec.name)}, {s.in_bin.mean():.0%} in the asked bin; green kept, "
-                    "red outside it" + ("" if self.opt.sample_cloud is not None
+                    f"{_t(s.spec.name)}, {s.in_bin.mean():.0%} in the asked bin; black kept, "
+                    "light grey outside it" + ("" if self.opt.sample_cloud is not None
                                         else "; drawn on the selected view's cloud")
                 ))  # fmt: skip
                 self.g_sample.on_update(lambda _e: self.redraw())
@@ -263,8 +319,8 @@ class DatasetViewer:
                 self.g_trial_show = self.g_rejected = self.g_dataset = None
             else:
                 self.g_trial_note = gui.add_markdown(
-                    "The trial's samples: green kept and succeeded (by the judge), red kept "
-                    "and failed, orange rejected (not in the asked bin)."
+                    "The trial's samples: black kept and succeeded (by the judge), grey kept "
+                    "and failed, light grey rejected (not in the asked bin)."
                 )
                 self.g_trial_show = gui.add_checkbox("trial samples", True)
                 self.g_rejected = gui.add_checkbox("rejected samples", True,
@@ -352,7 +408,8 @@ class DatasetViewer:
         index = self._by_label[self.g_object.value]
         info = self.infos[index]
         self.g_info.content = _box(
-            f"id <code>{_t(info.id)}</code><br>category <b>{_t(info.category)}</b>, "
+            f'id <code title="{html.escape(info.id)}" style="user-select:all">{_t(info.id)}'
+            f"</code><br>category <b>{_t(info.category)}</b>, "
             f"split <b>{_t(info.split)}</b>, {_t(info.state)}"
             + (f"<br>failure: {_t(info.failure)}" if info.failure else "")
         )
@@ -360,7 +417,8 @@ class DatasetViewer:
             sc = S.view_scene(self.store, index, int(self.g_view.value), self.spec)
         except S.SceneError as e:
             self.scene = None
-            for name in ("/cloud", "/grasps", "/mesh", "/sample", "/trial"):
+            self._remove_frusta()
+            for name in ("/cloud", "/grasps", "/mesh", "/sample", "/trial", "/others"):
                 self.server.scene.remove_by_name(name)
             self.drawn = dict.fromkeys(self.drawn, 0)
             self.g_grid.content = ""
@@ -375,24 +433,35 @@ class DatasetViewer:
         )  # fmt: skip
         sc_ = self.server.scene
         self.drawn = dict.fromkeys(self.drawn, 0)
+        obj = bool(self.g_frame.value)
+        # what is drawn in the object frame is the camera frame's drawing moved by the pose
+        self._T = sc.camera_pose if obj else None
+        if obj != self._object_frame:
+            self._object_frame = obj
+            sc_.set_up_direction("+z" if obj else "-y")
         if self.g_cloud.value and len(sc.points):
             self.drawn["cloud"] = len(sc.points)
             sc_.add_point_cloud(
-                "/cloud", sc.points, _rgb255(S.depth_colours(sc.points)),
+                "/cloud", self._p(sc.points).astype(np.float32),
+                _rgb255(S.depth_colours(sc.points)),
                 point_size=POINT_SIZE, point_shape="circle", precision="float32",
             )  # fmt: skip
         else:
             sc_.remove_by_name("/cloud")
+        ov = self._draw_object_frame(index, sc) if obj else None
+        if not obj:
+            sc_.remove_by_name("/others")
+            self._remove_frusta()
         if self._trial_shown(sc) and not (self.g_dataset is not None and self.g_dataset.value):
             idx = idx[:0]  # the trial's samples alone, unless asked for the dataset's too
         self.drawn["grasps"] = len(idx)
-        self._draw_grasps("/grasps", sc.poses[idx],
+        self._draw_grasps("/grasps", self._P(sc.poses[idx]),
                           S.grasp_colours(sc.flat[idx], sc.success[idx], self.spec,
                                           self.g_colour.value))  # fmt: skip
         mesh = self._mesh(index) if self.g_mesh.value else None
         if mesh is not None:
             self.drawn["mesh"] = len(mesh.faces)
-            v = S.mesh_in_camera(mesh.vertices, sc.camera_pose)
+            v = mesh.vertices if obj else S.mesh_in_camera(mesh.vertices, sc.camera_pose)
             sc_.add_mesh_simple("/mesh", v.astype(np.float32), np.asarray(mesh.faces),
                                 color=(140, 170, 230), opacity=0.5)  # fmt: skip
         else:
@@ -401,7 +470,12 @@ class DatasetViewer:
                 self.report(f"{self.path}: no mesh for {info.id} (source folder unreachable)")
         self._draw_sample(sc)
         self._draw_trial(sc)
-        sc_.add_frame("/camera", axes_length=0.05, axes_radius=0.002)
+        if obj:  # the selected camera's axes where it stands
+            sc_.add_frame("/camera", axes_length=0.05, axes_radius=0.002,
+                          wxyz=se3.quat_from_matrix(sc.camera_pose[:3, :3]),
+                          position=sc.camera_pose[:3, 3])  # fmt: skip
+        else:
+            sc_.add_frame("/camera", axes_length=0.05, axes_radius=0.002)
         self.g_grid.content = _grid_html(self.spec, sc.counts("success"), sel, self._trial_asked)
         n_ok = int(sc.success.sum())
         self.g_info.content = self.g_info.content.removesuffix("</div>") + (
@@ -409,17 +483,109 @@ class DatasetViewer:
             f"{n_ok} of {len(sc.success)} grasps succeed; drawn {len(idx)} "
             f"({_t(sc.label_source)} {_t(self.spec.name)} labels)</div>"
         )
-        if len(sc.points):
-            # start (and "reset view") at the store's camera, with its field of view
-            centre = sc.points.mean(axis=0).astype(np.float64)
-            cam = self.server.initial_camera
-            cam.look_at = tuple(centre)
-            cam.position = (0.0, 0.0, 0.0)
-            cam.up = (0.0, -1.0, 0.0)
-            intr = self.store.attrs.intrinsics
-            cam.fov = 2 * float(np.arctan(intr.height / (2 * intr.fy)))
+        by = self.g_colour.value
+        overlay = ("trial samples" if self._trial_shown(sc) else
+                   "sample overlay" if self.g_sample is not None and self.g_sample.value else None)
+        self.g_legend.content = legend_html(self.spec, by, overlay=overlay)
+        if ov is not None:
+            self.g_info.content = self.g_info.content.removesuffix("</div>") + (
+                f"<br>object frame: {len(ov.camera_poses)} cameras, "
+                f"{sum(len(p) for p in ov.points)} points of every view; view {sc.view}'s "
+                "camera in black, its cloud dark</div>"
+            )
+            parts = [p for p in ov.points if len(p)]
+            toward = sc.camera_pose[:3, 3]
+        else:
+            parts, toward = [sc.points] if len(sc.points) else [], None
+        if mesh is not None:
+            parts.append(mesh.vertices if obj else S.mesh_in_camera(mesh.vertices,
+                                                                     sc.camera_pose))
+        # refit on every object change (and, in the camera frame, every view change: the
+        # frame itself moves); in the object frame stepping views only moves the highlight
+        key = (index, -1) if obj else (index, sc.view)
+        if parts and key != self._fitted:
+            self._fitted = key
+            self._fit_points = np.concatenate(parts)
+            self._fit_toward = toward
+            self.fit_camera()
 
-    def _draw_grasps(self, name: str, poses: np.ndarray, colours: np.ndarray) -> None:
+    def fit_camera(self, clients=None) -> None:
+        """Fit the page's camera to what is drawn (on every object or view change): the whole
+        cloud (and mesh) in view, left of the panel, seen from the store's camera (the origin);
+        "reset view" and new pages start there too."""
+        pts = getattr(self, "_fit_points", None)
+        if pts is None:
+            return
+        assert self.store is not None
+        intr = self.store.attrs.intrinsics
+        fov = 2 * float(np.arctan(intr.height / (2 * intr.fy)))
+        targets = [(self.server.initial_camera, 1.6, PANEL_PX / 1280)]  # a laptop's page
+        for c in (self.server.get_clients().values() if clients is None else clients):
+            try:
+                w, h = c.camera.image_width, c.camera.image_height
+            except AssertionError:  # the page has not reported its camera yet
+                continue
+            targets.append((c.camera, w / max(h, 1), min(PANEL_PX / max(w, 1), 0.6)))
+        up = (0.0, 0.0, 1.0) if self._object_frame else (0.0, -1.0, 0.0)
+        for cam, aspect, hidden in targets:
+            eye, look, _ = S.fit_camera(pts, yfov=fov, aspect=aspect, hidden_right=hidden,
+                                        toward=self._fit_toward, up=up)  # fmt: skip
+            cam.fov = fov
+            if cam is self.server.initial_camera:
+                cam.up = up
+            else:
+                cam.up_direction = up
+            cam.position = tuple(eye)
+            cam.look_at = tuple(look)
+        self.fits += 1
+
+    def _p(self, points: np.ndarray) -> np.ndarray:
+        """Camera-frame points in the frame drawn (the object's in object-frame mode)."""
+        return points if self._T is None else se3.transform_points(self._T, points)
+
+    def _P(self, poses: np.ndarray) -> np.ndarray:
+        """Camera-frame poses ``(k, 4, 4)`` in the frame drawn."""
+        return poses if self._T is None else self._T @ np.asarray(poses, dtype=np.float64)
+
+    def _draw_object_frame(self, index: int, sc: S.ViewScene) -> S.ObjectViews:
+        """Every other view's cloud (light grey) and every camera's frustum (grey; the
+        selected one black and thicker), object frame."""
+        assert self.store is not None
+        if index not in self._views_cache:
+            self._views_cache = {index: S.object_views(self.store, index)}  # one at a time
+        ov = self._views_cache[index]
+        others = [p for v, p in enumerate(ov.points) if v != sc.view and len(p)]
+        sc_ = self.server.scene
+        if self.g_cloud.value and others:
+            pts = np.concatenate(others).astype(np.float32)
+            self.drawn["others"] = len(pts)
+            sc_.add_point_cloud("/others", pts, (205, 205, 205), point_size=POINT_SIZE * 0.8,
+                                point_shape="circle", precision="float32")  # fmt: skip
+        else:
+            sc_.remove_by_name("/others")
+        intr = self.store.attrs.intrinsics
+        fov = 2 * float(np.arctan(intr.height / (2 * intr.fy)))
+        dist = np.linalg.norm(ov.camera_poses[:, :3, 3] - ov.centre, axis=1)
+        size = 0.15 * float(np.median(dist)) if len(dist) else 0.1
+        for v, T in enumerate(ov.camera_poses):
+            sel = v == sc.view
+            sc_.add_camera_frustum(
+                f"/frusta/{v}", fov, intr.width / intr.height, scale=size,
+                thickness=3.0 if sel else 1.0, thickness_units="screen",
+                color=(0, 0, 0) if sel else (150, 150, 150),
+                wxyz=se3.quat_from_matrix(T[:3, :3]), position=T[:3, 3],
+            )  # fmt: skip
+        self._remove_frusta(len(ov.camera_poses))
+        self.drawn["frusta"] = len(ov.camera_poses)
+        return ov
+
+    def _remove_frusta(self, keep: int = 0) -> None:
+        for v in range(keep, self._n_frusta):
+            self.server.scene.remove_by_name(f"/frusta/{v}")
+        self._n_frusta = keep
+
+    def _draw_grasps(self, name: str, poses: np.ndarray, colours: np.ndarray,
+                     thickness: float = LINE_THICKNESS) -> None:  # fmt: skip
         if len(poses) == 0:
             self.server.scene.remove_by_name(name)
             return
@@ -427,7 +593,7 @@ class DatasetViewer:
         col = np.repeat(_rgb255(colours), len(S.WIRE_SEGMENTS), axis=0)
         self.server.scene.add_line_segments(
             name, seg, np.repeat(col[:, None], 2, axis=1),
-            thickness=LINE_THICKNESS, thickness_units="screen",
+            thickness=thickness, thickness_units="screen",
         )  # fmt: skip
 
     def _draw_sample(self, sc: S.ViewScene) -> None:
@@ -435,11 +601,11 @@ class DatasetViewer:
         if s is None or self.g_sample is None or not self.g_sample.value:
             self.server.scene.remove_by_name("/sample")
             return
-        col = np.where(s.in_bin[:, None], S.GOOD_RGB, S.BAD_RGB)
+        col = np.where(s.in_bin[:, None], S.OVERLAY_OK_RGB, S.REJECTED_RGB)
         self.drawn["sample"] = len(s.poses)
-        self._draw_grasps("/sample/grasps", s.poses, col)
+        self._draw_grasps("/sample/grasps", self._P(s.poses), col, OVERLAY_THICKNESS)
         if self.opt.sample_cloud is not None:
-            pts = np.asarray(self.opt.sample_cloud, dtype=np.float32)
+            pts = self._p(np.asarray(self.opt.sample_cloud, dtype=np.float64)).astype(np.float32)
             self.server.scene.add_point_cloud(
                 "/sample/cloud", pts, (40, 90, 200), point_size=POINT_SIZE,
                 point_shape="circle", precision="float32",
@@ -476,7 +642,7 @@ class DatasetViewer:
         d = S.trial_drawing(saved.poses, saved.kept, saved.success,
                             rejected=bool(self.g_rejected.value))  # fmt: skip
         self.drawn["trial"] = len(d.poses)
-        self._draw_grasps("/trial", d.poses, d.colours)
+        self._draw_grasps("/trial", self._P(d.poses), d.colours, OVERLAY_THICKNESS)
         self.g_trial_counts.content = _box(
             f"samples of {len(saved.kept)}: {_t(d.summary())}; drawn {len(d.poses)}"
         )
