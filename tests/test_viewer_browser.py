@@ -301,6 +301,32 @@ def test_view_refits_the_camera_when_the_object_changes_and_shows_a_legend(brows
         assert page.errors == [], page.errors
 
 
+@pytest.mark.slow  # 8-15 s: starts `acbins view`, a WebGL page and three redraws
+def test_view_object_frame_draws_every_camera_and_the_slider_moves_the_highlight(
+    browser, small_store, tmp_path
+):
+    with acbins_view(str(small_store.path)) as (url, _), page_of(browser) as page:
+        page.goto(url)
+        page.wait_for_selector("#acbins-bin-grid", timeout=30_000)
+        page.get_by_text("view 0 of 4: 512 points").wait_for(timeout=10_000)
+        camera = settled_shot(page, SCENE_CLIP)
+        page.get_by_text("object frame", exact=True).click()
+        page.get_by_text("object frame: 4 cameras").wait_for(timeout=10_000)
+        time.sleep(1.0)  # the camera's move is animated
+        first = settled_shot(page, SCENE_CLIP)
+        assert drawn_fraction(first) > 0.01, "the scene is blank"
+        assert changed(camera, first) > 0.01, "the object frame looks like the camera frame"
+        box = page.locator("input.mantine-NumberInput-input").first
+        box.fill("2")
+        box.press("Enter")
+        page.get_by_text("view 2 of 4: 498 points").wait_for(timeout=10_000)
+        page.get_by_text("view 2's camera in black").wait_for(timeout=10_000)
+        second = settled_shot(page, SCENE_CLIP)
+        assert changed(first, second) > 0.001, "another view's highlight changed nothing"
+        page.screenshot(path=tmp_path / "object_frame.png")
+        assert page.errors == [], page.errors
+
+
 # --- show --html --------------------------------------------------------------------------------
 def write_html(store: Path, out: Path, *args: str) -> Path:
     app = typer.Typer()

@@ -459,10 +459,20 @@ def test_viewer_object_frame_draws_every_camera_and_refits_per_object(fs):
         assert v.drawn["others"] == n[0] + n[2]
         assert "object frame: 3 cameras" in v.g_info.content
         assert v.fits == fits + 2
-        # the object frame's look-at is near the object's centre, not the camera frame's
-        centre = S.object_views(fs.open(), 0).centre
-        assert np.linalg.norm(np.array(v.server.initial_camera.look_at) - centre) < 0.5
-        assert not np.allclose(v.server.initial_camera.look_at, look0)
+        # the page's camera sees the object and every camera (left of the panel), z up
+        ov = S.object_views(fs.open(), 0)
+        cam = v.server.initial_camera
+        eye, look = np.array(cam.position), np.array(cam.look_at)
+        fwd = (look - eye) / np.linalg.norm(look - eye)
+        right = np.cross(fwd, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        up = np.cross(right, fwd)
+        rel = np.vstack([ov.centre, ov.camera_poses[:, :3, 3]]) - eye
+        z = rel @ fwd
+        tn = np.tan(cam.fov / 2)
+        assert (z > 0).all() and (np.abs(rel @ up / z) < tn).all()
+        assert (np.abs(rel @ right / z) < tn * 1.6).all()
+        assert not np.allclose(look, look0) and np.allclose(cam.up, [0, 0, 1])
         v.g_view.value = 2  # stepping views highlights another camera: no refit
         v.redraw()
         assert v.fits == fits + 2 and v.drawn["cloud"] == n[2]

@@ -493,7 +493,8 @@ class DatasetViewer:
                 f"{sum(len(p) for p in ov.points)} points of every view; view {sc.view}'s "
                 "camera in black, its cloud dark</div>"
             )
-            parts = [p for p in ov.points if len(p)]
+            # every camera in view too: the frusta are what this mode is for
+            parts = [p for p in ov.points if len(p)] + [ov.camera_poses[:, :3, 3]]
             toward = sc.camera_pose[:3, 3]
         else:
             parts, toward = [sc.points] if len(sc.points) else [], None
