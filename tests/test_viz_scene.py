@@ -131,7 +131,7 @@ def test_grid_headers_in_degrees_as_show_reads_them():
 def test_short_id_keeps_both_ends_and_short_ids_whole():
     long = "Table_" + "3f" * 30 + "_0.0123456789"
     cut = S.short_id(long)
-    assert len(cut) <= 36 and cut.startswith("Table_3f") and cut.endswith(long[-12:])
+    assert len(cut) <= 30 and cut.startswith("Table_3f") and cut.endswith(long[-10:])
     assert "…" in cut and S.short_id("Mug_1") == "Mug_1"
     info = S.ObjectInfo(4, long, "Table", "test", "done")
     assert info.label == f"4: {cut} (test)"
@@ -522,6 +522,59 @@ def test_cli_refusals(fs, tmp_path):
     assert r.exit_code == 2 and "report.json" in r.output
     r = CliRunner().invoke(app, ["view", str(fs.path), "--cloud", str(tmp_path / "x.npz")])
     assert r.exit_code == 2 and "give --sample too" in r.output
+
+
+def _show_app():
+    import typer
+
+    from acbins.cli.show import show
+
+    app = typer.Typer()
+    app.command()(show)
+    return app
+
+
+def test_show_html_embeds_the_mesh_it_finds_and_says_when_it_finds_none(fs, tmp_path,
+                                                                       monkeypatch):  # fmt: skip
+    import trimesh
+    from typer.testing import CliRunner
+
+    import acbins.model.negatives as N
+
+    out = tmp_path / "a.html"
+    r = CliRunner().invoke(_show_app(), [str(fs.path), "--object", "0", "--html", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "no mesh: the store's source mesh is not reachable" in out.read_text()
+    monkeypatch.setattr(N, "find_mesh", lambda st, i: trimesh.creation.icosphere(1, 0.05))
+    r = CliRunner().invoke(_show_app(), [str(fs.path), "--object", "0", "--html", str(out),
+                                         "--overwrite"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert f"mesh: 80 faces of {fs.objects[0].id}" in out.read_text()
+
+
+@pytest.mark.slow  # ~20-40 s: renders the real Acronym table (3 views) first
+def test_show_html_of_the_real_table_embeds_its_source_mesh(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import trimesh
+    from typer.testing import CliRunner
+
+    src = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "acronym-table"
+    if not (src / "grasps").is_dir():
+        pytest.skip(f"the Acronym table fixture is absent: expected it at {src}")
+    store = tmp_path / "t.zarr"
+    subprocess.run([sys.executable, "-m", "acbins.cli", "render", str(src), "--out", str(store),
+                    "--views", "3", "--grasps", "50", "--workers", "1", "--split-test", "0"],
+                   check=True, capture_output=True)  # fmt: skip
+    out = tmp_path / "t.html"
+    r = CliRunner().invoke(_show_app(), [str(store), "--object", "0", "--html", str(out)])
+    assert r.exit_code == 0, r.output
+    mesh = trimesh.load(next((src / "meshes").rglob("*.obj")), force="mesh")
+    doc = json.loads(out.read_text().split('type="application/json">')[1].split("</script>")[0])
+    assert doc["mesh"]["n_faces"] == len(mesh.faces)
+    assert doc["mesh"]["note"].startswith(f"mesh: {len(mesh.faces)} faces of Table_")
 
 
 # --- an evaluation's saved samples (acbins evaluate --save-samples) ------------------------------

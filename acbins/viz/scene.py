@@ -291,7 +291,7 @@ def bin_headers(spec: BinSpec) -> tuple[list[str], list[str]]:
     return yaw, pitch
 
 
-def short_id(text: str, limit: int = 36) -> str:
+def short_id(text: str, limit: int = 30) -> str:
     """``text`` cut to about ``limit`` characters with an ellipsis in the middle (its start and
     its end kept: long Acronym ids differ in their hash tail)."""
     text = str(text)
