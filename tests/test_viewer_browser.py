@@ -26,11 +26,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
 from store_factory import make_store
 from typer.testing import CliRunner
 
-from acbins.cli.show import show as show_command
+from acbins.cli.app import app
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 # software WebGL in a headless browser without a GPU (viser's three.js needs WebGL)
@@ -329,9 +328,7 @@ def test_view_object_frame_draws_every_camera_and_the_slider_moves_the_highlight
 
 # --- show --html --------------------------------------------------------------------------------
 def write_html(store: Path, out: Path, *args: str) -> Path:
-    app = typer.Typer()
-    app.command()(show_command)
-    r = CliRunner().invoke(app, [str(store), "--object", "0", "--html", str(out), *args])
+    r = CliRunner().invoke(app, ["show", str(store), "--object", "0", "--html", str(out), *args])
     assert r.exit_code == 0, r.output
     return out
 

@@ -18,10 +18,11 @@ grasps fitted on the training split, and the chance in-bin fraction.
 A run folder holds ``config.json``, ``metrics.jsonl`` (one JSON object per step and per epoch),
 ``loss.png`` and the checkpoints ``last.pt`` / ``best.pt``. ``best.pt`` is chosen by
 ``select``: ``loss`` (lowest validation loss) or ``sample_auc`` (highest held-out sampling
-metric of the trainer's ``sample_monitor``, :mod:`acbins.evaluate.heldout`); ``auto`` is
+metric of the trainer's ``sample_monitor``, :mod:`acbins.model.heldout`); ``auto`` is
 ``sample_auc`` for a CVAE with a sample monitor, else ``loss``. The KL term follows
 ``kl_schedule`` (:mod:`acbins.model.klschedule`; ``constant`` 0.01 is the papers' and the
-dataclass default; :func:`preset_config`, which the CLI uses, gives GoNet :data:`GONET_KL`);
+dataclass default; :func:`acbins.model.presets.preset_config`, which the CLI uses, gives GoNet
+:data:`~acbins.model.presets.GONET_KL`);
 the CVAEs' validations add the latent monitors of :mod:`acbins.model.monitors` (KL per
 dimension, active units, the spread of samples within one bin). ``point_order`` ``shuffle``
 (default) permutes each view's points as evaluation does (:mod:`acbins.data`). ``amp``:
@@ -43,7 +44,6 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,89 +54,23 @@ from torch.utils.data import DataLoader, Sampler
 from acbins import se3
 from acbins.bins import BinSpec
 from acbins.data import ShardBatchSampler, ShardSampler, ViewDataset, training_sets
-from acbins.errors import AcbinsError
 from acbins.model import checkpoint
-from acbins.model.config import TrainConfig, check_values
+from acbins.model.choices import SelectBy
+from acbins.model.config import TrainConfig, TrainError, check_values
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
+from acbins.model.device import resolve_device
+from acbins.model.heldout import HeldOutSampling
 from acbins.model.losses import cvae_loss, evaluator_loss
 from acbins.model.metrics import collect_grasps, cvae_held_out, mean_grasp_baselines
 from acbins.model.monitors import bin_spread, latent_usage, monitor_batch
-from acbins.model.negatives import HardNegatives, MeshLookup
+from acbins.model.negatives import HardNegatives
 from acbins.model.plots import plot_metrics, read_metrics
-from acbins.model.pointnet2 import PointNet2Config
+from acbins.model.presets import PRESETS
 from acbins.model.run_guard import check_run_folder
-from acbins.seeds import Stream, rng_for
+from acbins.model.sample import load_run
+from acbins.seeds import Stream, rng_for, train_torch_seed, validation_torch_seed
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
-
-
-class TrainError(AcbinsError):
-    """A training run that cannot start: wrong store, labels or run folder."""
-
-
-@dataclass(frozen=True)
-class Preset:
-    """A named model size with the training settings it was measured with."""
-
-    backbone: PointNet2Config
-    copies_head: bool  # the per-copy features also into the FC heads (cvae.py: a deviation)
-    lr: float
-    batch_size: int
-    grasps: int
-    about: str
-    grasp_frame: bool = False  # the evaluator's input in each grasp's frame (a deviation)
-    # The evaluator has no path from its input to its head other than PointNet++: without
-    # BatchNorm, the small net's logits hardly varied with the input (0.0418 +- 0.0002 at init)
-    # and it never left the class prior; with it, it learns (docs/evaluation/README.md).
-    evaluator_norm: bool | None = None  # None: the backbone's own setting
-
-    def model_config(self, kind: str, spec: BinSpec | None, width: float | None) -> ModelConfig:
-        bb = self.backbone if width is None else replace(self.backbone, width=float(width))
-        if kind == "evaluator" and self.evaluator_norm is not None:
-            bb = replace(bb, norm=self.evaluator_norm)
-        return ModelConfig(
-            kind, None if spec is None else spec.ny, None if spec is None else spec.np,
-            backbone=bb, copies_head=self.copies_head and kind != "evaluator",
-            grasp_frame=self.grasp_frame and kind == "evaluator",
-        )  # fmt: skip
-
-
-PRESETS: dict[str, Preset] = {
-    "paper": Preset(PointNet2Config(), False, 2e-4, 8, 64, "6-DOF GraspNet's sizes"),
-    # measured on 1 CPU core (docs/learning.md): ~1,000 grasps/s, vs ~40 at paper size x 0.125
-    "cpu-small": Preset(
-        PointNet2Config(
-            sa1=(32, 0.04, 16, (64, 64, 128)), sa2=(8, 0.08, 16, (128, 128, 256)), width=0.25,
-            norm=False,
-        ),
-        True, 1e-3, 8, 16,
-        "SA 32/16 and 8/16 centres/neighbours, width 0.25, no BatchNorm, copies into the heads"
-        ", evaluator in the grasp frame with BatchNorm",
-        grasp_frame=True,
-        evaluator_norm=True,
-    ),
-}  # fmt: skip
-
-
-# GoNet's KL defaults since issue 13's run (docs/evaluation/issue13): on 30 held-out objects,
-# 3 seeds, coverage 31.6% vs 8.2% and AUC +0.12 over the papers' constant 0.01, which
-# collapsed the posterior, at 98.8% in bin. GraspNet keeps the papers' constant weight.
-GONET_KL: dict[str, Any] = {"kl_schedule": "warmup", "kl_warmup": 1000, "free_bits": 0.5}
-
-
-def preset_config(preset: str = "paper", **given: Any) -> TrainConfig:
-    """A :class:`TrainConfig` with ``preset``'s lr, views per step, grasps per view and width
-    (and, for GoNet, :data:`GONET_KL`), overridden by the ``given`` settings that are not
-    None."""
-    if preset not in PRESETS:
-        raise TrainError(f"unknown preset {preset!r}: {', '.join(PRESETS)}")
-    p = PRESETS[preset]
-    base: dict[str, Any] = {
-        "lr": p.lr, "batch_size": p.batch_size, "grasps": p.grasps, "width": p.backbone.width
-    }  # fmt: skip
-    if given.get("model", "gonet") == "gonet":
-        base.update(GONET_KL)
-    base.update({k: v for k, v in given.items() if v is not None})
-    return TrainConfig(preset=preset, **base)
 
 
 def store_identity(store: Store) -> dict[str, Any]:
@@ -152,13 +86,6 @@ def store_identity(store: Store) -> dict[str, Any]:
     }
 
 
-def resolve_device(device: str) -> torch.device:
-    """``auto`` -> CUDA when available, else CPU."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise TrainError("--device cuda asked, but torch sees no CUDA device")
-    return torch.device(device)
 
 
 def poses_to_7(pose: torch.Tensor) -> torch.Tensor:
@@ -208,30 +135,39 @@ class Trainer:
         log: Callable[[str], None] = print,
         mesh_lookup: MeshLookup | None = None,
         sample_monitor: Callable[[torch.nn.Module], dict[str, float]] | None = None,
+        held_out_monitor: bool = False,
+        monitor_evaluator: str | Path | None = None,
     ) -> None:
+        """``sample_monitor``: a callable of the model giving the held-out sampling numbers;
+        or, with ``held_out_monitor``, the trainer builds :class:`HeldOutSampling` itself (for
+        a CVAE with ``monitor_views`` and ``select`` other than ``loss``; ``monitor_evaluator``
+        a run whose evaluator ranks its samples), as ``acbins train`` asks."""
         self.cfg, self.log = check_values(cfg), log  # --lr nan and the like: refused now
-        self.sample_monitor = sample_monitor
         try:
             cfg.kl  # noqa: B018 -- validates the schedule before any work
         except ValueError as e:
             raise TrainError(str(e)) from None
-        if cfg.select not in ("auto", "loss", "sample_auc"):
+        if cfg.select not in tuple(SelectBy):
             raise TrainError(f"--select must be auto, loss or sample_auc, got {cfg.select!r}")
         self.out = Path(cfg.out)
         check_run_folder(self.out, cfg.store)  # a user's folder, or the store: refused now
         self.store = open_store(cfg.store)
         check_store(self.store, cfg)
         self.device = resolve_device(cfg.device)
+        if held_out_monitor and sample_monitor is None:
+            # before the model's seed below: loading the evaluator draws from torch's generator
+            sample_monitor = self._held_out_monitor(monitor_evaluator)
+        self.sample_monitor = sample_monitor
         spec = cfg.spec if cfg.model == "gonet" else None
         if cfg.preset not in PRESETS:
             raise TrainError(f"unknown preset {cfg.preset!r}: {', '.join(PRESETS)}")
         self.model_config = model_config or PRESETS[cfg.preset].model_config(
             cfg.model, spec, cfg.width
         )
-        torch.manual_seed(cfg.seed)
+        torch.manual_seed(train_torch_seed(cfg.seed))
         self.model = build_model(self.model_config).to(self.device)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
-        self.gen = torch.Generator(device=self.device).manual_seed(cfg.seed)
+        self.gen = torch.Generator(device=self.device).manual_seed(train_torch_seed(cfg.seed))
         self.epoch, self.step, self.batch_in_epoch = 0, 0, 0
         self.best = math.inf
         k = cfg.grasps if cfg.model != "evaluator" else max(1, cfg.grasps // 2)
@@ -438,7 +374,7 @@ class Trainer:
         whose approach lies in the asked bin (``in_bin``)."""
         self.model.eval()
         gen_state = self.gen.get_state()
-        self.gen.manual_seed(self.cfg.seed + 1)
+        self.gen.manual_seed(validation_torch_seed(self.cfg.seed))
         sums: dict[str, float] = {}
         n = 0
         for batch in self._loader(self.val_set, None):
@@ -452,11 +388,27 @@ class Trainer:
         if isinstance(self.model, GraspCVAE):
             held = cvae_held_out(
                 self.model, self.val_set, self.cfg.spec, batch_size=self.cfg.batch_size,
-                device=self.device, seed=self.cfg.seed + 1,
+                device=self.device, seed=validation_torch_seed(self.cfg.seed),
             )  # fmt: skip
             out["in_bin"], out["prior_recon"] = held["in_bin"], held["prior_recon"]
             out.update(self.monitors())
         return out
+
+    def _held_out_monitor(self, evaluator_run: str | Path | None) -> HeldOutSampling | None:
+        """The held-out oracle monitor of a CVAE run (None where none is asked or no held-out
+        mesh is reachable)."""
+        cfg = self.cfg
+        if cfg.model == "evaluator" or cfg.monitor_views <= 0 or cfg.select == "loss":
+            return None
+        ev = None if evaluator_run is None else load_run(evaluator_run, "cpu")
+        spec = cfg.spec if cfg.model == "gonet" else None
+        held = training_sets(self.store, cfg.validation, cfg.seed).validation
+        mon = HeldOutSampling(self.store, spec, views=cfg.monitor_views, seed=cfg.seed,
+                              objects=held, evaluator=ev)  # fmt: skip
+        if len(mon):
+            return mon
+        self.log("no held-out mesh reachable: no oracle monitor, best.pt by loss")
+        return None
 
     def monitors(self) -> dict[str, Any]:
         """The held-out monitors (CVAEs): latent usage and in-bin spread on the fixed
@@ -589,7 +541,10 @@ class Trainer:
                     have, lack = self.hard.counts()
                     last["hard_objects"], last["hard_objects_without_mesh"] = have, lack
                 self._checkpoint(log, last, val)
-                self.log(f"epoch {self.epoch}: train {last['train_loss']:.4f}, " + _val_text(val))
+                self.log(
+                    f"epoch {self.epoch}: train {last['train_loss']:.4f}, " + _val_text(val)
+                    + (" (best)" if last["is_best"] else "")
+                )
                 plot_metrics(metrics, self.out / "loss.png")
         return last
 
@@ -624,33 +579,26 @@ class Trainer:
         return rec
 
 
+# what an epoch's line shows; every other number goes to metrics.jsonl only
+HEADLINE = ("loss", "accuracy", "in_bin", "sample_auc", "sample_in_bin")
+
+
 def _val_text(val: dict[str, Any]) -> str:
-    """The scalar validation numbers, one line (lists such as ``kl_per_dim`` left out)."""
-    return ", ".join(f"val {k} {v:.4f}" for k, v in val.items() if isinstance(v, int | float))
+    """The headline validation numbers (:data:`HEADLINE`), one short line; the rest of
+    ``val`` is in the run's metrics.jsonl."""
+    shown = [f"{k} {val[k]:.4f}" for k in HEADLINE if isinstance(val.get(k), int | float)]
+    return "val " + ", ".join(shown) if shown else "val -"
 
 
-def defaults_text(cfg: TrainConfig) -> str:
-    """The settings a run starts with, one line (printed at start)."""
-    return (
-        f"{cfg.model}: Adam lr {cfg.lr:g}, {cfg.grasps} grasps/view, {cfg.batch_size} views/step, "
-        + cfg.kl.describe()
-        + f", points {cfg.point_order}, best.pt by {cfg.select}, bins {cfg.spec.name}, preset "
-        f"{cfg.preset}, width "
-        f"{PRESETS[cfg.preset].backbone.width if cfg.width is None else cfg.width:g}, "
-        f"{cfg.epochs} epochs, seed {cfg.seed}"
-    )
 
 
 __all__ = [
     "PRESETS",
-    "Preset",
     "TrainConfig",
     "TrainError",
     "Trainer",
     "check_store",
-    "defaults_text",
     "plot_metrics",
-    "preset_config",
     "read_metrics",
     "store_identity",
 ]
