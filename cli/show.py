@@ -47,12 +47,11 @@ def show(
             show_view(st, index, view, spec, out, max_grasps=max_grasps, failed=failed, seed=seed)
             typer.echo(f"wrote {out}")
         if html is not None:
-            from acbins.model.negatives import find_mesh
             from acbins.viz.html import write_html
 
             # the mesh when the store's source folder is reachable (the page says when not)
             write_html(st, index, spec, html, view=view, max_grasps=max_grasps, failed=failed,
-                       seed=seed, mesh=find_mesh(st, index))  # fmt: skip
+                       seed=seed, mesh=st.mesh(index))  # fmt: skip
             typer.echo(f"wrote {html}")
     except OSError as e:  # a read-only or full folder: one sentence, not a traceback
         where = e.filename or out or html

@@ -524,7 +524,7 @@ def _show_app():
     from acbins.cli.show import show
 
     app = typer.Typer()
-    app.command()(show)
+    app.command()(show)  # `show` alone: its arguments without the command's name
     return app
 
 
@@ -533,13 +533,13 @@ def test_show_html_embeds_the_mesh_it_finds_and_says_when_it_finds_none(fs, tmp_
     import trimesh
     from typer.testing import CliRunner
 
-    import acbins.model.negatives as N
+    from acbins.store.reader import Store
 
     out = tmp_path / "a.html"
     r = CliRunner().invoke(_show_app(), [str(fs.path), "--object", "0", "--html", str(out)])
     assert r.exit_code == 0, r.output
     assert "no mesh: the store's source mesh is not reachable" in out.read_text()
-    monkeypatch.setattr(N, "find_mesh", lambda st, i: trimesh.creation.icosphere(1, 0.05))
+    monkeypatch.setattr(Store, "mesh", lambda st, i: trimesh.creation.icosphere(1, 0.05))
     r = CliRunner().invoke(_show_app(), [str(fs.path), "--object", "0", "--html", str(out),
                                          "--overwrite"])  # fmt: skip
     assert r.exit_code == 0, r.output
