@@ -148,9 +148,9 @@ def test_concave_mesh_goes_through_coacd(cache):
     assert r.reason[0] == SimReason.OK and r.success[0]
 
 
-def test_an_exploding_simulation_is_recorded_not_judged(cache, monkeypatch):
-    # MuJoCo does not blow up on these small cases, so the rollout is made to return NaN for
-    # the second grasp and a runaway speed for the third: the bookkeeping is what is tested
+def _blow_up(monkeypatch, rule):
+    """Make MuJoCo's rollout return NaN from the 20th step on for the batch rows where
+    ``rule(hand_x, timestep)`` holds (hand_x: the hand's x at the start of that rollout)."""
     from acbins.sim import protocol
 
     real = protocol.rollout.rollout
@@ -158,18 +158,53 @@ def test_an_exploding_simulation_is_recorded_not_judged(cache, monkeypatch):
     def broken(model, data, state0, control, **kw):
         state, sensors = real(model, data, state0, control, **kw)
         state = state.copy()
-        state[1, 200:, 3] = np.nan
-        layout = protocol._Layout(model)
-        qvel = layout.s(protocol.mujoco.mjtState.mjSTATE_QVEL)
-        state[2, 300, qvel.start + model.jnt_dofadr[model.body_jntadr[-1]]] = 1e3
+        qpos = protocol._Layout(model).s(protocol.mujoco.mjtState.mjSTATE_QPOS)
+        hand_x = state0[:, qpos.start]  # the hand's free joint comes first in qpos
+        for r in np.flatnonzero([rule(x, float(model.opt.timestep)) for x in hand_x]):
+            state[r, 20:, qpos.start] = np.nan
         return state, sensors
 
     monkeypatch.setattr(protocol.rollout, "rollout", broken)
+
+
+def test_an_unstable_run_is_rerun_at_a_smaller_step(cache, monkeypatch):
+    # the second grasp blows up at the scene's step only: re-run at a quarter of it, it holds
+    _blow_up(monkeypatch, lambda x, dt: abs(x - 0.002) < 5e-4 and dt >= 0.002 - 1e-12)
     box = trimesh.creation.box((0.04, 0.04, 0.04))
-    r = judge_grasps(box, np.stack([top_down((0, 0, 0))] * 3), cache_dir=cache)
-    assert r.reason.tolist() == [SimReason.OK, SimReason.UNSTABLE, SimReason.UNSTABLE]
+    r = judge_grasps(box, np.stack([top_down((0, 0, 0)), top_down((0.002, 0, 0))]),
+                     cache_dir=cache)
+    assert r.reason.tolist() == [SimReason.OK, SimReason.OK]
+    assert r.success.tolist() == [True, True]
+    assert r.rerun.tolist() == [False, True]
+
+
+def test_a_run_unstable_at_every_step_is_unknown_not_a_failure(cache, monkeypatch):
+    _blow_up(monkeypatch, lambda x, dt: abs(x - 0.002) < 5e-4)
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    poses = np.stack([top_down((0, 0, 0)), top_down((0.002, 0, 0)), top_down((0, 0, 0.2))])
+    r = judge_grasps(box, poses, cache_dir=cache)
+    assert r.reason.tolist() == [SimReason.OK, SimReason.UNSTABLE, SimReason.OK]
+    assert r.rerun.tolist() == [False, True, False]
+    assert r.known.tolist() == [True, False, True]  # unknown: neither success nor failure
     assert r.success.tolist() == [True, False, False]
-    assert "unstable" in r.reasons[1]
+    assert "unknown" in r.reasons[1]
+    assert np.isnan(r.qualities["object_motion_during_shaking_linear"][1])
+
+
+def test_a_stiff_light_object_at_a_coarse_step_is_rerun_or_unknown(cache):
+    # no mock: a 0.8 mg cube squeezed by 1 g fingers with 1 MN at a 20 ms step truly diverges
+    # (MuJoCo's bad-acceleration warning; rollout then stops stepping it, which the old judge
+    # read as a dropped object); the judge must re-run it finer or call it unknown
+    from acbins.sim.model import SceneParams
+
+    box = trimesh.creation.box((0.02, 0.02, 0.02))
+    params = SceneParams(timestep=0.02, finger_force=1e6, density=0.1, finger_speed=1e3,
+                         finger_mass=1e-5, hand_mass=1e-3)
+    r = judge_grasps(box, np.stack([top_down((0, 0, 0)), top_down((0.004, 0, 0.003))]),
+                     cache_dir=cache, scene=params)
+    assert r.rerun.any() or (r.reason == SimReason.UNSTABLE).any()
+    assert not (~r.known & r.success).any()
+    assert ((r.reason == SimReason.OK) | (r.reason == SimReason.UNSTABLE)).all()
 
 
 def test_physics_judge_reused_equals_one_call(cache):

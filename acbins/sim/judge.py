@@ -50,6 +50,15 @@ class JudgeResult:
     # inflates wall time, not this)
     error: str | None = None  # why the whole object could not be simulated, if it could not
     info: dict = field(default_factory=dict)
+    rerun: np.ndarray | None = None  # (N,) bool: blew up once and was run at a smaller step
+    steps_run: np.ndarray | None = None  # (N,) steps simulated (early exits, re-runs)
+
+    @property
+    def known(self) -> np.ndarray:
+        """``(N,)`` bool: the judge has an answer (success or failure). False where the
+        simulation stayed unstable (``UNSTABLE``: unknown, to be counted apart, never as a
+        failure) or where the grasp was not judged (``NOT_JUDGED``)."""
+        return (self.reason != SimReason.UNSTABLE) & (self.reason != SimReason.NOT_JUDGED)
 
     @property
     def reasons(self) -> list[str]:
@@ -107,7 +116,8 @@ class PhysicsJudge:
                                                max_pieces=max_pieces, cache_dir=cache_dir)
             volume, com, inertia_unit = _mesh_mass_inputs(mesh)
             self.mass = mass_properties(volume, com, inertia_unit, params.density, info)
-            self.scene = build_scene(self.decomposition.pieces, self.mass, params)
+            self.scene = build_scene(self.decomposition.pieces, self.mass, params,
+                                     centre_body=True)
         except (DecompositionError, ValueError) as exc:
             self.error = f"{type(exc).__name__}: {exc}"
 
@@ -125,6 +135,7 @@ class PhysicsJudge:
                 np.zeros(N, bool), reason,
                 {"object_in_gripper": np.zeros(N, np.int8), **{k: nan.copy() for k in _MOTION}},
                 0, 0.0, False, 0, 0.0, 0.0, self.error,
+                rerun=np.zeros(N, bool), steps_run=np.zeros(N, np.int64),
             )
         t0, c0 = time.perf_counter(), time.process_time()
         res = shake_test(self.scene, poses, self.shake, valid=valid)
@@ -142,6 +153,8 @@ class PhysicsJudge:
             sim_cpu_seconds=cpu_s,
             info={"mass": self.mass.mass, "friction": self.params.friction,
                   "density": self.params.density},
+            rerun=res.rerun,
+            steps_run=res.steps_run,
         )
 
 

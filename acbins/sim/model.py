@@ -35,7 +35,7 @@ sink centimetres into the fingers); the impedance is MuJoCo's default (see ``CON
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -98,6 +98,19 @@ class Scene:
     hand_geoms: tuple[int, ...]  # palm, finger -x, finger +x
     object_geoms: tuple[int, ...]
     mass: MassProperties
+    # where the object body's frame sits, in the object frame (zeros: the object frame itself;
+    # ``build_scene(centre_body=True)``: the centre of mass). The free joint's qpos is the pose
+    # of that frame, so an object-frame pose T is ``qpos = T @ origin``, rotation unchanged.
+    object_origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def object_qpos_of(self, pose: np.ndarray) -> np.ndarray:
+        """The object's free-joint qpos ``(..., 7)`` (position, quaternion w x y z) for
+        object-frame poses ``(..., 4, 4)`` in the world."""
+        from acbins import se3
+
+        pose = np.asarray(pose, float)
+        pos = pose[..., :3, 3] + pose[..., :3, :3] @ self.object_origin
+        return np.concatenate([pos, se3.quat_from_matrix(pose[..., :3, :3])], axis=-1)
 
 
 def _box_geom(body, box, params: SceneParams, name: str) -> None:
@@ -123,10 +136,19 @@ def build_scene(
     pieces: tuple[tuple[np.ndarray, np.ndarray], ...],
     mass: MassProperties,
     params: SceneParams = SceneParams(),
+    *,
+    centre_body: bool = False,
 ) -> Scene:
     """Compile the scene for an object given as convex ``pieces`` (vertices, faces; object
     frame, metres) with mass properties ``mass``. The hand's mocap pose and the object's free
-    joint are set per grasp by the protocol."""
+    joint are set per grasp by the protocol.
+
+    ``centre_body=True`` puts the object body's frame at its centre of mass (the pieces are
+    shifted by ``-com``; :attr:`Scene.object_origin` records it). The judge uses it: an
+    Acronym mesh can lie metres from its own origin (the Table fixture's centre of mass is
+    3 m away), and a free joint whose frame is that far from the mass couples translation and
+    rotation by ``m r^2`` (about 1000 times the table's own inertia), and makes the joint's
+    linear velocity (that of the frame origin) 3 m/s per rad/s of spin."""
     spec = mujoco.MjSpec()
     spec.modelname = "acbins_shake_test"
     opt = spec.option
@@ -134,6 +156,9 @@ def build_scene(
     opt.gravity = [0.0, 0.0, 0.0]
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # MuJoCo resets a diverging simulation to its initial state by default: a blow-up then
+    # looks like a finite (and wrong) trajectory. Off, it stays NaN and is seen as unstable.
+    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
 
     target = spec.worldbody.add_body()
     target.name = "target"
@@ -195,12 +220,13 @@ def build_scene(
     obj.add_freejoint()
     obj.explicitinertial = True
     obj.mass = float(mass.mass)
-    obj.ipos = np.asarray(mass.com, float)
+    origin = np.asarray(mass.com, float) if centre_body else np.zeros(3)
+    obj.ipos = np.asarray(mass.com, float) - origin
     obj.fullinertia = _full_inertia(mass.inertia)
     for k, (v, f) in enumerate(pieces):
         m = spec.add_mesh()
         m.name = f"piece{k}"
-        m.uservert = np.asarray(v, np.float32).ravel()
+        m.uservert = (np.asarray(v, np.float64) - origin).astype(np.float32).ravel()
         m.userface = np.asarray(f, np.int32).ravel()
         # inertia is given explicitly above; "shell" never fails on a thin or flat piece
         m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
@@ -229,6 +255,7 @@ def build_scene(
         hand_geoms=(gid("palm"), gid("finger_neg_x_geom"), gid("finger_pos_x_geom")),
         object_geoms=tuple(gid(f"piece{k}") for k in range(len(pieces))),
         mass=mass,
+        object_origin=origin,
     )
 
 

@@ -42,6 +42,8 @@ model and initial state, and nothing is drawn at random.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -72,7 +74,8 @@ REASON_TEXT = {
     SimReason.OK: "ok",
     SimReason.INVALID_POSE: "grasp pose is not a finite rigid transform",
     SimReason.PENETRATION: "the open hand starts in penetration with the object",
-    SimReason.UNSTABLE: "the simulation became unstable (NaN or exploding velocities)",
+    SimReason.UNSTABLE: "unknown: the simulation became unstable (NaN or exploding "
+                        "velocities), also when re-run at a smaller time step",
     SimReason.NO_MESH: "the object mesh could not be decomposed into convex pieces",
     SimReason.NOT_JUDGED: "not judged (beyond --max-grasps)",
 }
@@ -101,6 +104,8 @@ class ShakeParams:
     max_speed: float = 50.0  # m/s: a faster object means the simulation blew up
     max_spin: float = 2000.0  # rad/s: likewise (a knocked 13 g mug spins at ~100 rad/s)
     batch: int = 64  # grasps per rollout call (memory: batch x steps x state floats)
+    reruns: int = 1  # an unstable grasp is run again this many times, each at a smaller step
+    rerun_factor: float = 4.0  # the time step of a re-run: the previous one / this
 
 
 @dataclass(frozen=True)
@@ -114,7 +119,9 @@ class ShakeResult:
     closing_angular: np.ndarray
     shaking_linear: np.ndarray
     shaking_angular: np.ndarray
-    steps: int = 0
+    steps: int = 0  # steps of the whole protocol at the scene's time step
+    steps_run: np.ndarray | None = None  # (G,) steps simulated per grasp (early exits, re-runs)
+    rerun: np.ndarray | None = None  # (G,) run again at a smaller step after blowing up
 
     def qualities(self) -> dict[str, np.ndarray]:
         """Acronym's quality names -> arrays (``object_in_gripper`` as int8 0/1)."""
@@ -235,7 +242,7 @@ def _initial_states(scene: Scene, data: mujoco.MjData, poses: np.ndarray, layout
     qpos[:, h:h + 3] = poses[:, :3, 3]
     qpos[:, h + 3:h + 7] = q
     o = scene.object_qpos
-    qpos[:, o:o + 3] = 0.0
+    qpos[:, o:o + 3] = scene.object_origin
     qpos[:, o + 3:o + 7] = [1.0, 0.0, 0.0, 0.0]
     for j in scene.finger_qpos:
         qpos[:, j] = 0.0
@@ -276,74 +283,153 @@ def shake_test(
 ) -> ShakeResult:
     """Run the protocol of the module docstring for grasps ``poses (G, 4, 4)`` (object frame,
     metres, rigid) in ``scene``. ``valid (G,)`` marks grasps to simulate (others get
-    ``INVALID_POSE``). Returns per-grasp success, reason and the four motion measures."""
-    m = scene.model
-    dt = float(m.opt.timestep)
+    ``INVALID_POSE``). Returns per-grasp success, reason and the four motion measures.
+
+    A grasp whose run blows up (non-finite state, or the object's centre of mass faster than
+    ``max_speed`` or spinning faster than ``max_spin``) is run again from the start with the
+    time step divided by ``rerun_factor`` (``rerun`` marks it); if that blows up too, its
+    outcome is unknown (``UNSTABLE``): never a failure, never a success."""
     poses = np.asarray(poses, np.float64)
     G = poses.shape[0]
     valid = np.ones(G, bool) if valid is None else np.asarray(valid, bool)
+    m = scene.model
     layout = _Layout(m)
     data = mujoco.MjData(m)
-
     success = np.zeros(G, bool)
     reason = np.full(G, SimReason.INVALID_POSE, np.uint8)
     motion = np.full((4, G), np.nan)
-    n_close, n_settle, n_lin, n_ang = phase_steps(params, dt)
-    S = n_close + n_settle + n_lin + n_ang
+    steps = np.zeros(G, np.int64)
+    rerun = np.zeros(G, bool)
 
     # 1. refuse grasps whose open hand starts in penetration
     idx = np.flatnonzero(valid)
-    states0 = _initial_states(scene, data, poses[idx], layout) if idx.size else None
     run = []
-    for k, g in enumerate(idx):
-        deepest, _, _ = _contacts(scene, data, states0[k], layout)
-        if deepest > params.start_penetration:
-            reason[g] = SimReason.PENETRATION
-        else:
-            run.append(k)
-    run = np.asarray(run, int)
+    if idx.size:
+        states0 = _initial_states(scene, data, poses[idx], layout)
+        for k, g in enumerate(idx):
+            deepest, _, _ = _contacts(scene, data, states0[k], layout)
+            if deepest > params.start_penetration:
+                reason[g] = SimReason.PENETRATION
+            else:
+                run.append(g)
+    todo = np.asarray(run, int)
+    model = m
+    for attempt in range(params.reruns + 1):
+        if attempt:  # the unstable ones again, at a smaller step (the contact time constant
+            # stays: solref >= 2 dt, MuJoCo's stability rule, holds all the more)
+            model = _with_timestep(model, float(model.opt.timestep) / params.rerun_factor)
+            rerun[todo] = True
+        sc = dataclasses.replace(scene, model=model)
+        lay = _Layout(model)
+        dat = mujoco.MjData(model)
+        unstable = []
+        for start in range(0, todo.size, params.batch):
+            gs = todo[start:start + params.batch]
+            out = _run_batch(sc, dat, lay, poses[gs], params)
+            ok = ~out["unstable"]
+            reason[gs] = np.where(ok, SimReason.OK, SimReason.UNSTABLE)
+            success[gs] = out["success"] & ok
+            motion[:, gs] = np.where(ok[None], out["motion"], np.nan)
+            steps[gs] += out["steps"]
+            unstable.append(gs[~ok])
+        todo = np.concatenate(unstable) if unstable else np.zeros(0, int)
+        if not todo.size:
+            break
+    dt = float(m.opt.timestep)
+    return ShakeResult(success, reason, *motion, steps=sum(phase_steps(params, dt)),
+                       steps_run=steps, rerun=rerun)
 
+
+def _with_timestep(model: mujoco.MjModel, dt: float) -> mujoco.MjModel:
+    out = copy.copy(model)
+    out.opt.timestep = dt
+    return out
+
+
+def _run_batch(scene: Scene, data: mujoco.MjData, layout: _Layout, poses: np.ndarray,
+               params: ShakeParams) -> dict:
+    """The protocol for one batch ``poses (B, 4, 4)``, phase by phase, each phase one
+    ``rollout`` of the grasps still in play. Early exits (decided outcomes are not simulated
+    on): a grasp whose fingers do not both touch the object at the end of closing, or after
+    the linear shake, has dropped it (a failure; the shake is not run, and the shaking
+    measures of a grasp that failed to close stay NaN)."""
+    m = scene.model
+    dt = float(m.opt.timestep)
+    B = poses.shape[0]
+    n_close, n_settle, n_lin, n_ang = phase_steps(params, dt)
+    S = n_close + n_settle + n_lin + n_ang
+    pos, quat = hand_trajectory(poses, params, dt)
     weight = scene.mass.mass * GRAVITY
     xf = layout.c(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     ob = scene.object_body
     tol = params.contact_tol
-    for start in range(0, run.size, params.batch):
-        ks = run[start:start + params.batch]
-        gs = idx[ks]
-        B = ks.size
-        pos, quat = hand_trajectory(poses[gs], params, dt)
-        control = np.zeros((B, S, layout.ncontrol))
+    ov = scene.object_qvel
+    lever = scene.mass.com - scene.object_origin  # object body frame -> centre of mass
+
+    unstable = np.zeros(B, bool)
+    alive = np.ones(B, bool)
+    held = np.zeros(B, bool)
+    steps = np.zeros(B, np.int64)
+    q_end = np.full((B, m.nq), np.nan)  # the configuration at the end of each phase
+    q_close = np.full((B, m.nq), np.nan)
+    state = _initial_states(scene, data, poses, layout)
+    phases = ((0, n_close), (n_close, n_close + n_settle + n_lin), (n_close + n_settle + n_lin, S))
+    for ph, (a, b) in enumerate(phases):
+        live = np.flatnonzero(alive)
+        if not live.size or b <= a:
+            continue
+        control = np.zeros((live.size, b - a, layout.ncontrol))
         control[:, :, layout.c(mujoco.mjtState.mjSTATE_CTRL)] = 1.0
-        control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_POS)] = pos
-        control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_QUAT)] = quat
-        if params.gravity:
-            control[:, n_close:, xf.start + 6 * ob + 2] = -weight
-        state, _ = rollout.rollout(m, data, states0[ks], control,
-                                   control_spec=layout.CONTROL)
-        qpos = state[:, :, layout.s(mujoco.mjtState.mjSTATE_QPOS)]
-        qvel = state[:, :, layout.s(mujoco.mjtState.mjSTATE_QVEL)]
-        ov = scene.object_qvel
-        finite = np.isfinite(state).all(axis=(1, 2))
-        with np.errstate(invalid="ignore"):
-            fast = (np.linalg.norm(qvel[:, :, ov:ov + 3], axis=2).max(axis=1) > params.max_speed)
-            fast |= np.linalg.norm(qvel[:, :, ov + 3:ov + 6], axis=2).max(axis=1) > params.max_spin
-        ok = finite & ~fast
-        reason[gs[~ok]] = SimReason.UNSTABLE
-        reason[gs[ok]] = SimReason.OK
-        with np.errstate(invalid="ignore"):
-            p0, R0 = _rest_relative(scene, poses[gs])
-            p1, R1 = _object_in_hand(scene, qpos[:, n_close - 1])
-            p2, R2 = _object_in_hand(scene, qpos[:, S - 1])
-            lin_c = np.linalg.norm(p1 - p0, axis=1)
-            ang_c = _rotation_angle(R0, R1)
-            lin_s = np.linalg.norm(p2 - p1, axis=1)
-            ang_s = _rotation_angle(R1, R2)
-        for j in np.flatnonzero(ok):
-            g = gs[j]
-            _, tn, tp = _contacts(scene, data, state[j, -1], layout, tol)
-            success[g] = tn and tp
-            motion[:, g] = lin_c[j], ang_c[j], lin_s[j], ang_s[j]
-    return ShakeResult(success, reason, *motion, steps=S)
+        control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_POS)] = pos[live, a:b]
+        control[:, :, layout.c(mujoco.mjtState.mjSTATE_MOCAP_QUAT)] = quat[live, a:b]
+        if params.gravity and b > n_close:
+            control[:, max(0, n_close - a):, xf.start + 6 * ob + 2] = -weight
+        traj, _ = rollout.rollout(m, data, state[live], control,
+                                  control_spec=layout.CONTROL)
+        steps[live] += b - a
+        qpos = traj[:, :, layout.s(mujoco.mjtState.mjSTATE_QPOS)]
+        qvel = traj[:, :, layout.s(mujoco.mjtState.mjSTATE_QVEL)]
+        with np.errstate(invalid="ignore", over="ignore"):
+            v_com = _com_velocity(scene, qpos, qvel, lever)
+            bad = ~np.isfinite(traj).all(axis=(1, 2))
+            # rollout stops stepping a diverging run (MuJoCo's bad-acceleration warning) and
+            # repeats its last state: its clock stops short of where it should be
+            t = layout.s(mujoco.mjtState.mjSTATE_TIME)
+            bad |= traj[:, -1, t.start] < state[live, t.start] + (b - a - 0.5) * dt
+            bad |= np.linalg.norm(v_com, axis=2).max(axis=1) > params.max_speed
+            bad |= np.linalg.norm(qvel[:, :, ov + 3:ov + 6], axis=2).max(axis=1) > params.max_spin
+        unstable[live[bad]] = True
+        alive[live[bad]] = False
+        state[live] = traj[:, -1]
+        q_end[live] = qpos[:, -1]
+        if ph == 0:
+            q_close[live] = qpos[:, -1]
+        for k, g in enumerate(live):
+            if bad[k]:
+                continue
+            _, tn, tp = _contacts(scene, data, state[g], layout, tol)
+            held[g] = tn and tp
+            if not held[g]:
+                alive[g] = False  # dropped (or never held): the outcome is decided
+    with np.errstate(invalid="ignore"):
+        p0, R0 = _rest_relative(scene, poses)
+        p1, R1 = _object_in_hand(scene, q_close)
+        p2, R2 = _object_in_hand(scene, q_end)
+        motion = np.stack([np.linalg.norm(p1 - p0, axis=1), _rotation_angle(R0, R1),
+                           np.linalg.norm(p2 - p1, axis=1), _rotation_angle(R1, R2)])
+    never_closed = steps <= n_close
+    motion[2:, never_closed] = np.nan
+    return {"success": held & ~unstable, "unstable": unstable, "motion": motion,
+            "steps": steps}
+
+
+def _com_velocity(scene: Scene, qpos: np.ndarray, qvel: np.ndarray, lever: np.ndarray):
+    """The object's centre-of-mass velocity ``(B, T, 3)`` (world) from its free joint (linear
+    velocity of the body frame origin, world axes; angular velocity, body axes)."""
+    o, ov = scene.object_qpos, scene.object_qvel
+    R = se3.matrix_from_quat(qpos[..., o + 3:o + 7])
+    w = np.einsum("...ij,...j->...i", R, qvel[..., ov + 3:ov + 6])
+    return qvel[..., ov:ov + 3] + np.cross(w, np.einsum("...ij,j->...i", R, lever))
 
 
 def _object_in_hand(scene: Scene, qpos: np.ndarray):
@@ -352,7 +438,7 @@ def _object_in_hand(scene: Scene, qpos: np.ndarray):
     o, h = scene.object_qpos, scene.hand_qpos
     Rh = se3.matrix_from_quat(qpos[:, h + 3:h + 7])
     Ro = se3.matrix_from_quat(qpos[:, o + 3:o + 7])
-    com = qpos[:, o:o + 3] + np.einsum("bij,j->bi", Ro, scene.mass.com)
+    com = qpos[:, o:o + 3] + np.einsum("bij,j->bi", Ro, scene.mass.com - scene.object_origin)
     p = np.einsum("bji,bj->bi", Rh, com - qpos[:, h:h + 3])
     return p, np.einsum("bji,bjk->bik", Rh, Ro)
 
