@@ -11,8 +11,9 @@ from acbins.cli.console import console, fmt_rate, progress_bar
 
 
 def check_labels(
-    source: Path = typer.Argument(
-        ..., help="Acronym-style folder: grasps/*.h5 and meshes/<Category>/<hash>.obj."
+    source: list[Path] = typer.Argument(
+        ..., help="Acronym-style folder(s): grasps/*.h5 and meshes/<Category>/<hash>.obj; "
+        "several are checked together (one row per object, one overall row)."
     ),
     json_: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
     friction: float = typer.Option(
@@ -37,7 +38,8 @@ def check_labels(
     if judge not in JUDGES:
         typer.echo(f"error: --judge must be one of {', '.join(JUDGES)}, got {judge!r}", err=True)
         raise typer.Exit(2)
-    n_files = _count(source) if limit is None else min(_count(source), limit)
+    n_total = sum(_count(s) for s in source)
+    n_files = n_total if limit is None else min(n_total, limit)
     with progress_bar(disable=json_) as bar:
         task = bar.add_task("check-labels", total=n_files)
         report = check_source(
@@ -63,6 +65,8 @@ def check_labels(
                 fmt_rate(c.precision), fmt_rate(c.recall),
             )
         console.print(table)
+        if report.judge == "physics" and report.oracle:
+            console.print(_summary(report))
         if report.motion:
             motion = Table(title="motion measures vs FleX's (Spearman rank correlation)")
             for col in ("measure", "spearman", "n", "ours median", "flex median"):
@@ -73,13 +77,32 @@ def check_labels(
             console.print(motion)
         if report.cost:
             c = report.cost
-            console.print(f"{c['grasps']} grasps simulated, {c['steps_per_grasp']} steps each, "
-                          f"{c.get('ms_per_grasp', float('nan')):.1f} ms a grasp; reasons "
-                          f"{report.reasons}")
+            console.print(
+                f"{c['grasps']} grasps, {c['steps_per_grasp']} steps in the full protocol, "
+                f"{c.get('mean_steps_run', float('nan')):.0f} simulated on average (early "
+                f"exits, re-runs), {c.get('cpu_ms_per_grasp', float('nan')):.2f} ms CPU a grasp; "
+                f"{c.get('reruns', 0)} re-run at a smaller step; reasons {report.reasons}")
         for oid, reason in report.failures.items():
             console.print(f"[red]failed[/red] {oid}: {reason}")
     if report.failures:
         raise typer.Exit(1)
+
+
+def _summary(report):
+    """The per-object table: the physics judge against the file's labels, the oracle beside
+    it, and the grasps left out as unknown."""
+    from rich.table import Table
+
+    t = Table(title="physics judge vs file labels, per object (unknown: left out, not failures)")
+    for col in ("object", "physics BA", "kappa", "recall on file successes", "specificity",
+                "oracle BA", "unknown"):
+        t.add_column(col, justify="left" if col == "object" else "right", overflow="fold")
+    for name, c in report.agreement.per_object.items():
+        o = report.oracle.get(name)
+        t.add_row(name, _num(c.balanced_accuracy), _num(c.kappa), _num(c.recall),
+                  _num(c.specificity), _num(o.balanced_accuracy) if o else "-",
+                  str(report.unknown.get(name, 0)))
+    return t
 
 
 def _num(x: float | None) -> str:

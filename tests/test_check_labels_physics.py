@@ -62,8 +62,13 @@ def test_physics_judge_against_file_labels(tmp_path, monkeypatch):
     assert o["balanced_accuracy"] == pytest.approx(0.75)
     assert d["reasons"] == {"ok": 3}
     assert d["cost"]["grasps"] == 3 and d["cost"]["steps_per_grasp"] > 0
-    m = d["motion"]["object_motion_during_shaking_linear"]
+    m = d["motion"]["object_motion_during_closing_linear"]
     assert m["n"] == 3 and m["spearman"] is not None
+    # the grasp in the air never closed on the object: it was not shaken (early exit), so its
+    # shaking measure is undefined and left out
+    assert d["motion"]["object_motion_during_shaking_linear"]["n"] == 2
+    assert d["unknown"] == {"Box_b_1.0": 0}
+    assert d["oracle"]["Box_b_1.0"]["tp"] + d["oracle"]["Box_b_1.0"]["fn"] == 1
     assert "object_motion_during_closing_angular" not in d["motion"]  # not in the file
 
 

@@ -6,14 +6,14 @@ scale and ours need not match, their order should)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from acbins.errors import SourceError
-from acbins.grasps.agreement import Agreement, confusion
+from acbins.grasps.agreement import Agreement, Confusion, confusion
 from acbins.grasps.oracle import GraspOracle
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files, object_id
@@ -32,6 +32,11 @@ class CheckReport:
     # physics only: grasps per reason, seconds, steps per grasp
     cost: dict[str, float] = field(default_factory=dict)
     reasons: dict[str, int] = field(default_factory=dict)
+    # physics only: per object, grasps whose outcome is unknown (the simulation stayed
+    # unstable): left out of the confusion counts, counted here instead
+    unknown: dict[str, int] = field(default_factory=dict)
+    # physics only: per object, the oracle's agreement on the same grasps (a baseline)
+    oracle: dict[str, Confusion] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         out = {
@@ -41,7 +46,9 @@ class CheckReport:
             "failures": dict(self.failures),
         }
         if self.judge == "physics":
-            out.update(motion=self.motion, cost=self.cost, reasons=self.reasons)
+            out.update(motion=self.motion, cost=self.cost, reasons=self.reasons,
+                       unknown=dict(self.unknown),
+                       oracle={k: c.as_dict() for k, c in self.oracle.items()})
         return out
 
 
@@ -49,7 +56,7 @@ JUDGES = ("oracle", "physics")
 
 
 def check_source(
-    root: str | Path,
+    root: str | Path | Sequence[str | Path],
     *,
     friction: float = 1.0,
     limit: int | None = None,
@@ -62,20 +69,31 @@ def check_source(
     file's own density and friction), on the scaled mesh in the object frame, and compare with
     the file's own success labels. ``max_grasps`` checks only each file's first K grasps.
 
+    ``root`` may be several folders: their objects are checked together (one row each, and
+    an overall row over all of them).
+
     A file or mesh that cannot be read is recorded in ``failures`` and the others go on; for
-    the physics judge, grasps it could not simulate count as predicted failures and are
-    counted per reason in ``reasons``. ``on_object(id, ok)`` is called after each object.
+    the physics judge, grasps it refused (a pose that is not rigid, a hand starting inside the
+    object) count as predicted failures, grasps whose outcome is unknown (the simulation
+    stayed unstable, also at a smaller step) are left out of the agreement and counted in
+    ``unknown``; all are counted per reason in ``reasons``, and the oracle's agreement on the
+    same grasps is given per object in ``oracle``. ``on_object(id, ok)`` is called after each
+    object.
     """
     if judge not in JUDGES:
         raise ValueError(f"judge must be one of {JUDGES}, got {judge!r}")
-    files = list_grasp_files(root)[:limit]
+    roots = [root] if isinstance(root, (str, Path)) else list(root)
+    files = [(r, f) for r in roots for f in list_grasp_files(r)][:limit]
+    unknown: dict[str, int] = {}
+    oracle: dict[str, Confusion] = {}
     per_object = {}
     failures: dict[str, str] = {}
     ours: dict[str, list[np.ndarray]] = {}
     flex: dict[str, list[np.ndarray]] = {}
     reasons: dict[str, int] = {}
-    cost = {"sim_seconds": 0.0, "decompose_seconds": 0.0, "grasps": 0, "steps_per_grasp": 0}
-    for path in files:
+    cost = {"sim_seconds": 0.0, "sim_cpu_seconds": 0.0, "decompose_seconds": 0.0, "grasps": 0,
+            "steps_per_grasp": 0, "steps_run": 0, "reruns": 0}
+    for root, path in files:
         oid = object_id(path)
         try:
             source = read_grasp_file(path, root=root)
@@ -84,9 +102,14 @@ def check_source(
             reference = source.success[:max_grasps]
             if judge == "oracle":
                 predicted = GraspOracle(mesh, friction=friction).label(transforms)
+                per_object[oid] = confusion(predicted, reference)
             else:
-                predicted = _physics(mesh, source, transforms, ours, flex, reasons, cost)
-            per_object[oid] = confusion(predicted, reference)
+                predicted, known = _physics(mesh, source, transforms, ours, flex, reasons,
+                                            cost)
+                per_object[oid] = confusion(predicted[known], reference[known])
+                unknown[oid] = int((~known).sum())
+                oracle[oid] = confusion(
+                    GraspOracle(mesh, friction=friction).label(transforms), reference)
         except SourceError as err:
             failures[oid] = str(err)
         except Exception as err:  # one bad object must not stop the others
@@ -96,8 +119,10 @@ def check_source(
     motion = _motion_agreement(ours, flex) if judge == "physics" else {}
     if cost["grasps"]:
         cost["ms_per_grasp"] = 1000 * cost["sim_seconds"] / cost["grasps"]
+        cost["cpu_ms_per_grasp"] = 1000 * cost["sim_cpu_seconds"] / cost["grasps"]
+        cost["mean_steps_run"] = cost["steps_run"] / cost["grasps"]
     return CheckReport(Agreement(per_object), failures, friction, judge, motion,
-                       cost if judge == "physics" else {}, reasons)
+                       cost if judge == "physics" else {}, reasons, unknown, oracle)
 
 
 def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
@@ -109,6 +134,9 @@ def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
     for text, n in zip(*np.unique(result.reasons, return_counts=True), strict=True):
         reasons[str(text)] = reasons.get(str(text), 0) + int(n)
     cost["sim_seconds"] += result.sim_seconds
+    cost["sim_cpu_seconds"] += result.sim_cpu_seconds
+    cost["steps_run"] += int(np.sum(result.steps_run)) if result.steps_run is not None else 0
+    cost["reruns"] += int(np.sum(result.rerun)) if result.rerun is not None else 0
     cost["decompose_seconds"] += result.decompose_seconds
     cost["grasps"] += len(transforms)
     cost["steps_per_grasp"] = result.steps_per_grasp
@@ -120,7 +148,7 @@ def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
             continue
         ours.setdefault(name, []).append(np.asarray(values, float))
         flex.setdefault(name, []).append(np.asarray(ref, float)[:G])
-    return result.success
+    return result.success, result.known
 
 
 def _motion_agreement(ours: dict, flex: dict) -> dict[str, dict]:
