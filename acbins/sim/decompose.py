@@ -7,6 +7,27 @@ bounding-box diagonal). That costs seconds to minutes per object, so the pieces 
 the sha256 of the mesh's vertices and faces (float64/int64 bytes, object frame, after scaling)
 together with the parameters: the same mesh at the same settings is decomposed once.
 
+The geometric criterion (why the defaults are what they are)
+-----------------------------------------------------------
+A piece that stands proud of the mesh moves the surface the fingers touch: a thin part (a toy
+table's 2 mm legs, a mug's wall) thickened by a few millimetres is another object to grasp, and
+the protocol refuses a hand that starts more than 2 mm inside a piece. So the pieces must lie
+within ``tolerance(mesh) = min(2 mm, 1 % of the bounding-box diagonal)`` of the mesh: the
+99th percentile of the outward distance of points sampled on the pieces' surfaces to the mesh
+(:func:`proud_error`). CoACD's own threshold is a concavity relative to the bounding-box
+diagonal, which says nothing absolute, so the decomposition runs in passes: a cheap first
+pass at ``threshold`` (0.05, CoACD's default), then, while the criterion is not met, again at
+half the threshold (at most ``max_passes``, never below 0.01). The error reached is recorded
+with the pieces (:attr:`Decomposition.error`, ``criterion_met``): an object on which no pass
+meets it is still simulated, and says so.
+
+Cheaper CoACD settings than its defaults, each for a stated reason: no manifold pre-processing
+of a watertight mesh (CoACD's pre-processing is a voxel remesh at 1/50 of the bounding box, 6
+mm on the toy table: it thickens exactly the thin parts the criterion protects; it runs only
+for meshes that are not watertight); a search of 50 MCTS iterations at depth 2 and a 1,000-
+sample concavity estimate (CoACD's 150, 3 and 2,000 cost about 20 times as much here and the
+refinement passes, judged by the error above, do what the deeper search would).
+
 An already convex mesh (its hull has the mesh's volume) is its own single piece and is never
 sent to CoACD. A mesh CoACD cannot cut (it raises, or returns no piece) raises
 :class:`DecompositionError` with the reason, which the judge records for every grasp of that
@@ -29,9 +50,16 @@ import trimesh
 # collision cost bounded (each piece is one convex geom tested against the 3 hand boxes).
 DEFAULT_THRESHOLD = 0.05
 DEFAULT_MAX_PIECES = 32
-DEFAULT_RESOLUTION = 2000  # CoACD's sampling resolution (its default)
+DEFAULT_RESOLUTION = 1000  # CoACD's concavity sampling (its default 2000; see above)
+MCTS_ITERATIONS = 50  # CoACD's default 150
+MCTS_DEPTH = 2  # CoACD's default 3
+MIN_THRESHOLD = 0.01  # the finest pass (CoACD's documented useful range starts here)
+MAX_PASSES = 3  # 0.05, 0.025, 0.0125
+TOLERANCE_ABS = 0.002  # m: the protocol's start_penetration
+TOLERANCE_REL = 0.01  # of the bounding-box diagonal
+ERROR_SAMPLES = 20_000  # points per surface for proud_error
 CACHE_ENV = "ACBINS_CACHE"  # overrides the cache root (default: $XDG_CACHE_HOME or ~/.cache)
-_FORMAT = 1  # bump when the cached file layout changes
+_FORMAT = 2  # bump when the cached file layout or the decomposition procedure changes
 
 
 class DecompositionError(ValueError):
@@ -49,6 +77,15 @@ class Decomposition:
     seconds: float
     cached: bool
     key: str
+    error: float = float("nan")  # m: proud_error of the pieces (0 for a convex mesh)
+    tolerance: float = float("nan")  # m: what the criterion asked for
+    threshold: float = float("nan")  # CoACD's threshold of the pass that was kept
+    passes: int = 0  # CoACD runs made (0: convex mesh)
+    volume_ratio: float = float("nan")  # summed piece volume / mesh volume (1: no bridging)
+
+    @property
+    def criterion_met(self) -> bool:
+        return bool(self.error <= self.tolerance)
 
     @property
     def n_pieces(self) -> int:
@@ -76,7 +113,9 @@ def cache_key(mesh: trimesh.Trimesh, threshold: float, max_pieces: int, seed: in
     """The cache key of ``mesh`` decomposed with these parameters (hex sha256)."""
     params = json.dumps(
         {"format": _FORMAT, "threshold": float(threshold), "max_pieces": int(max_pieces),
-         "resolution": DEFAULT_RESOLUTION, "seed": int(seed)},
+         "resolution": DEFAULT_RESOLUTION, "seed": int(seed), "mcts": [MCTS_ITERATIONS,
+         MCTS_DEPTH], "passes": [MAX_PASSES, MIN_THRESHOLD], "tolerance": [TOLERANCE_ABS,
+         TOLERANCE_REL]},
         sort_keys=True,
     )
     h = hashlib.sha256(mesh_digest(mesh.vertices, mesh.faces).encode())
@@ -92,6 +131,35 @@ def is_convex(mesh: trimesh.Trimesh, rtol: float = 1e-3) -> bool:
     return bool(abs(hull.volume - mesh.volume) <= rtol * hull.volume)
 
 
+def tolerance(mesh: trimesh.Trimesh) -> float:
+    """The criterion's bound (m): ``min(TOLERANCE_ABS, TOLERANCE_REL * bounding-box
+    diagonal)``."""
+    return float(min(TOLERANCE_ABS, TOLERANCE_REL * np.linalg.norm(np.ptp(mesh.vertices, 0))))
+
+
+def proud_error(mesh: trimesh.Trimesh, pieces, n: int = ERROR_SAMPLES, q: float = 99.0,
+                seed: int = 0) -> float:
+    """How far the pieces stand outside the mesh (m): the ``q``-th percentile over ``n``
+    points sampled on the pieces' surfaces of their outward distance to the mesh (0 for a
+    point inside). Distances are to ``4 n`` points sampled on the mesh, signed by the nearest
+    sample's face normal, so the result is within about one sample spacing of the exact
+    distance."""
+    from scipy.spatial import cKDTree
+
+    hulls = trimesh.util.concatenate([trimesh.Trimesh(v, f, process=False) for v, f in pieces])
+    ph, _ = trimesh.sample.sample_surface(hulls, n, seed=seed)
+    pm, fi = trimesh.sample.sample_surface(mesh, 4 * n, seed=seed + 1)
+    dist, near = cKDTree(pm).query(ph)
+    outward = np.einsum("ij,ij->i", ph - pm[near], mesh.face_normals[fi[near]]) > 0
+    return float(np.percentile(np.where(outward, dist, 0.0), q))
+
+
+def _volume_ratio(mesh: trimesh.Trimesh, pieces) -> float:
+    vol = sum(abs(trimesh.Trimesh(v, f, process=False).volume) for v, f in pieces)
+    ref = mesh.volume if mesh.is_watertight and mesh.volume > 0 else mesh.convex_hull.volume
+    return float(vol / ref)
+
+
 def _run_coacd(mesh: trimesh.Trimesh, threshold: float, max_pieces: int, seed: int):
     import coacd
 
@@ -100,7 +168,9 @@ def _run_coacd(mesh: trimesh.Trimesh, threshold: float, max_pieces: int, seed: i
     try:
         parts = coacd.run_coacd(
             cm, threshold=float(threshold), max_convex_hull=int(max_pieces),
-            resolution=DEFAULT_RESOLUTION, seed=int(seed),
+            preprocess_mode="off" if mesh.is_watertight else "on",
+            resolution=DEFAULT_RESOLUTION, mcts_iterations=MCTS_ITERATIONS,
+            mcts_max_depth=MCTS_DEPTH, seed=int(seed),
         )
     except Exception as exc:  # CoACD raises RuntimeError and others on broken input
         raise DecompositionError(f"CoACD failed ({type(exc).__name__}: {exc})") from exc
@@ -143,21 +213,46 @@ def convex_pieces(
         except Exception:  # a torn or foreign file: compute again and overwrite it
             pass
     t0 = time.perf_counter()
+    tol = tolerance(mesh)
     if is_convex(mesh):
         hull = mesh.convex_hull
         pieces = [(np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int32))]
+        meta = {"error": 0.0, "tolerance": tol, "threshold": float("nan"), "passes": 0,
+                "volume_ratio": 1.0}
     else:
-        pieces = _run_coacd(mesh, threshold, max_pieces, seed)
+        pieces, meta = _refine(mesh, threshold, max_pieces, seed, tol)
     seconds = time.perf_counter() - t0
-    if not pieces:
-        raise DecompositionError("CoACD returned no convex piece")
-    _write(path, pieces, seconds)
-    return Decomposition(tuple(pieces), seconds, False, key)
+    _write(path, pieces, seconds, meta)
+    return Decomposition(tuple(pieces), seconds, False, key, **meta)
 
 
-def _write(path: Path, pieces, seconds: float) -> None:
+def _refine(mesh, threshold: float, max_pieces: int, seed: int, tol: float):
+    """CoACD passes at ``threshold``, then half of it, ... until :func:`proud_error` meets
+    ``tol`` (see the module docstring); the best pass is kept."""
+    best = None
+    t = float(threshold)
+    for k in range(MAX_PASSES):
+        pieces = _run_coacd(mesh, t, max_pieces, seed)
+        if not pieces:
+            raise DecompositionError("CoACD returned no convex piece")
+        err = proud_error(mesh, pieces)
+        if best is None or err < best[1]["error"]:
+            best = (pieces, {"error": err, "tolerance": tol, "threshold": t, "passes": k + 1,
+                             "volume_ratio": _volume_ratio(mesh, pieces)})
+        best[1]["passes"] = k + 1
+        if err <= tol or t / 2 < MIN_THRESHOLD - 1e-12:
+            break
+        t /= 2
+    return best
+
+
+_META = ("error", "tolerance", "threshold", "passes", "volume_ratio")
+
+
+def _write(path: Path, pieces, seconds: float, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {"seconds": np.float64(seconds), "n": np.int64(len(pieces))}
+    arrays = {"seconds": np.float64(seconds), "n": np.int64(len(pieces)),
+              **{f"meta_{k}": np.float64(meta[k]) for k in _META}}
     for k, (v, f) in enumerate(pieces):
         arrays[f"v{k}"] = v
         arrays[f"f{k}"] = f
@@ -173,6 +268,9 @@ def _read(path: Path, key: str) -> Decomposition:
         pieces = tuple((z[f"v{k}"].astype(np.float64), z[f"f{k}"].astype(np.int32))
                        for k in range(n))
         seconds = float(z["seconds"])
+        meta = {k: float(z[f"meta_{k}"]) for k in _META if f"meta_{k}" in z}
     if not pieces:
         raise DecompositionError("cached decomposition is empty")
-    return Decomposition(pieces, seconds, True, key)
+    if "passes" in meta:
+        meta["passes"] = int(meta["passes"])
+    return Decomposition(pieces, seconds, True, key, **meta)
