@@ -60,7 +60,7 @@ def main(results: str, out: str) -> None:
         ax.set_title(title, fontsize=9)
         ax.view_init(elev=20, azim=-60)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=80)
 
 
 if __name__ == "__main__":
