@@ -10,16 +10,16 @@ together with the parameters: the same mesh at the same settings is decomposed o
 The geometric criterion (why the defaults are what they are)
 -----------------------------------------------------------
 A piece that stands proud of the mesh moves the surface the fingers touch: a thin part (a toy
-table's 2 mm legs, a mug's wall) thickened by a few millimetres is another object to grasp, and
-the protocol refuses a hand that starts more than 2 mm inside a piece. So the pieces must lie
-within ``tolerance(mesh) = min(2 mm, 1 % of the bounding-box diagonal)`` of the mesh: the
-99th percentile of the outward distance of points sampled on the pieces' surfaces to the mesh
-(:func:`proud_error`). CoACD's own threshold is a concavity relative to the bounding-box
-diagonal, which says nothing absolute, so the decomposition runs in passes: a cheap first
-pass at ``threshold`` (0.05, CoACD's default), then, while the criterion is not met, again at
-half the threshold (at most ``max_passes``, never below 0.01). The error reached is recorded
-with the pieces (:attr:`Decomposition.error`, ``criterion_met``): an object on which no pass
-meets it is still simulated, and says so.
+table's 2 mm plate, a mug's wall) thickened by a few millimetres is another object to grasp,
+and the protocol refuses a hand that starts more than 2 mm inside a piece. So the pieces must
+lie within ``tolerance(mesh) = min(2 mm, 1 % of the bounding-box diagonal)`` of the mesh: the
+99th percentile of the distance to the mesh of points sampled on the pieces' surfaces that lie
+outside it (:func:`proud_error`, exact closest points). CoACD's own threshold is a concavity
+relative to the bounding-box diagonal, which says nothing absolute, so the decomposition runs
+in passes: a cheap first pass at ``threshold`` (0.05, CoACD's default), then, while the
+criterion is not met, again at half the threshold (at most ``MAX_PASSES``, never below
+0.01). The error reached is recorded with the pieces (:attr:`Decomposition.error`,
+``criterion_met``): an object on which no pass meets it is still simulated, and says so.
 
 Cheaper CoACD settings than its defaults, each for a stated reason: no manifold pre-processing
 of a watertight mesh (CoACD's pre-processing is a voxel remesh at 1/50 of the bounding box, 6
@@ -57,7 +57,7 @@ MIN_THRESHOLD = 0.01  # the finest pass (CoACD's documented useful range starts 
 MAX_PASSES = 3  # 0.05, 0.025, 0.0125
 TOLERANCE_ABS = 0.002  # m: the protocol's start_penetration
 TOLERANCE_REL = 0.01  # of the bounding-box diagonal
-ERROR_SAMPLES = 20_000  # points per surface for proud_error
+ERROR_SAMPLES = 5_000  # points on the pieces for proud_error (50 in its 1 % tail)
 CACHE_ENV = "ACBINS_CACHE"  # overrides the cache root (default: $XDG_CACHE_HOME or ~/.cache)
 _FORMAT = 2  # bump when the cached file layout or the decomposition procedure changes
 
@@ -115,7 +115,7 @@ def cache_key(mesh: trimesh.Trimesh, threshold: float, max_pieces: int, seed: in
         {"format": _FORMAT, "threshold": float(threshold), "max_pieces": int(max_pieces),
          "resolution": DEFAULT_RESOLUTION, "seed": int(seed), "mcts": [MCTS_ITERATIONS,
          MCTS_DEPTH], "passes": [MAX_PASSES, MIN_THRESHOLD], "tolerance": [TOLERANCE_ABS,
-         TOLERANCE_REL]},
+         TOLERANCE_REL], "error": ["closest-inside", ERROR_SAMPLES, 99]},
         sort_keys=True,
     )
     h = hashlib.sha256(mesh_digest(mesh.vertices, mesh.faces).encode())
@@ -139,19 +139,18 @@ def tolerance(mesh: trimesh.Trimesh) -> float:
 
 def proud_error(mesh: trimesh.Trimesh, pieces, n: int = ERROR_SAMPLES, q: float = 99.0,
                 seed: int = 0) -> float:
-    """How far the pieces stand outside the mesh (m): the ``q``-th percentile over ``n``
-    points sampled on the pieces' surfaces of their outward distance to the mesh (0 for a
-    point inside). Distances are to ``4 n`` points sampled on the mesh, signed by the nearest
-    sample's face normal, so the result is within about one sample spacing of the exact
-    distance."""
-    from scipy.spatial import cKDTree
-
+    """How far the pieces stand outside the mesh (m): the ``q``-th percentile, over ``n``
+    points sampled on the pieces' surfaces, of their distance to the mesh surface (exact
+    closest point), 0 for a point inside the mesh (a watertight mesh's inside test; for an
+    open mesh, the side of the closest face)."""
     hulls = trimesh.util.concatenate([trimesh.Trimesh(v, f, process=False) for v, f in pieces])
     ph, _ = trimesh.sample.sample_surface(hulls, n, seed=seed)
-    pm, fi = trimesh.sample.sample_surface(mesh, 4 * n, seed=seed + 1)
-    dist, near = cKDTree(pm).query(ph)
-    outward = np.einsum("ij,ij->i", ph - pm[near], mesh.face_normals[fi[near]]) > 0
-    return float(np.percentile(np.where(outward, dist, 0.0), q))
+    closest, dist, tri = trimesh.proximity.closest_point(mesh, ph)
+    if mesh.is_watertight:
+        outside = ~mesh.contains(ph)
+    else:
+        outside = np.einsum("ij,ij->i", ph - closest, mesh.face_normals[tri]) > 0
+    return float(np.percentile(np.where(outside, dist, 0.0), q))
 
 
 def _volume_ratio(mesh: trimesh.Trimesh, pieces) -> float:
