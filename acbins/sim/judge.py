@@ -81,7 +81,9 @@ class PhysicsJudge:
     """The shake test for one object, its scene built once: call :meth:`judge` as often as
     needed (``acbins evaluate`` judges a few grasps per trial; building the scene costs ~0.3 s,
     simulating a grasp ~13 ms). Arguments as :func:`judge_grasps`; never raises for a bad mesh
-    (every grasp then gets ``NO_MESH`` and :attr:`error` says why)."""
+    (every grasp then gets ``NO_MESH`` and :attr:`error` says why). ``backend="warp"`` runs
+    the grasps as a batch of MuJoCo Warp worlds on ``device`` (:mod:`acbins.sim.warp_backend`,
+    the optional extra ``gpu``)."""
 
     def __init__(
         self,
@@ -93,8 +95,14 @@ class PhysicsJudge:
         cache_dir: str | Path | None = None,
         threshold: float = DEFAULT_THRESHOLD,
         max_pieces: int = DEFAULT_MAX_PIECES,
+        backend: str = "cpu",
+        device: str | None = None,
     ):
         from acbins.sim.decompose import DecompositionError
+
+        if backend not in ("cpu", "warp"):
+            raise ValueError(f"backend must be 'cpu' or 'warp', got {backend!r}")
+        self.backend, self.device = backend, device
 
         info = dict(object_info or {})
         params = scene or SceneParams()
@@ -138,7 +146,13 @@ class PhysicsJudge:
                 rerun=np.zeros(N, bool), steps_run=np.zeros(N, np.int64),
             )
         t0, c0 = time.perf_counter(), time.process_time()
-        res = shake_test(self.scene, poses, self.shake, valid=valid)
+        if self.backend == "warp":  # optional: pip install 'acbins[gpu]'
+            from acbins.sim.warp_backend import shake_test_warp
+
+            res = shake_test_warp(self.scene, poses, self.shake, valid=valid,
+                                  device=self.device)
+        else:
+            res = shake_test(self.scene, poses, self.shake, valid=valid)
         sim_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
         dec = self.decomposition
         return JudgeResult(
