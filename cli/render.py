@@ -89,10 +89,12 @@ def render(
         float, typer.Option(help="Fraction of objects held out as the test split.")
     ] = _D.split_test,
     quality: Annotated[
-        str,
-        typer.Option(help="Which grasp quality becomes grasps/success: flex (Acronym's labels) "
-                     "or one that `acbins relabel` added, e.g. mujoco. Recorded in the store."),
-    ] = _D.quality,
+        str | None,
+        typer.Option(help="Which grasp quality becomes grasps/success: flex (Acronym's labels), "
+                     "oracle or mujoco (acbins synth's, or added by `acbins relabel`). Default: "
+                     "the one the source's files hold their labels in (flex for Acronym's). "
+                     "Recorded in the store."),
+    ] = None,
     overwrite: Annotated[
         bool,
         typer.Option(help="Replace a store made with other settings instead of refusing it."),
@@ -150,19 +152,32 @@ def render(
 
 
 def _print(summary) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     from acbins.cli.console import console
 
     s = summary
     table = Table(title=f"acbins render -> {s.store}")
-    for col in ("objects", "done", "failed", "skipped", "pending", "seconds", "views/s"):
+    # the rate is of the compute phase only; the start-up (cluster, plan, store) is apart
+    compute = s.timings.get("compute", 0.0)
+    for col in ("objects", "done", "failed", "skipped", "pending", "start-up s", "compute s",
+                "views/s (compute)", "total s"):
         table.add_column(col, justify="right")
     table.add_row(
         str(s.objects), str(s.done), str(len(s.failed)), str(s.skipped), str(s.pending),
-        f"{s.seconds:.1f}", f"{s.views_per_s:.0f}",
+        f"{max(s.seconds - compute, 0.0):.1f}", f"{compute:.1f}", f"{s.views_per_s:.0f}",
+        f"{s.seconds:.1f}",
     )
     console.print(table)
+    if s.splits:
+        console.print(
+            ", ".join(f"{n} {sp}" for sp, n in s.splits.items())
+            + f" objects (which: acbins ls {s.store} --split test)",
+            highlight=False, soft_wrap=True,
+        )
+    for w in s.warnings:
+        console.print(f"[yellow]warning:[/yellow] {escape(w)}", highlight=False, soft_wrap=True)
     for r in s.redone:
         console.print(
             f"[yellow]redone[/yellow] {r.index} {r.id}: was done but broken ({r.error})",
@@ -181,3 +196,8 @@ def _print(summary) -> None:
             console.print(f"... and {len(s.failed) - MAX_LISTED} more (all are in the store)")
     if s.pending:
         console.print(f"{s.pending} objects left for a later run (--limit): run again to resume")
+    elif s.done + s.skipped:
+        console.print(
+            f"next: acbins label {s.store} --ny 8 --np 4   (then acbins stats / view / train)",
+            highlight=False, soft_wrap=True,
+        )
