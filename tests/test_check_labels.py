@@ -58,3 +58,21 @@ def test_real_sample_agreement_is_above_chance(acronym_sample):
     assert overall["tp"] + overall["fn"] == 1290
     # above always answering "success" (1290 / 2000): the oracle carries information
     assert overall["accuracy"] > 1290 / 2000
+
+
+def test_several_folders_are_checked_together(tmp_path):
+    a = _folder(tmp_path / "a")
+    b = tmp_path / "b" / "src"
+    (b / "meshes" / "Box").mkdir(parents=True)
+    trimesh.creation.box((0.04, 0.2, 0.2)).export(b / "meshes" / "Box" / "c.obj")
+    miss = np.eye(4)
+    miss[:3, 3] = [1.0, 1.0, 1.0]
+    write_grasp_file(b / "grasps" / "Box_c_1.0.h5", np.stack([miss]), np.array([True]),
+                     "meshes/Box/c.obj", 1.0)
+    result = runner.invoke(app, ["check-labels", str(a), str(b), "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert set(report["per_object"]) == {"Box_b_1.0", "Box_c_1.0"}
+    assert report["per_object"]["Box_c_1.0"]["fn"] == 1  # a miss labelled a success
+    o = report["overall"]
+    assert (o["tp"], o["fp"], o["fn"], o["tn"]) == (1, 0, 1, 1)

@@ -22,6 +22,8 @@ Not measured on a GPU in this project yet (no GPU was lent when it was written).
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 
@@ -127,8 +129,12 @@ def _run_worlds(scene: Scene, data: mujoco.MjData, layout: _Layout, poses: np.nd
     states = _initial_states(scene, data, poses, layout)
     qpos0 = states[:, layout.s(mujoco.mjtState.mjSTATE_QPOS)]
 
-    wm = mjw.put_model(m)
-    wd = mjw.make_data(m, nworld=B, nconmax=max(64, 32 * len(scene.object_geoms)),
+    # MuJoCo Warp refuses the auto-reset flag (it never resets a world: a diverging one stays
+    # NaN, which the phase-end test sees), so it gets a copy of the model without it
+    mc = copy.copy(m)
+    mc.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    wm = mjw.put_model(mc)
+    wd = mjw.make_data(mc, nworld=B, nconmax=max(64, 32 * len(scene.object_geoms)),
                        njmax=max(256, 128 * len(scene.object_geoms)))
     wd.qpos.assign(qpos0.astype(np.float32))
     wd.qvel.zero_()
