@@ -33,20 +33,23 @@ def run() -> list[str]:
              "| mesh | faces | CPU s | passes | threshold kept | pieces | error (mm) | "
              "tolerance (mm) | met | piece volume / mesh volume |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
-    cpu = []
+    cpu, cut = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for name, mesh in meshes():
             t = time.process_time()
             d = convex_pieces(mesh, cache_dir=tmp)
             s = time.process_time() - t
             cpu.append(s)
+            if d.passes:
+                cut.append(s)
             lines.append(f"| {name} | {len(mesh.faces)} | {s:.1f} | {d.passes} | "
                          f"{d.threshold:.4g} | {d.n_pieces} | {1e3 * d.error:.2f} | "
                          f"{1e3 * d.tolerance:.2f} | {'yes' if d.criterion_met else 'no'} | "
                          f"{d.volume_ratio:.3f} |")
             print(lines[-1], file=sys.stderr, flush=True)
-    lines += ["", f"Median {statistics.median(cpu):.1f} s CPU per mesh over {len(cpu)} meshes "
-              f"(aim: 20 s).", ""]
+    lines += ["", f"Median {statistics.median(cpu):.1f} s CPU per mesh over {len(cpu)} meshes; "
+              f"{statistics.median(cut):.1f} s over the {len(cut)} not convex (sent to CoACD; "
+              f"aim: 20 s).", ""]
     return lines
 
 
