@@ -46,10 +46,10 @@ from acbins.gripper import PAD_WIDTH, gripper_boxes
 HAND_GROUP, OBJECT_GROUP = 1, 2  # contype/conaffinity bits: the hand meets only the object
 # Contact impedance: MuJoCo's default (0.9 -> 0.95 within 1 mm). Its time constant is lowered
 # to two steps (SceneParams.solref_timeconst; MuJoCo's default 0.02 s lets 70 N fingers sink
-# centimetres into a 13 g object). The impedance was chosen on the Acronym mug between this and
-# two stiffer settings (0.95 -> 0.99, 0.99 -> 0.999), which agree less with FleX's labels
-# (balanced accuracy 0.82 against 0.72 and 0.63: BENCHMARKS.md, benchmarks/bench_physics.py):
-# the one parameter set by looking at the mug.
+# centimetres into a 13 g object). Once chosen on the Acronym mug among this and two stiffer
+# settings; re-chosen leave-one-out on the mug and the table (issue 22, docs/physics/table.md):
+# chosen on the mug (this one) it scores 0.758 on the table; chosen on the table (0.99 ->
+# 0.999) it scores 0.692 on the mug. It stays MuJoCo's default.
 CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 # The hand's own constraints (weld to the target, finger coupling, finger limits): stiff, so
 # that the hand follows its commanded motion and the fingers stop at their range.
