@@ -86,3 +86,31 @@ def test_physics_judge_on_the_real_mug(acronym_sample):
     o = json.loads(result.stdout)["overall"]
     assert o["n"] == 200
     assert o["balanced_accuracy"] > 0.7  # the oracle: 0.57 on the whole file
+
+
+def test_unknown_outcomes_are_left_out_and_counted(tmp_path, monkeypatch):
+    # the two held grasps blow up at every step (rollout made to return NaN for them): their
+    # outcome is unknown, so only the grasp in the air is compared, and the two are counted
+    from acbins.sim import protocol
+
+    real = protocol.rollout.rollout
+
+    def broken(model, data, state0, control, **kw):
+        state, sensors = real(model, data, state0, control, **kw)
+        state = state.copy()
+        qpos = protocol._Layout(model).s(protocol.mujoco.mjtState.mjSTATE_QPOS)
+        low = state0[:, qpos.start + 2] < 0.2  # the hand's height: the held grasps
+        state[low, 5:, qpos.start] = np.nan
+        return state, sensors
+
+    monkeypatch.setattr(protocol.rollout, "rollout", broken)
+    monkeypatch.setenv("ACBINS_CACHE", str(tmp_path / "cache"))
+    result = runner.invoke(app, ["check-labels", str(_folder(tmp_path)), "--judge", "physics",
+                                 "--json"])
+    assert result.exit_code == 0, result.output
+    d = json.loads(result.stdout)
+    o = d["overall"]
+    assert (o["tp"], o["fp"], o["fn"], o["tn"]) == (0, 0, 0, 1)
+    assert d["unknown"] == {"Box_b_1.0": 2}
+    assert d["cost"]["reruns"] == 2
+    assert sum(v for k, v in d["reasons"].items() if k.startswith("unknown")) == 2

@@ -2,8 +2,10 @@
 
 ``judge_grasps(mesh, poses)`` (object frame, metres) is the entry point; the modules are
 :mod:`~acbins.sim.decompose` (CoACD convex pieces, cached), :mod:`~acbins.sim.model` (the MuJoCo
-scene), :mod:`~acbins.sim.protocol` (close, then shake) and :mod:`~acbins.sim.judge`. Importing
-this package imports MuJoCo lazily (only :func:`judge_grasps` does)."""
+scene), :mod:`~acbins.sim.protocol` (close, then shake; an unstable run re-run at a smaller step,
+else its outcome unknown) and :mod:`~acbins.sim.judge`; :mod:`~acbins.sim.warp_backend` runs the
+same protocol on MuJoCo Warp (optional extra ``gpu``). Importing this package imports MuJoCo
+lazily (only :func:`judge_grasps` does)."""
 
 from __future__ import annotations
 
