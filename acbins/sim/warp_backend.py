@@ -17,7 +17,8 @@ imports this module. What differs from the CPU judge, by design:
   kernels differ in detail), so its outcomes are compared with the CPU judge's within a
   stated agreement (``tests/test_sim_warp.py``), never bit for bit.
 
-Not measured on a GPU in this project yet (no GPU was lent when it was written).
+Not measured on a GPU in this project yet (no GPU was lent when it was written); tested on
+Warp's CPU device (``tests/test_sim_warp.py``, mujoco-warp 4.2.0, warp-lang 1.20.1).
 """
 
 from __future__ import annotations
