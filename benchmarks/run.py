@@ -19,8 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # `benchmarks` is not installed; run from any folder
 
 SECTIONS = [
-    "oracle", "check_labels", "physics", "coacd", "physics_builtin", "synth", "render",
-    "pipeline", "label", "reader", "train", "durability", "curate",
+    "oracle", "check_labels", "physics", "coacd", "physics_warp", "physics_builtin", "synth",
+    "render", "pipeline", "label", "reader", "train", "durability", "curate",
 ]
 
 
