@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 from benchmarks.bench_physics import OBJECTS, _load, subset
 
 N = 64
