@@ -6,15 +6,15 @@ from pathlib import Path
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 
 
 def show(
     store: Path = typer.Argument(..., help="The acbins store (a .zarr directory)."),
     object_: str = typer.Option(..., "--object", help="Object id (objects/id) or index."),
     view: int = typer.Option(0, "--view", min=0, help="View index of that object."),
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     out: Path | None = typer.Option(None, "--out", help="PNG file to write."),
     html: Path | None = typer.Option(
         None, "--html", help="Also (or instead) write every view as one self-contained HTML file."
@@ -26,7 +26,7 @@ def show(
 ) -> None:
     """Draw one view: its point cloud, its grasps coloured by bin, and the bins' sphere."""
     from acbins.cli.console import bin_spec_option
-    from acbins.errors import AcbinsError
+    from acbins.errors import PathError
     from acbins.store import open_store
     from acbins.viz.show import resolve_object, show_view
 
@@ -52,13 +52,9 @@ def show(
             write_html(st, index, spec, html, view=view, max_grasps=max_grasps, failed=failed,
                        seed=seed)  # fmt: skip
             typer.echo(f"wrote {html}")
-    except AcbinsError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
     except OSError as e:  # a read-only or full folder: one sentence, not a traceback
         where = e.filename or out or html
-        typer.echo(f"error: {where}: cannot write the picture ({e.strerror or e})", err=True)
-        raise typer.Exit(2) from None
+        raise PathError(where, f"cannot write the picture ({e.strerror or e})") from None
 
 
 def picture_path(out: Path, store: Path, suffix: str = ".png") -> Path:

@@ -47,6 +47,7 @@ from zarr.storage import LocalStore
 import acbins
 from acbins.outputs import remove_stale_work
 from acbins.store import integrity, layout, records
+from acbins.store.defects import CORE
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
 from acbins.store.lineage import store_counts, store_identity, sum_counts
 from acbins.store.lock import StoreLock
@@ -62,7 +63,6 @@ from acbins.store.schema import (
 )
 from acbins.store.shards import ShardFile
 from acbins.store.table import read_column
-from acbins.store.validate import CORE
 from acbins.store.writer import create_array
 
 T = TypeVar("T")

@@ -48,9 +48,11 @@ from typing import Any
 
 import numpy as np
 
+from acbins.bins import BinSpec
 from acbins.curate.card import dataset_card
 from acbins.curate.derive import Mapper, _read, local_mapper, written_path
 from acbins.curate.errors import CurateError
+from acbins.curate.formats import FORMATS
 from acbins.curate.output import check_output
 from acbins.outputs import remove_stale_work
 from acbins.store.errors import StoreError, StoreWriteError, is_store_write_error
@@ -59,7 +61,6 @@ from acbins.store.lineage import store_identity
 from acbins.store.lock import StoreLock, store_lock
 from acbins.store.reader import Store
 
-FORMATS: tuple[str, ...] = ("webdataset", "parquet")
 EXTENSIONS = {"webdataset": "tar", "parquet": "parquet"}
 OBJECTS_PER_SHARD = 10  # ~1000 views, ~45 MB of tar at V=100, G=1000, N=1024
 EXPORT_VERSION = "2.0.0"  # 2: a folder per split, camera_pose 4 x 4, the dataset card
@@ -298,7 +299,7 @@ def export_store(
     out: str | Path,
     *,
     format: str,
-    specs: Sequence[str] | None = None,
+    specs: Sequence[BinSpec] | None = None,
     objects_per_shard: int = OBJECTS_PER_SHARD,
     include_empty: bool = False,
     mapper: Mapper | None = None,
@@ -320,7 +321,8 @@ def export_store(
         remove_stale_work(out, "exporting")
         if out.exists() or out.is_symlink():
             raise CurateError(f"{out}: the output exists; give a new path (nothing was written)")
-        return _export(Store(st.path), out, format, specs, objects_per_shard, include_empty,
+        names = None if specs is None else [s.name for s in specs]
+        return _export(Store(st.path), out, format, names, objects_per_shard, include_empty,
                        mapper, t0)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from acbins.errors import SourceError
 from acbins.grasps.agreement import Agreement, Confusion, confusion
-from acbins.grasps.oracle import GraspOracle
+from acbins.grasps.judges import JudgeName, check_available, make_judge
 from acbins.sources.acronym import load_mesh, read_grasp_file
 from acbins.sources.folder import list_grasp_files, object_id
 
@@ -52,9 +52,6 @@ class CheckReport:
         return out
 
 
-JUDGES = ("oracle", "physics")
-
-
 def check_source(
     root: str | Path | Sequence[str | Path],
     *,
@@ -64,9 +61,10 @@ def check_source(
     judge: str = "oracle",
     max_grasps: int | None = None,
 ) -> CheckReport:
-    """Label every grasp of every file under ``root/grasps`` with ``judge`` (``"oracle"``:
-    :class:`GraspOracle`; ``"physics"``: :func:`acbins.sim.judge.judge_grasps`, with the
-    file's own density and friction), on the scaled mesh in the object frame, and compare with
+    """Label every grasp of every file under ``root/grasps`` with ``judge``
+    (:func:`acbins.grasps.judges.make_judge`: ``"oracle"`` with cone ``friction``,
+    ``"physics"`` with the file's own density and friction), on the scaled mesh in the
+    object frame, and compare with
     the file's own success labels. ``max_grasps`` checks only each file's first K grasps.
 
     ``root`` may be several folders: their objects are checked together (one row each, and
@@ -80,8 +78,8 @@ def check_source(
     same grasps is given per object in ``oracle``. ``on_object(id, ok)`` is called after each
     object.
     """
-    if judge not in JUDGES:
-        raise ValueError(f"judge must be one of {JUDGES}, got {judge!r}")
+    check_available(judge)  # JudgeUnavailable, a ValueError
+    physics = judge == JudgeName.physics
     roots = [root] if isinstance(root, (str, Path)) else list(root)
     files = [(r, f) for r in roots for f in list_grasp_files(r)][:limit]
     unknown: dict[str, int] = {}
@@ -100,43 +98,44 @@ def check_source(
             mesh = load_mesh(source)
             transforms = source.transforms[:max_grasps]
             reference = source.success[:max_grasps]
-            if judge == "oracle":
-                predicted = GraspOracle(mesh, friction=friction).label(transforms)
-                per_object[oid] = confusion(predicted, reference)
-            else:
-                predicted, known = _physics(mesh, source, transforms, ours, flex, reasons,
-                                            cost)
-                per_object[oid] = confusion(predicted[known], reference[known])
+            verdict = make_judge(judge, mesh, friction=friction,
+                                 object_info=source.object_info).judge(transforms)
+            known = np.ones(len(transforms), bool)
+            if physics:
+                _physics(verdict, source, transforms, ours, flex, reasons, cost)
+                known = np.asarray(getattr(verdict, "known", known), bool)
                 unknown[oid] = int((~known).sum())
-                oracle[oid] = confusion(
-                    GraspOracle(mesh, friction=friction).label(transforms), reference)
+                oracle[oid] = confusion(make_judge(JudgeName.oracle, mesh, friction=friction)
+                                        .judge(transforms).success, reference)
+            predicted = np.asarray(verdict.success, bool)
+            per_object[oid] = confusion(predicted[known], reference[known])
         except SourceError as err:
             failures[oid] = str(err)
         except Exception as err:  # one bad object must not stop the others
             failures[oid] = f"{path}: {type(err).__name__}: {err}"
         if on_object is not None:
             on_object(oid, oid not in failures)
-    motion = _motion_agreement(ours, flex) if judge == "physics" else {}
+    motion = _motion_agreement(ours, flex) if physics else {}
     if cost["grasps"]:
         cost["ms_per_grasp"] = 1000 * cost["sim_seconds"] / cost["grasps"]
         cost["cpu_ms_per_grasp"] = 1000 * cost["sim_cpu_seconds"] / cost["grasps"]
         cost["mean_steps_run"] = cost["steps_run"] / cost["grasps"]
     return CheckReport(Agreement(per_object), failures, friction, judge, motion,
-                       cost if judge == "physics" else {}, reasons, unknown, oracle)
+                       cost if physics else {}, reasons, unknown, oracle)
 
 
-def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
-    from acbins.sim.judge import judge_grasps
-
-    result = judge_grasps(mesh, transforms, object_info=source.object_info)
+def _physics(result, source, transforms, ours, flex, reasons, cost) -> None:
+    """Tally the physics judge's ``result`` of one file: its reasons, costs and motion
+    measures (beside the file's FleX ones); raise where the whole object failed."""
     if result.error:
         raise ValueError(f"{source.mesh_path}: {result.error}")
     for text, n in zip(*np.unique(result.reasons, return_counts=True), strict=True):
         reasons[str(text)] = reasons.get(str(text), 0) + int(n)
     cost["sim_seconds"] += result.sim_seconds
-    cost["sim_cpu_seconds"] += result.sim_cpu_seconds
-    cost["steps_run"] += int(np.sum(result.steps_run)) if result.steps_run is not None else 0
-    cost["reruns"] += int(np.sum(result.rerun)) if result.rerun is not None else 0
+    cost["sim_cpu_seconds"] += getattr(result, "sim_cpu_seconds", 0.0)
+    steps_run, rerun = getattr(result, "steps_run", None), getattr(result, "rerun", None)
+    cost["steps_run"] += int(np.sum(steps_run)) if steps_run is not None else 0
+    cost["reruns"] += int(np.sum(rerun)) if rerun is not None else 0
     cost["decompose_seconds"] += result.decompose_seconds
     cost["grasps"] += len(transforms)
     cost["steps_per_grasp"] = result.steps_per_grasp
@@ -148,7 +147,6 @@ def _physics(mesh, source, transforms, ours, flex, reasons, cost) -> np.ndarray:
             continue
         ours.setdefault(name, []).append(np.asarray(values, float))
         flex.setdefault(name, []).append(np.asarray(ref, float)[:G])
-    return result.success, result.known
 
 
 def _motion_agreement(ours: dict, flex: dict) -> dict[str, dict]:

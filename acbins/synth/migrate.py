@@ -23,6 +23,7 @@ from pathlib import Path
 import h5py
 
 from acbins.errors import SourceError
+from acbins.grasps.judges import QUALITY as JUDGE_QUALITY
 from acbins.sources.acronym import (
     QUALITIES_ROOT,
     SUCCESS_QUALITY_ATTR,
@@ -30,7 +31,6 @@ from acbins.sources.acronym import (
     read_grasp_file,
 )
 from acbins.sources.folder import list_grasp_files
-from acbins.synth.build import JUDGE_QUALITY
 
 USAGE = "usage: python -m acbins.synth.migrate DIR --judge oracle|physics"
 
