@@ -49,8 +49,9 @@ def show(
         if html is not None:
             from acbins.viz.html import write_html
 
+            # the mesh when the store's source folder is reachable (the page says when not)
             write_html(st, index, spec, html, view=view, max_grasps=max_grasps, failed=failed,
-                       seed=seed)  # fmt: skip
+                       seed=seed, mesh=st.mesh(index))  # fmt: skip
             typer.echo(f"wrote {html}")
     except OSError as e:  # a read-only or full folder: one sentence, not a traceback
         where = e.filename or out or html
