@@ -56,6 +56,9 @@ class Stream(StrEnum):
     PICTURE = "show/grasps"
     CURATE_GRASPS = "curate/grasps"  # select's re-selection of G grasps after a grasp filter
     VALIDATION = "train/validation"  # the train-split objects a run holds out for validation
+    PICK_CAMERA = "pick/camera"  # depth noise and the saved cloud of a picking scene
+    PICK_SAMPLES = "pick/samples"  # a picking trial's sampler draws
+    PICK_BASELINE = "pick/baseline"  # the geometric baseline's draws in a picking trial
 
 
 def derive_seed(root_seed: int, *keys: str | int) -> int:

@@ -35,6 +35,7 @@ sink centimetres into the fingers); the impedance is MuJoCo's default (see ``CON
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -123,10 +124,12 @@ def build_scene(
     pieces: tuple[tuple[np.ndarray, np.ndarray], ...],
     mass: MassProperties,
     params: SceneParams = SceneParams(),
+    extend: Callable[[mujoco.MjSpec], None] | None = None,
 ) -> Scene:
     """Compile the scene for an object given as convex ``pieces`` (vertices, faces; object
     frame, metres) with mass properties ``mass``. The hand's mocap pose and the object's free
-    joint are set per grasp by the protocol."""
+    joint are set per grasp by the protocol. ``extend(spec)``, when given, is called just
+    before compiling, to add geometry (``acbins pick`` adds its table or shelf)."""
     spec = mujoco.MjSpec()
     spec.modelname = "acbins_shake_test"
     opt = spec.option
@@ -212,6 +215,8 @@ def build_scene(
         g.meshname = m.name
         g.density = 0.0
         _contact(g, params, OBJECT_GROUP, HAND_GROUP)
+    if extend is not None:
+        extend(spec)
     model = spec.compile()
     gid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
     jid = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
