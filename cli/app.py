@@ -15,6 +15,7 @@ from acbins.cli.curate import merge, select, split
 from acbins.cli.evaluate import evaluate
 from acbins.cli.export import export
 from acbins.cli.label import label
+from acbins.cli.pick import pick
 from acbins.cli.relabel import relabel
 from acbins.cli.render import render
 from acbins.cli.sample import sample
@@ -62,6 +63,7 @@ app.command("evaluate")(evaluate)
 app.command("render")(render)
 app.command("label")(label)
 app.command("relabel")(relabel)
+app.command("pick")(pick)
 app.command("select")(select)
 app.command("split")(split)
 app.command("merge")(merge)

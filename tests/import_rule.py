@@ -1,6 +1,6 @@
 """The import rule of DESIGN.md, as code: which part of acbins may import which.
 
-    cli -> pipeline | evaluate -> model (data, sample, viz) -> store
+    cli -> pipeline | evaluate | pick -> model (data, sample, viz) -> store
         -> sources, render, grasps, synth, sim -> core (conventions, se3, bins, errors, ...)
 
 A module may import its own part and the parts of lower layers, never a higher one; pipeline
@@ -25,12 +25,15 @@ LAYERS: dict[str, int] = {
     **dict.fromkeys(("sources", "render", "grasps", "synth", "sim"), 1),
     "store": 2,
     **dict.fromkeys(("model", "data", "sample", "viz", "curate"), 3),
-    **dict.fromkeys(("pipeline", "evaluate"), 4),
+    **dict.fromkeys(("pipeline", "evaluate", "pick"), 4),
     "cli": 5,
 }  # fmt: skip
 FORBIDDEN = {
     ("pipeline", "evaluate"), ("evaluate", "pipeline"),
     ("pipeline", "model"), ("pipeline", "data"), ("pipeline", "sample"),
+    # pick sits beside evaluate and reuses its pure helpers (scoring, baselines, intervals,
+    # samples format); the pipeline runs pick's trials as Dask tasks; neither goes back
+    ("evaluate", "pick"), ("pick", "pipeline"),
 }  # fmt: skip
 FOLDERS = {"acbins": "acbins", "pipeline": "acbins.pipeline", "cli": "acbins.cli"}
 

@@ -48,12 +48,12 @@ FAR = np.array([0.0, 0.0, 2.0])  # where the hand waits while the object settles
 class ExecParams:
     """The motion of the module docstring (SI units)."""
 
-    settle_s: float = 0.6
-    speed: float = 0.3
-    min_segment_s: float = 0.15
-    close_s: float = 0.3
+    settle_s: float = 0.4
+    speed: float = 0.5
+    min_segment_s: float = 0.1
+    close_s: float = 0.25
     lift: float = 0.10
-    rotate_s: float = 0.4
+    rotate_s: float = 0.3
     hold_s: float = 0.2
     contact_tol: float = 0.001
     knock_tol: float = 0.03
@@ -178,7 +178,7 @@ class Executor:
                 d.mocap_quat[0] = _slerp(qa, qb, s)
                 mujoco.mj_step(m, d)
                 steps += 1
-                if self._bad():
+                if (steps % 10 == 0 or k == n) and self._bad():
                     return "unstable", steps
                 if check is not None:
                     why = check()

@@ -171,12 +171,14 @@ class _Orientation:
             seed = self._seed("GN", j)
             g = sample_grasps(run, pts, np.zeros(n, np.int64), seed=seed)["poses"]
             flat = spec.flat(spec.label_poses(g))
+            every = np.ones(n, bool)
+            shared = self._filter_and_score(g, every, seed)  # GN and GN-x: the same samples
             for m in methods:
                 if not m.startswith("GN"):
                     continue
-                kept = np.ones(n, bool) if m == "GN" else np.isin(flat, filt)
+                kept = every if m == "GN" else np.isin(flat, filt)
                 self.attempt(m, j, g, kept, None, [] if m == "GN" else filt.tolist(), seed,
-                             setup_s)
+                             setup_s, shared)
         for m in methods:
             if m.startswith("GN"):
                 continue
@@ -197,9 +199,9 @@ class _Orientation:
                 kept = spec.flat(spec.label_poses(poses)) == asked
                 self.attempt(m, j, poses, kept, asked, np.unique(asked).tolist(), seed, setup_s)
 
-    def attempt(self, method, j, poses_cam, kept_bin, asked, asked_bins, seed, setup_s) -> None:
-        """Filter, score, and execute the first reachable of the best ``top``."""
-        t0 = time.perf_counter()
+    def _filter_and_score(self, poses_cam, kept_bin, seed):
+        """``(world poses, env-free mask, scores)``: the environment filter on the kept
+        samples and the evaluator's scores of those left (NaN elsewhere)."""
         world = self.cam @ poses_cam
         free = np.zeros(len(poses_cam), bool)
         if kept_bin.any():
@@ -209,6 +211,16 @@ class _Orientation:
         scores = np.full(len(poses_cam), np.nan)
         if cand.any():
             scores[cand] = score_grasps(self.models.evaluator, self.pts, poses_cam[cand], seed)
+        return world, free, scores
+
+    def attempt(self, method, j, poses_cam, kept_bin, asked, asked_bins, seed, setup_s,
+                shared=None) -> None:
+        """Filter, score, and execute the first reachable of the best ``top``; ``shared``
+        is :meth:`_filter_and_score` of a superset of ``kept_bin`` already computed."""
+        t0 = time.perf_counter()
+        world, free, scores = shared or self._filter_and_score(poses_cam, kept_bin, seed)
+        cand = kept_bin & free
+        scores = np.where(cand, scores, np.nan)
         order = np.flatnonzero(cand)[np.argsort(-scores[cand], kind="stable")][
             : self.settings.top]
         outcome, phase, executed, tried, why_not = "no_sample", "", -1, 0, []
