@@ -21,7 +21,11 @@ from acbins.pick.scene import PickScene, box_arrays
 
 DEPTHS = (-0.02, 0.0, 0.02)  # m, fingertip centre past the centroid along the approach
 ROLLS = 8  # roll angles about the approach, evenly over a half turn (the hand is symmetric)
-MIN_FREE = 0.25  # fraction of a bin's test grasps that must be free
+# fraction of a bin's test grasps that must be free: 3 of 24, so that one lucky roll does not
+# open a bin, while a bin whose direction fits the cell with only some rolls (the palm is
+# 0.204 m wide, 0.063 m deep) is open: a 10 cm block in the default shelf has 0.17-0.21 of its
+# front bins' test grasps free and none of the others'
+MIN_FREE = 0.1
 
 
 def bin_test_grasps(spec: BinSpec, centroid_world: np.ndarray, camera_pose: np.ndarray,
