@@ -1,15 +1,22 @@
 #!/bin/bash
-# The committed picking run (docs/experiments/picking/), as run: both scenes on the 30 held-out
-# built-in objects of docs/evaluation/issue13's store, 5 orientations, 3 training seeds per model.
+# The committed picking run (docs/experiments/picking/), as run: both scenes at once (one worker
+# each) on 15 of the 30 held-out built-in objects of docs/evaluation/issue13's store (every
+# other one by store index: one or more of each of its 14 held-out categories), 5 orientations.
+# One pick run per training seed SEED (0, 1, 2: gonet_fb_s$SEED, graspnet_s$SEED); the report
+# pools the seeds that finished (scripts/pool_picks.py). Re-running resumes; OBJECTS=test
+# extends a run to all 30.
 set -ex
 A=${ACBINS:-.venv/bin/acbins}
 R=docs/evaluation/issue13/runs
 S=${STORE:-/work/cache-24/s.zarr}   # rebuilt by docs/evaluation/issue13/data.sh (synth, render, label)
 OUT=${OUT:-/work/cache-24/run}
+SEED=${SEED:-0}
+OBJECTS=${OBJECTS:-0,13,31,42,47,55,69,85,97,99,110,120,122,126,142}
 for scene in table shelf; do
   /usr/bin/time -v $A pick $S --scene $scene \
-    --gonet $R/gonet_fb_s0/last.pt --gonet $R/gonet_fb_s1/last.pt --gonet $R/gonet_fb_s2/last.pt \
-    --graspnet $R/graspnet_s0/last.pt --graspnet $R/graspnet_s1/last.pt --graspnet $R/graspnet_s2/last.pt \
-    --evaluator $R/evaluator/last.pt --objects test --orientations 5 --samples 200 --top 10 --seed 0 \
-    --workers 2 --cache-dir /work/cache-24/coacd --out $OUT/$scene 2> $OUT/$scene.time
+    --gonet $R/gonet_fb_s$SEED/last.pt --graspnet $R/graspnet_s$SEED/last.pt \
+    --evaluator $R/evaluator/last.pt --objects $OBJECTS --orientations 5 --samples 200 --top 10 --seed 0 \
+    --workers 1 --cache-dir /work/cache-24/coacd --out $OUT/${scene}_s$SEED \
+    > $OUT/${scene}_s$SEED.log 2> $OUT/${scene}_s$SEED.time &
 done
+wait

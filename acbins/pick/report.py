@@ -300,6 +300,58 @@ def job_pose(trial, row: dict, scenes: list[dict]) -> np.ndarray:
     return cam @ np.asarray(trial.poses[row["executed"]], float)
 
 
+def pool(reports: list[Path], out: Path) -> Path:
+    """One report of several ``acbins pick`` runs that differ only in their models' training
+    seed (run ``j``'s trials get ``seed`` ``j``; the baselines, which no model enters, are
+    taken from the first run alone). Writes ``report.json`` / ``report.md`` / ``claims.md``
+    and ``trials.png`` under ``out``; returns ``report.md``'s path."""
+    docs = [json.loads((Path(r) / "report.json").read_text()) for r in reports]
+    kinds = {d["config"]["scene"] for d in docs}
+    if len(kinds) != 1:
+        raise ValueError(f"the reports are of different scenes: {sorted(kinds)}")
+    first = docs[0]
+    base = {c: v for c, v in first["config"].items()}
+    for r, d in zip(reports, docs, strict=True):
+        if d["config"] != base:
+            raise ValueError(f"{r}: other settings than {reports[0]}")
+    kind = first["config"]["scene"]
+    learned = {"GN", "GN-tp", "GN-cf", "GoNet-t", "GoNet-tp", "GoNet-cf"}
+    rows, objects, scenes = [], [], {}
+    for j, d in enumerate(docs):
+        for r in d["trials"]:
+            if r["method"] in learned or j == 0:
+                rows.append(dict(r, seed=j if r["method"] in learned else 0))
+        for o in d["objects"]:
+            if o not in objects:
+                objects.append(o)
+        scenes.update(d["scenes"])
+    seed = int(base.get("seed", 0))
+    doc = {**first, "pooled_from": [str(r) for r in reports], "objects": objects,
+           "runs": {"gonet": [g for d in docs for g in d["runs"]["gonet"]],
+                    "graspnet": [g for d in docs for g in d["runs"]["graspnet"]],
+                    "evaluator": first["runs"]["evaluator"]},
+           "summary": summarise(rows, first["methods"], objects, seed),
+           "comparisons": comparisons(kind, rows, objects, seed),
+           "failed": [f for d in docs for f in d.get("failed", [])],
+           "trials": rows, "scenes": scenes}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(doc, indent=1, default=_default))
+    md = out / "report.md"
+    md.write_text(markdown(doc))
+    (out / "claims.md").write_text(claims_markdown(doc))
+    clouds = {}
+    for r in reports:
+        for f in sorted((Path(r) / "scenes").glob("*.npz")):
+            with np.load(f) as z:
+                sc = json.loads(str(z["scenes"]))
+                oid = next((o for o, v in doc["scenes"].items() if v == sc), None)
+                if oid is not None:
+                    clouds[oid] = [z[f"cloud{k}"] for k in range(len(sc))]
+    _plot(doc, out, clouds)
+    return md
+
+
 def _default(x):
     if isinstance(x, np.generic):
         return x.item()
@@ -308,4 +360,5 @@ def _default(x):
     raise TypeError(type(x).__name__)
 
 
-__all__ = ["COMPARISONS", "DEVIATIONS", "assemble", "claims_markdown", "markdown", "summarise"]
+__all__ = ["COMPARISONS", "DEVIATIONS", "assemble", "claims_markdown", "markdown", "pool",
+           "summarise"]
