@@ -31,7 +31,8 @@ def view(
         None, "--cloud", help="The cloud that sample was decoded for (else the selected view's)."
     ),
     evaluation: Path | None = typer.Option(
-        None, "--evaluation", help="An `acbins evaluate` output folder (or report.json) to step."
+        None, "--evaluation",
+        help="An `acbins evaluate` or `acbins pick` output folder (or report.json) to step.",
     ),
 ) -> None:
     """Serve a local web viewer of STORE: pick an object and a view, see its cloud, mesh and
@@ -57,6 +58,7 @@ def view(
 
             opts.trials = S.load_trials(evaluation)
             opts.trial_samples = open_samples(evaluation)  # None: the report saved none
+            opts.trial_scenes = S.open_pick_scenes(evaluation)  # an `acbins pick` report's
     except AcbinsError as e:
         console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None

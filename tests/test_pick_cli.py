@@ -67,6 +67,7 @@ def test_pick_end_to_end(store, tmp_path, scene, monkeypatch):
     trials = load_trials(out)
     saved = open_samples(out)
     assert len(trials) == len(methods) and saved.get(trials[0].row) is not None
+    _viewer_replays(store, out, trials, saved, 1 if scene == "table" else 5)
     # the same command again resumes: nothing left to do, the same trials
     r2 = CliRunner().invoke(app, _args(store, scene, out, *extra))
     assert r2.exit_code == 0, r2.output
@@ -75,3 +76,26 @@ def test_pick_end_to_end(store, tmp_path, scene, monkeypatch):
     # other settings against the same folder are refused
     r3 = CliRunner().invoke(app, _args(store, scene, out, "--samples", "13"))
     assert r3.exit_code == 2 and "other settings" in r3.output
+
+
+def _viewer_replays(store: Path, out: Path, trials, saved, n_boxes: int) -> None:
+    """`acbins view STORE --evaluation OUT` steps to a pick trial and draws its own cloud and
+    its table or shelf beside its samples."""
+    import socket
+
+    from acbins.bins import BinSpec
+    from acbins.viz.scene import open_pick_scenes
+    from acbins.viz.viewer import DatasetViewer, ViewerOptions
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    opts = ViewerOptions(BinSpec(8, 4), trials=trials, trial_samples=saved,
+                         trial_scenes=open_pick_scenes(out))
+    v = DatasetViewer(store, opts, port=port, log=lambda m: None)
+    try:
+        v._goto_trial()
+        assert v.drawn["trial_cloud"] > 0 and v.drawn["support"] == n_boxes
+        assert "drawn" in v.g_trial_counts.content
+    finally:
+        v.close()

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import trimesh
 
 from acbins import se3
 from acbins.bins import BinSpec
@@ -391,3 +392,67 @@ def trial_drawing(
         colours=SAMPLE_CLASS_RGB[cls[idx]],
         counts=np.bincount(cls, minlength=3),
     )
+
+
+# --- an `acbins pick` report's scenes -----------------------------------------------------------
+@dataclass(frozen=True)
+class PickView:
+    """One orientation of an ``acbins pick`` trial, in its camera's frame (OpenCV, metres): the
+    segmented ``cloud (N, 3)`` the methods saw, the support boxes as one mesh
+    (``box_vertices``, ``box_faces``) and the object frame's pose ``object_pose (4, 4)``."""
+
+    cloud: np.ndarray
+    box_vertices: np.ndarray
+    box_faces: np.ndarray
+    object_pose: np.ndarray
+    kind: str
+
+
+class PickScenes:
+    """The ``scenes/`` folder of an ``acbins pick`` report (one ``object_NNNNN.npz`` per object:
+    ``scenes``, a JSON list of each orientation's scene in the world frame, and ``cloud{k}``,
+    its camera-frame cloud), read one file at a time."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self._cache: tuple[int, list[dict], dict[int, np.ndarray]] | None = None
+
+    def get(self, index: int, orientation: int) -> PickView | None:
+        path = self.folder / f"object_{int(index):05d}.npz"
+        if self._cache is None or self._cache[0] != index:
+            if not path.is_file():
+                return None
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    scenes = json.loads(str(z["scenes"]))
+                    clouds = {k: np.asarray(z[f"cloud{k}"]) for k in range(len(scenes))}
+            except (OSError, ValueError, KeyError) as e:
+                raise SourceError(path, f"not an acbins pick scenes file: {e!r}") from None
+            self._cache = (int(index), scenes, clouds)
+        _, scenes, clouds = self._cache
+        if not 0 <= orientation < len(scenes):
+            return None
+        sc = scenes[orientation]
+        inv = np.linalg.inv(np.asarray(sc["camera_pose"], dtype=np.float64))
+        verts, faces = [], []
+        for b in sc["boxes"]:
+            T = np.eye(4)
+            T[:3, 3] = b["centre"]
+            m = trimesh.creation.box(b["extents"], T)
+            faces.append(np.asarray(m.faces) + sum(len(v) for v in verts))
+            verts.append(np.asarray(m.vertices) @ inv[:3, :3].T + inv[:3, 3])
+        return PickView(
+            clouds[orientation].astype(np.float32),
+            np.concatenate(verts).astype(np.float32) if verts else np.zeros((0, 3), np.float32),
+            np.concatenate(faces) if faces else np.zeros((0, 3), np.int64),
+            inv @ np.asarray(sc["object_pose"], dtype=np.float64), str(sc["kind"]),
+        )
+
+
+def open_pick_scenes(report: str | Path) -> PickScenes | None:
+    """The scenes of an ``acbins pick`` output (its folder or ``report.json``), None for a
+    report without them (an ``acbins evaluate`` one)."""
+    folder = Path(report)
+    if folder.suffix == ".json":
+        folder = folder.parent
+    return PickScenes(folder / "scenes") if (folder / "scenes").is_dir() else None

@@ -70,6 +70,8 @@ class ViewerOptions:
     sample_cloud: np.ndarray | None = None  # the cloud the sample was decoded for, camera frame
     trials: list[S.Trial] | None = None
     trial_samples: SampleSource | None = None  # the report's saved samples, None without
+    # an `acbins pick` report's scenes (S.PickScenes): each trial's own cloud and support
+    trial_scenes: S.PickScenes | None = None
 
 
 def _rgb255(c: np.ndarray) -> np.ndarray:
@@ -303,6 +305,35 @@ class DatasetViewer:
         else:
             self.report(f"{self.path}: the evaluation's object {tr.object_id} is not here")
 
+    def _draw_pick_scene(self, tr: S.Trial) -> None:
+        """An ``acbins pick`` trial's own camera-frame cloud (orange), its table or shelf
+        (brown) and the object mesh at its resting pose, beside its samples."""
+        if self.opt.trial_scenes is None:
+            return
+        try:
+            pv = self.opt.trial_scenes.get(tr.index, tr.view)
+        except AcbinsError as e:
+            self.report(str(e))
+            return
+        if pv is None:
+            return
+        sc_ = self.server.scene
+        sc_.add_point_cloud("/trial/cloud", pv.cloud, (230, 140, 40), point_size=POINT_SIZE,
+                            point_shape="circle", precision="float32")
+        self.drawn["trial_cloud"] = len(pv.cloud)
+        if len(pv.box_faces):
+            sc_.add_mesh_simple("/trial/support", pv.box_vertices, pv.box_faces,
+                                color=(150, 110, 70), opacity=0.35)
+            self.drawn["support"] = len(pv.box_faces) // 12
+        mesh = self._mesh(tr.index)
+        if mesh is not None:
+            v = S.mesh_in_camera(mesh.vertices, np.linalg.inv(pv.object_pose))
+            sc_.add_mesh_simple("/trial/object", v.astype(np.float32), np.asarray(mesh.faces),
+                                color=(140, 170, 230), opacity=0.5)
+        self.g_trial_counts.content += (
+            f"; its {pv.kind} (brown) and the cloud its methods saw (orange) are drawn: "
+            "the store's own view is another camera (untick 'point cloud')")
+
     # -- drawing -------------------------------------------------------------------------------
     def _selected_bin(self) -> int | None:
         v = self.g_bin.value
@@ -448,6 +479,7 @@ class DatasetViewer:
                             rejected=bool(self.g_rejected.value))  # fmt: skip
         self.drawn["trial"] = len(d.poses)
         self._draw_grasps("/trial", d.poses, d.colours)
+        self._draw_pick_scene(tr)
         self.g_trial_counts.content = (
             f"samples of {len(saved.kept)}: {d.summary()}; drawn {len(d.poses)}"
         )
