@@ -15,7 +15,7 @@ OBJECTS=${OBJECTS:-0,13,31,42,47,55,69,85,97,99,110,120,122,126,142}
 for scene in table shelf; do
   /usr/bin/time -v $A pick $S --scene $scene \
     --gonet $R/gonet_fb_s$SEED/last.pt --graspnet $R/graspnet_s$SEED/last.pt \
-    --evaluator $R/evaluator/last.pt --objects $OBJECTS --orientations 5 --samples 200 --top 10 --seed 0 \
+    --evaluator $R/evaluator/last.pt ${EXTRA:-} --objects $OBJECTS --orientations 5 --samples 200 --top 10 --seed 0 \
     --workers 1 --cache-dir /work/cache-24/coacd --out $OUT/${scene}_s$SEED \
     > $OUT/${scene}_s$SEED.log 2> $OUT/${scene}_s$SEED.time &
 done

@@ -99,3 +99,23 @@ def _viewer_replays(store: Path, out: Path, trials, saved, n_boxes: int) -> None
         assert "drawn" in v.g_trial_counts.content
     finally:
         v.close()
+
+
+TIMES = ("setup_seconds", "trial_seconds")
+
+
+@pytest.mark.slow
+def test_same_trials_for_any_worker_count(store, tmp_path, monkeypatch):
+    monkeypatch.setenv("ACBINS_CACHE", str(tmp_path / "cache"))
+    docs = []
+    for w in ("1", "2"):
+        args = _args(store, "table", tmp_path / f"w{w}", "--no-baselines")
+        args[args.index("--objects") + 1] = "all"
+        args[args.index("--workers") + 1] = w
+        r = CliRunner().invoke(app, args)
+        assert r.exit_code == 0, r.output
+        doc = json.loads((tmp_path / f"w{w}" / "report.json").read_text())
+        docs.append([{k: v for k, v in t.items() if k not in TIMES} for t in doc["trials"]])
+    assert len(docs[0]) == 3 * 4  # 3 objects x 4 methods
+    assert any(t["executed"] >= 0 for t in docs[0])  # grasps were executed, not only filtered
+    assert docs[0] == docs[1]

@@ -310,9 +310,10 @@ def pool(reports: list[Path], out: Path) -> Path:
     if len(kinds) != 1:
         raise ValueError(f"the reports are of different scenes: {sorted(kinds)}")
     first = docs[0]
-    base = {c: v for c, v in first["config"].items()}
+    # the later runs may leave the baselines out: they are the first run's
+    base = {c: v for c, v in first["config"].items() if c != "baselines"}
     for r, d in zip(reports, docs, strict=True):
-        if d["config"] != base:
+        if {c: v for c, v in d["config"].items() if c != "baselines"} != base:
             raise ValueError(f"{r}: other settings than {reports[0]}")
     kind = first["config"]["scene"]
     learned = {"GN", "GN-tp", "GN-cf", "GoNet-t", "GoNet-tp", "GoNet-cf"}
