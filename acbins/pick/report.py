@@ -43,7 +43,7 @@ DEVIATIONS = (
     "noise by default), not a Kinect V2's intrinsics.",
 )
 COMPARISONS = {
-    "table": [("GoNet-tp", "GN"), ("GoNet-tp", "GN-tp"), ("GoNet-tp", "GoNet-t"),
+    "table": [("GoNet-tp", "GN"), ("GoNet-tp", "GN-tp"), ("GoNet-t", "GN"), ("GoNet-tp", "GoNet-t"),
               ("GN-tp", "GN"), ("GoNet-tp", "bin-mean-tp"), ("GoNet-tp", "geometric-tp")],
     "shelf": [("GoNet-cf", "GN"), ("GoNet-cf", "GN-cf"), ("GN-cf", "GN"),
               ("GoNet-cf", "bin-mean-cf"), ("GoNet-cf", "geometric-cf")],
@@ -184,7 +184,8 @@ def claims_markdown(doc: dict) -> str:
 
 
 def _plot(doc: dict, out: Path, clouds: dict[str, list[np.ndarray]], n: int = 4) -> Path | None:
-    """``trials.png``: the first trials of GoNet's constrained method that executed a grasp."""
+    """``trials.png``: trials of GoNet's constrained method that executed a grasp, one per
+    object, half of them successes where there are any."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -195,7 +196,14 @@ def _plot(doc: dict, out: Path, clouds: dict[str, list[np.ndarray]], n: int = 4)
 
     kind = doc["config"]["scene"]
     want = "GoNet-tp" if kind == "table" else "GoNet-cf"
-    rows = [r for r in doc["trials"] if r["method"] == want and r["executed"] >= 0][:n]
+    # one trial per object, a success where the object has one: what a pick and a miss look like
+    by_obj: dict[str, dict] = {}
+    for r in doc["trials"]:
+        if r["method"] == want and r["executed"] >= 0 and r["seed"] == 0:
+            if r["object"] not in by_obj or (r["success"] and not by_obj[r["object"]]["success"]):
+                by_obj[r["object"]] = r
+    ok = [r for r in by_obj.values() if r["success"]]
+    rows = (ok[: n // 2] + [r for r in by_obj.values() if not r["success"]])[:n]
     if not rows:
         return None
     fig = plt.figure(figsize=(4 * len(rows), 4))
