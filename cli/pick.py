@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.pipeline.summary import EXIT_USAGE
+from acbins.errors import EXIT_USAGE
 
 MAX_LISTED = 20
 

@@ -9,7 +9,8 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option
+from acbins.model.choices import KLScheduleKind, SelectBy
 from acbins.model.config import TrainConfig
 
 _D = TrainConfig(store="")  # the defaults of the options below: one home, the config type
@@ -28,12 +29,14 @@ class Kind(StrEnum):
 
 def train(
     store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to train from.")],
-    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     out: Annotated[
-        Path, typer.Option("--out", help="Run folder: metrics.jsonl, loss.png, last/best.pt.")
-    ] = Path(_D.out),
-    ny: NyOption = _D.bins.ny,
-    np_: NpOption = _D.bins.np,
+        Path,
+        typer.Option("--out", help="Run folder (required): metrics.jsonl, loss.png, "
+                     "last/best.pt."),
+    ],
+    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     epochs: Annotated[int, typer.Option("--epochs", min=1)] = _D.epochs,
     time_limit: Annotated[
         float | None,
@@ -70,10 +73,10 @@ def train(
         ),
     ] = None,
     kl_schedule: Annotated[
-        str | None,
-        typer.Option(
-            "--kl-schedule",
-            help="constant (the papers': eta always), warmup (linear from 0 over --kl-warmup "
+        KLScheduleKind | None,
+        choice_option(
+            KLScheduleKind, "--kl-schedule",
+            "constant (the papers': eta always), warmup (linear from 0 over --kl-warmup "
             "steps) or cyclical (ramps over --kl-ramp of every --kl-cycle steps). Default: "
             "warmup for GoNet (with --free-bits 0.5: docs/evaluation/issue13), constant for "
             "GraspNet; the papers' GoNet: --kl-schedule constant --kl-warmup 0 --free-bits 0.",
@@ -102,14 +105,14 @@ def train(
         ),
     ] = _D.point_order,
     select: Annotated[
-        str,
-        typer.Option(
-            "--select",
-            help="best.pt by: sample_auc (held-out success-coverage AUC of samples judged by "
+        SelectBy,
+        choice_option(
+            SelectBy, "--select",
+            "best.pt by: sample_auc (held-out success-coverage AUC of samples judged by "
             "the oracle), loss, or auto (sample_auc for GoNet/GraspNet when the store's meshes "
             "are reachable, else loss).",
         ),
-    ] = _D.select,
+    ] = SelectBy(_D.select),
     select_min_in_bin: Annotated[
         float,
         typer.Option(
@@ -171,40 +174,35 @@ def train(
 
     Ctrl-C saves last.pt at the current step; --resume continues from it.
     """
-    import torch
-
     from acbins.cli.console import bin_spec_option, console, progress_bar
-    from acbins.model.train import Trainer, TrainError, defaults_text, preset_config
+    from acbins.errors import EXIT_INTERRUPTED
+    from acbins.model.presets import defaults_text, preset_config
+    from acbins.model.train import Trainer
 
     cfg = preset_config(
         preset.value, store=str(store), model=model.value, out=str(out),
         bins=bin_spec_option(ny, np_),
         epochs=epochs, batch_size=batch_size, grasps=grasps, lr=lr, kl_weight=kl_weight,
-        kl_warmup=kl_warmup, kl_schedule=kl_schedule, kl_cycle=kl_cycle, kl_ramp=kl_ramp,
-        free_bits=free_bits, point_order=point_order, select=select,
+        kl_warmup=kl_warmup, kl_cycle=kl_cycle,
+        kl_schedule=None if kl_schedule is None else kl_schedule.value, kl_ramp=kl_ramp,
+        free_bits=free_bits, point_order=point_order, select=select.value,
         select_min_in_bin=select_min_in_bin,
         monitor_views=monitor_views, amp=amp, validation=validation,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
-    torch.manual_seed(seed)
-    monitor = None
-    if model.value != "evaluator" and monitor_views > 0 and select != "loss":
-        monitor = _sample_monitor(cfg, monitor_evaluator)
-        if monitor is None:
-            console.print("no held-out mesh reachable: no oracle monitor, best.pt by loss")
-    try:
-        trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
-                          sample_monitor=monitor)  # fmt: skip
-    except TrainError as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False)
-        raise typer.Exit(2) from None
+    # the Trainer refuses --lr nan and the like (check_values) before anything starts
+    trainer = Trainer(cfg, resume=resume, log=lambda s: console.print(s, highlight=False),
+                      held_out_monitor=True, monitor_evaluator=monitor_evaluator)  # fmt: skip
     console.print(defaults_text(cfg), highlight=False)
+    if trainer.sets.warning:
+        console.print(f"[yellow]warning:[/yellow] {trainer.sets.warning}", highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
         f"{len(trainer.val_set)} validation views ({len(trainer.sets.validation)} objects "
         f"from the {trainer.sets.validation_from} split); "
         f"{sum(p.numel() for p in trainer.model.parameters()):,} parameters"
-        + (f"; resumed at epoch {trainer.epoch}, step {trainer.step}" if resume else ""),
+        + (f"; resumed at epoch {trainer.epoch}, step {trainer.step}" if resume else "")
+        + f"; one line an epoch, every metric in {trainer.out / 'metrics.jsonl'}",
         highlight=False,
     )
     try:
@@ -213,21 +211,6 @@ def train(
     except KeyboardInterrupt:
         path = trainer.save()
         console.print(f"interrupted: saved {path}; continue with --resume", highlight=False)
-        raise typer.Exit(130) from None
+        raise typer.Exit(EXIT_INTERRUPTED) from None
     console.print(f"done: {out / 'last.pt'}, best {out / 'best.pt'}", highlight=False)
 
-
-def _sample_monitor(cfg, evaluator_run: Path | None):
-    """The held-out oracle monitor of a CVAE run (None when no held-out mesh is reachable)."""
-    from acbins.data import training_sets
-    from acbins.evaluate.heldout import HeldOutSampling
-    from acbins.sample import load_run
-    from acbins.store.reader import open_store
-
-    store = open_store(cfg.store)
-    ev = None if evaluator_run is None else load_run(evaluator_run, "cpu")
-    spec = cfg.spec if cfg.model == "gonet" else None
-    held = training_sets(store, cfg.validation, cfg.seed).validation  # --validation: 0..0.99
-    mon = HeldOutSampling(store, spec, views=cfg.monitor_views, seed=cfg.seed, objects=held,
-                          evaluator=ev)  # fmt: skip
-    return mon if len(mon) else None

@@ -27,6 +27,7 @@ def validate(
     ),
 ) -> None:
     """Check a store against its schema and against itself; name every defect."""
+    from acbins.errors import EXIT_INCOMPLETE, UsageError
     from acbins.store.errors import StoreVersionError
     from acbins.store.validate import check_schemas
     from acbins.store.validate import validate as run_validate
@@ -36,14 +37,36 @@ def validate(
             store, sample=None if all_views else sample, seed=seed, meshes=not no_meshes
         )
     except StoreVersionError as e:
-        typer.echo(f"refused: {e}", err=True)
-        raise typer.Exit(2) from None
+        raise UsageError(f"refused: {e}") from None
     if schemas is not None:
         defects += check_schemas(schemas)
     if not defects:
         typer.echo(f"{store}: valid")
+        for note in _state_notes(store):
+            typer.echo(f"  note: {note}")
         return
     typer.echo(f"{store}: {len(defects)} defect{'s' * (len(defects) != 1)}")
     for d in defects:
         typer.echo(f"  {d}")
-    raise typer.Exit(1)
+    raise typer.Exit(EXIT_INCOMPLETE)
+
+
+def _state_notes(store: Path) -> list[str]:
+    """What a valid store still lacks, in words: failed or pending objects, no labels. Valid
+    means the arrays agree with the schema and each other, not that the data are complete."""
+    from acbins.store import open_store
+
+    st = open_store(store)
+    done = st.done
+    failed = sum(1 for i in st.failures if not done[i])
+    pending = int((~done).sum()) - failed
+    notes = []
+    if failed:
+        notes.append(f"{failed} object{'s' * (failed != 1)} failed (their reasons: acbins ls "
+                     f"{store} --status failed; a re-run of render retries them)")
+    if pending:
+        notes.append(f"{pending} object{'s' * (pending != 1)} not rendered yet (run render "
+                     "again to finish)")
+    if not st.label_specs():
+        notes.append(f"no labels yet (acbins label {store} --ny 8 --np 4)")
+    return notes

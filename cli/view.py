@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from acbins.cli.console import NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
 
 
 def view(
@@ -17,8 +17,8 @@ def view(
     host: str = typer.Option(
         "127.0.0.1", "--host", help="Address to bind (127.0.0.1: this machine only; use ssh -L)."
     ),
-    ny: NyOption = 8,
-    np_: NpOption = 4,
+    ny: NyOption = DEFAULT_NY,
+    np_: NpOption = DEFAULT_NP,
     object_: str | None = typer.Option(
         None, "--object", help="Object id (objects/id) or index to open first."
     ),
@@ -34,11 +34,17 @@ def view(
         None, "--evaluation",
         help="An `acbins evaluate` or `acbins pick` output folder (or report.json) to step.",
     ),
+    allow_origin: list[str] = typer.Option(
+        [], "--allow-origin",
+        help="Also accept pages and websockets from this NAME[:PORT] (default: only "
+             "localhost/127.0.0.1 with the viewer's port; e.g. a local port other than the "
+             "viewer's of an ssh -L tunnel, or this machine's name with --host 0.0.0.0).",
+    ),
 ) -> None:
     """Serve a local web viewer of STORE: pick an object and a view, see its cloud, mesh and
     grasps (by bin or success), filter by bin, success and count, see the bin grid."""
     from acbins.cli.console import bin_spec_option, console
-    from acbins.errors import AcbinsError
+    from acbins.errors import AcbinsError, UsageError
     from acbins.viz import scene as S
     from acbins.viz.viewer import DatasetViewer, ViewerOptions
 
@@ -46,30 +52,24 @@ def view(
     if cloud is not None and sample is None:
         raise typer.BadParameter("--cloud is the cloud of a --sample file; give --sample too")
     opts = ViewerOptions(spec=spec, view=view_, max_count=max_count)
-    try:
-        if sample is not None:
-            opts.sample = S.load_sample(sample)
-            if cloud is not None:
-                from acbins.sample import load_cloud
+    if sample is not None:
+        opts.sample = S.load_sample(sample)
+        if cloud is not None:
+            from acbins.model.sample import load_cloud
 
-                opts.sample_cloud = load_cloud(cloud)
-        if evaluation is not None:
-            from acbins.evaluate.samples import open_samples
+            opts.sample_cloud = load_cloud(cloud)
+    if evaluation is not None:
+        from acbins.evaluate.samples import open_samples
 
-            opts.trials = S.load_trials(evaluation)
-            opts.trial_samples = open_samples(evaluation)  # None: the report saved none
-            opts.trial_scenes = S.open_pick_scenes(evaluation)  # an `acbins pick` report's
-    except AcbinsError as e:
-        console.print(f"[red]error:[/red] {e}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
+        opts.trials = S.load_trials(evaluation)
+        opts.trial_samples = open_samples(evaluation)  # None: the report saved none
+        opts.trial_scenes = S.open_pick_scenes(evaluation)  # an `acbins pick` report's
 
     def log(msg: str) -> None:
         console.print(msg, highlight=False, markup=False, soft_wrap=True)
 
     def mesh_lookup(i: int):
-        from acbins.model.negatives import find_mesh
-
-        return find_mesh(viewer.store, i)
+        return viewer.store.mesh(i)
 
     notice = None
     if object_ is not None:
@@ -81,12 +81,10 @@ def view(
         except AcbinsError as e:
             notice = f"{e}; showing the first object instead"
     try:
-        viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log)
+        viewer = DatasetViewer(store, opts, host=host, port=port, mesh_lookup=mesh_lookup, log=log,
+                               allow_origins=tuple(allow_origin))
     except OSError as e:  # the address cannot be bound at all
-        console.print(
-            f"[red]error:[/red] cannot serve on {host}:{port}: {e}", highlight=False, soft_wrap=True
-        )
-        raise typer.Exit(2) from None
+        raise UsageError(f"cannot serve on {host}:{port}: {e}") from None
     if notice is not None and viewer.error is None:
         viewer.report(notice)  # in the page and in the terminal
     bound = viewer.server.get_port()  # viser moves on to the next free port when one is taken

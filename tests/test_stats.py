@@ -6,12 +6,12 @@ import json
 
 import numpy as np
 import pytest
-import typer
 from matplotlib.image import imread
 from store_factory import make_store
 from typer.testing import CliRunner
 
-from acbins.cli.stats import stats as stats_command
+from acbins.bins import BinSpec
+from acbins.cli.app import app
 from acbins.store.stats import compute_stats
 
 
@@ -21,14 +21,8 @@ def fs(tmp_path):
     return make_store(tmp_path / "s.zarr", n_objects=4, failed=(1,), pending=(3,))
 
 
-def cli():
-    app = typer.Typer()
-    app.command()(stats_command)
-    return app
-
-
 def test_object_view_and_grasp_numbers(fs):
-    s = compute_stats(fs.open(), "y8p4")
+    s = compute_stats(fs.open(), BinSpec(8, 4))
     o = s["objects"]
     assert (o["total"], o["done"], o["failed"], o["pending"]) == (4, 2, 1, 1)
     assert o["splits"] == {"train": {"total": 3, "done": 1}, "test": {"total": 1, "done": 1}}
@@ -51,7 +45,7 @@ def test_object_view_and_grasp_numbers(fs):
 
 
 def test_bin_table_matches_a_plain_loop(fs):
-    s = compute_stats(fs.open(), "y8p4")["bins"]
+    s = compute_stats(fs.open(), BinSpec(8, 4))["bins"]
     assert s["labelled"] and s["objects"] == 2 and (s["ny"], s["np"]) == (8, 4)
     table = np.zeros((4, 8), dtype=int)
     per_view = []
@@ -79,26 +73,34 @@ def test_bin_table_matches_a_plain_loop(fs):
 
 def test_unlabelled_resolution_and_no_spec(fs):
     st = fs.open()
-    b = compute_stats(st, "y16p8")["bins"]
+    b = compute_stats(st, BinSpec(16, 8))["bins"]
     assert b == {"spec": "y16p8", "ny": 16, "np": 8, "labelled": False, "available": ["y8p4"]}
     assert "bins" not in compute_stats(st)
 
 
-def test_reads_neither_points_nor_poses(fs):
-    want = compute_stats(fs.open(), "y8p4")
+def test_quick_reads_neither_points_nor_poses_the_default_checks_their_crc32c(fs, tmp_path):
+    import shutil
+
+    from store_factory import FactoryStore
+
+    fs = FactoryStore(shutil.copytree(fs.path, tmp_path / "c.zarr"), fs.objects)
+    want = compute_stats(fs.open(), BinSpec(8, 4), deep=False)
     # garbage of the same size (deleting them would now be reported as broken objects): any
     # read of these shards would fail its checksum
     for name in ("views/points", "views/grasps", "views/camera_pose", "grasps/pose"):
         for f in (fs.path / name / "c").rglob("*"):
             if f.is_file():
                 f.write_bytes(bytes(255 - b for b in f.read_bytes()))
-    got = compute_stats(fs.open(), "y8p4")
-    assert got == want
+    got = compute_stats(fs.open(), BinSpec(8, 4), deep=False)
+    assert got == want  # sizes only: nothing of these shards read
+    deep = compute_stats(fs.open(), BinSpec(8, 4))  # the default: each listed file's crc32c
+    assert {b["index"] for b in deep["broken"]} == set(np.flatnonzero(fs.open().done).tolist())
+    assert all("crc32c" in b["problem"] for b in deep["broken"])
 
 
 def test_empty_store_has_no_medians(tmp_path):
     fs = make_store(tmp_path / "e.zarr", n_objects=2, pending=(0, 1))
-    s = compute_stats(fs.open(), "y8p4")
+    s = compute_stats(fs.open(), BinSpec(8, 4))
     assert s["objects"]["done"] == 0 and s["views"]["total"] == 0
     assert s["views"]["points"]["median"] is None and s["grasps"]["success_fraction"] is None
     assert s["bins"]["objects"] == 0 and s["bins"]["n_empty_bins"] == 32
@@ -106,14 +108,14 @@ def test_empty_store_has_no_medians(tmp_path):
 
 
 def test_cli_json_equals_library(fs):
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "8", "--np", "4", "--json"])
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--ny", "8", "--np", "4", "--json"])
     assert r.exit_code == 0, r.output
-    assert json.loads(r.output) == compute_stats(fs.open(), "y8p4")
+    assert json.loads(r.output) == compute_stats(fs.open(), BinSpec(8, 4))
 
 
 def test_cli_table_and_plot(fs, tmp_path):
     png = tmp_path / "plots" / "stats.png"
-    r = CliRunner().invoke(cli(), [str(fs.path), "--plot", str(png)], env={"COLUMNS": "200"})
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--plot", str(png)], env={"COLUMNS": "200"})
     assert r.exit_code == 0, r.output
     assert "synthetic failure of object 1" in r.output
     assert "successful grasps per bin" in r.output and "empty bins:" in r.output
@@ -124,10 +126,37 @@ def test_cli_table_and_plot(fs, tmp_path):
 
 def test_cli_plot_without_labels_and_bad_inputs(fs, tmp_path):
     png = tmp_path / "s.png"
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "16", "--np", "8", "--plot", str(png)])
+    args = ["stats", str(fs.path), "--ny", "16", "--np", "8", "--plot", str(png)]
+    r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     assert "labels y16p8 are not in the store" in r.output and imread(png).size > 0
-    r = CliRunner().invoke(cli(), [str(fs.path), "--ny", "0"])
+    r = CliRunner().invoke(app, ["stats", str(fs.path), "--ny", "0"])
     assert r.exit_code == 2 and "yaw bins (--ny)" in r.output
-    r = CliRunner().invoke(cli(), [str(tmp_path / "nothing.zarr")])
+    r = CliRunner().invoke(app, ["stats", str(tmp_path / "nothing.zarr")])
     assert r.exit_code == 2 and "no zarr store here" in r.output
+
+
+def test_full_views_are_counted_and_ticks_sit_on_bin_edges(fs, tmp_path):
+    s = compute_stats(fs.open(), BinSpec(8, 4))
+    n = np.concatenate([fs.open().views(i).n_points for i in fs.data])
+    assert s["views"]["full"] == int((n == 64).sum()) and s["views"]["points_max"] == 64
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from acbins.viz.plots import bin_degree_axes
+
+    for ny, n_p in ((16, 8), (8, 4), (12, 3)):
+        fig = Figure()
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
+        ax.imshow(np.zeros((n_p, ny)), extent=(0, 360, 180, 0), aspect="auto")
+        bin_degree_axes(ax, ny, n_p)
+        edges = set(np.round(np.linspace(0, 360, ny + 1), 9))
+        assert set(np.round(ax.get_xticks(), 9)) <= edges  # every label on an edge
+        marked = set(np.round(ax.get_xticks(minor=True), 9)) | set(np.round(ax.get_xticks(), 9))
+        assert marked == edges  # every edge marked (matplotlib drops minors under majors)
+        assert len(ax.get_xticks()) <= 9
+        fig.canvas.draw()
+        labels = [t.get_text() for t in ax.get_xticklabels()]
+        assert all("." not in t for t in labels if t), labels  # 0, 45, 90: whole degrees

@@ -10,14 +10,23 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Sequence
+from enum import StrEnum
 from typing import Literal
 
 import numpy as np
 
 from acbins.curate.errors import CurateError
 
+
+class SplitBy(StrEnum):
+    """What a split holds out: objects, or whole categories (unseen categories)."""
+
+    object = "object"
+    category = "category"
+
+
 By = Literal["object", "category"]
-BY: tuple[str, ...] = ("object", "category")
+BY: tuple[str, ...] = tuple(b.value for b in SplitBy)
 
 
 def _rank(keys: Sequence[str], seed: int) -> np.ndarray:
@@ -74,6 +83,9 @@ def make_split(
     ids: Sequence[str], categories: Sequence[str], test: float, by: str, seed: int
 ) -> np.ndarray:
     """The split of ``by`` (``object`` or ``category``)."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        # the same rule (and words) as render's --seed: a seed is a non-negative integer
+        raise CurateError(f"--seed: must be greater than or equal to 0 (got {seed!r})")
     if by == "object":
         return split_by_object(ids, test, seed)
     if by == "category":

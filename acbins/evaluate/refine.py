@@ -28,10 +28,11 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from acbins.evaluate.choices import METHODS
+
 MAX_TRANSLATION_STEP = 0.01  # m per gradient step (6-DOF GraspNet)
 MAX_ROTATION_STEP = 0.1  # rad per gradient step
 METROPOLIS_SIGMA = (0.005, 0.05)  # m, rad: proposal spreads
-METHODS = ("gradient", "metropolis")
 
 LogitFn = Callable[[torch.Tensor], torch.Tensor]  # (M, 7) grasps -> (M,) success logits
 
@@ -107,8 +108,8 @@ def evaluator_logits(evaluator, points: np.ndarray, seed: int = 0,
                      chunk: int = 64) -> tuple[LogitFn, np.ndarray]:  # fmt: skip
     """The evaluator run's logit function on centred grasps for the camera-frame cloud
     ``points``, and the centring shift ``(3,)`` (the cloud resampled and centred as
-    :func:`acbins.evaluate.methods.score_grasps` does, with the same seed)."""
-    from acbins.sample import resample
+    :func:`acbins.model.sample.score_grasps` does, with the same seed)."""
+    from acbins.model.sample import resample
 
     model = evaluator.model
     rng = np.random.default_rng(seed)

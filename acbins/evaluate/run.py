@@ -25,7 +25,7 @@ Methods, for every GoNet run (label: its bin resolution, e.g. ``y8p4``):
 A GoNet sample is kept when it lands in the bin asked of it; a filtered GraspNet sample when it
 lands in any bin GoNet was asked. Coverage targets are the view's successful ground-truth
 grasps (the store's, in the camera frame) in the 16 x 8 ground-truth bins that overlap an asked
-bin (:func:`acbins.evaluate.metrics.coverage_targets`). Top-k success uses a seeded subset of
+bin (:func:`acbins.model.grasp_metrics.coverage_targets`). Top-k success uses a seeded subset of
 ``topk_samples`` of the samples (i.i.d. draws, so a subset is a smaller draw), then the ``topk``
 best-scored kept ones.
 
@@ -58,10 +58,8 @@ from typing import Any
 
 import numpy as np
 import torch
-import trimesh
 
 from acbins import se3
-from acbins.evaluate import metrics as M
 from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
 from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, geometric_grasps
 from acbins.evaluate.claims import SEED_FREE, seed_groups, seed_key
@@ -73,24 +71,21 @@ from acbins.evaluate.methods import (
     method_bins,
     method_names,
     run_labels,
-    score_grasps,
 )
 from acbins.evaluate.refine import METHODS as REFINE_METHODS
 from acbins.evaluate.refine import refine_poses
 from acbins.evaluate.samples import TrialSamples
 from acbins.model import checkpoint
+from acbins.model import grasp_metrics as M
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
-from acbins.model.negatives import find_mesh
+from acbins.model.sample import LoadedRun, load_run, sample_grasps, score_grasps
 from acbins.progress import Progress
-from acbins.sample import LoadedRun, load_run, sample_grasps
 from acbins.seeds import Stream, rng_for, seed_for
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
 
 MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
-
-MeshLookup = Callable[[int], trimesh.Trimesh | None]
-
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -282,7 +277,7 @@ def run_evaluation(
     """Evaluate every method of ``cfg`` on its objects (see the module docstring).
 
     ``mesh_lookup(index)`` gives an object's mesh in the object frame (default
-    :func:`acbins.model.negatives.find_mesh`, through the store's source folder); an object
+    :meth:`acbins.store.reader.Store.mesh`, through the store's source folder); an object
     without one is skipped and listed in ``skipped``. ``progress(done, total, object_id)`` is
     called after each object, in the order objects finish.
 
@@ -299,7 +294,7 @@ def run_evaluation(
             " (worker processes find meshes through the store's source folder)"
         )
     store = open_store(cfg.store)
-    lookup = mesh_lookup or (lambda i: find_mesh(store, i))
+    lookup = mesh_lookup or store.mesh
     runs = _load_runs(cfg)  # in the driver too: bad runs fail before any process starts
     check_judge(cfg.judge)
     if cfg.refine not in REFINE_METHODS:
@@ -428,7 +423,7 @@ def _worker_object(i: int) -> _ObjectOutcome:
     if _WORKER is None:
         raise RuntimeError("_worker_object runs only in a process set up by _init_worker")
     ctx, store = _WORKER
-    return _object_outcome(ctx, store, i, lambda j: find_mesh(store, j))
+    return _object_outcome(ctx, store, i, store.mesh)
 
 
 # --- one object -------------------------------------------------------------------------------

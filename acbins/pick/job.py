@@ -29,7 +29,7 @@ def load_models(store: str, gonet: Sequence[str], graspnet: Sequence[str], evalu
     from acbins.evaluate.baselines import fit_bin_means
     from acbins.model.cvae import GraspCVAE
     from acbins.model.evaluator import GraspEvaluator
-    from acbins.sample import load_run
+    from acbins.model.sample import load_run
     from acbins.store.reader import open_store
 
     gonets = [load_run(p) for p in gonet]
@@ -51,11 +51,10 @@ def load_models(store: str, gonet: Sequence[str], graspnet: Sequence[str], evalu
 
 def object_mesh(store: str, index: int):
     """Object ``index``'s mesh (object frame), found through the store's source folder and
-    checked against its hash (:func:`acbins.model.negatives.find_mesh`); None if unreachable."""
-    from acbins.model.negatives import find_mesh
+    checked against its hash (:meth:`acbins.store.reader.Store.mesh`); None if unreachable."""
     from acbins.store.reader import open_store
 
-    return find_mesh(open_store(store), index)
+    return open_store(store).mesh(index)
 
 
 def write_trials(path, object_id: str, samples) -> None:

@@ -30,8 +30,8 @@ import numpy as np
 import trimesh
 
 from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, geometric_grasps
-from acbins.evaluate.methods import score_grasps
 from acbins.evaluate.samples import TrialSamples
+from acbins.model.sample import LoadedRun, resample, sample_grasps, score_grasps
 from acbins.pick import methods as PM
 from acbins.pick.arm import READY, PandaArm
 from acbins.pick.camera import object_cloud
@@ -39,7 +39,6 @@ from acbins.pick.envcollide import STANDOFF, env_collisions, pregrasp
 from acbins.pick.execute import ExecParams, Executor
 from acbins.pick.freebins import MIN_FREE, free_bins
 from acbins.pick.scene import PickScene, box_arrays, make_scene, placed_pose, world_bounds
-from acbins.sample import LoadedRun, resample, sample_grasps
 from acbins.seeds import Stream, rng_for, seed_for
 
 MIN_POINTS = 16

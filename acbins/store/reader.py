@@ -12,15 +12,16 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import zarr
 from pydantic import ValidationError
 from zarr.storage import LocalStore
 
+from acbins.errors import SourceError
 from acbins.seeds import object_seed
-from acbins.store import layout, records
+from acbins.store import layout, meshes, records
 from acbins.store.errors import StoreError, StoreVersionError
 from acbins.store.integrity import read_rows
 from acbins.store.schema import (
@@ -34,6 +35,9 @@ from acbins.store.schema import (
 )
 from acbins.store.shards import ShardFile
 
+if TYPE_CHECKING:
+    import trimesh
+
 
 def load_attrs(path: str | Path) -> RootAttrs:
     """The validated root attributes of the store at ``path``.
@@ -42,6 +46,9 @@ def load_attrs(path: str | Path) -> RootAttrs:
     anything that is not an acbins store.
     """
     path = Path(path).absolute()
+    from acbins.store.swap import finish_interrupted
+
+    finish_interrupted(path)  # an in-place split killed mid-swap: completed before reading
     try:
         doc = json.loads((path / "zarr.json").read_bytes())
     except FileNotFoundError:
@@ -150,6 +157,7 @@ class Store:
         self._shards: dict[str, ShardFile | None] = {}
         self._pid = os.getpid()
         self._objects: ObjectTable | None = None
+        self._source_files: dict[str, Path] | None = None
 
     # -- pickling / fork: carry the path and the attributes, never open arrays ------------------
     def __getstate__(self) -> dict:
@@ -162,6 +170,7 @@ class Store:
         self._arrays = {}
         self._shards = {}
         self._pid = os.getpid()
+        self._source_files = None
 
     def __repr__(self) -> str:
         c = self.attrs.counts
@@ -239,6 +248,33 @@ class Store:
                 seed = np.array([object_seed(root, str(i)) for i in cols["id"]], np.int64)
             self._objects = ObjectTable(seed=seed, **cols)
         return self._objects
+
+    # -- where an object comes from (acbins.store.meshes) -----------------------------------
+    def source_files(self) -> dict[str, Path]:
+        """Object id -> grasp file of the store's source folder (listed once, then kept).
+        Raises :class:`~acbins.errors.SourceError` when there is no single source folder or
+        it cannot be listed."""
+        if self._source_files is None:
+            if self.attrs.source is None:
+                raise SourceError(self.path, "the store records no single source folder")
+            self._source_files = meshes.source_files(self.attrs.source.path)
+        return self._source_files
+
+    def source_file(self, index: int) -> Path | None:
+        """Object ``index``'s grasp file in the source folder; None when not there."""
+        try:
+            files = self.source_files()
+        except (OSError, ValueError):  # SourceError is a ValueError
+            return None
+        return files.get(str(self.objects.id[index]))
+
+    def mesh(self, index: int) -> trimesh.Trimesh | None:
+        """Object ``index``'s mesh in the object frame (scale applied), checked against its
+        recorded hash; None when unreachable or changed."""
+        path = self.source_file(index)
+        if path is None:
+            return None
+        return meshes.checked_mesh(path, str(self.objects.mesh_sha256[index]))
 
     @property
     def done(self) -> np.ndarray:

@@ -37,12 +37,6 @@ def _summary(x: np.ndarray) -> dict[str, float | int | None]:
     }
 
 
-def _spec(spec: str | BinSpec | None) -> BinSpec | None:
-    if spec is None or isinstance(spec, BinSpec):
-        return spec
-    return BinSpec.parse(spec)
-
-
 def _objects_section(store: Store, done: np.ndarray) -> dict[str, Any]:
     fails = {i: r for i, r in store.failures.items() if not done[i]}
     failed = np.zeros_like(done)
@@ -84,6 +78,9 @@ def _views_section(n_points: np.ndarray, n_max: int) -> dict[str, Any]:
         "points": _summary(n_points),
         "points_nonempty": _summary(n_points[n_points > 0]),
         "points_histogram": {"edges": edges.tolist(), "counts": counts.tolist()},
+        # views whose cloud was capped at the asked size (the histogram's last bar holds them)
+        "full": int((n_points >= n_max).sum()) if n_max > 0 else 0,
+        "points_max": int(n_max),
     }
 
 
@@ -139,10 +136,12 @@ def _bins_section(
     }
 
 
-def broken_objects(store: Store, done: np.ndarray) -> dict[int, str]:
+def broken_objects(store: Store, done: np.ndarray, *, deep: bool = True) -> dict[int, str]:
     """Done objects whose data are not what their done-record says, by index -> the problem:
-    cheap checks only (an array's metadata missing, a listed shard file missing or of another
-    size: :mod:`acbins.store.integrity`); chunk checksums are checked as the data are read."""
+    an array's metadata missing, a listed shard file missing or of another size, and with
+    ``deep`` (the default) a shard whose bytes' crc32c is not the record's
+    (:mod:`acbins.store.integrity`: one read of each file, no decoding; a shard ``stats`` does
+    not decode, ``views/points`` say, would otherwise pass unseen)."""
     missing = integrity.missing_arrays(store.path, CHECKED)
     idx = [int(i) for i in np.flatnonzero(done)]
     if missing:
@@ -151,7 +150,7 @@ def broken_objects(store: Store, done: np.ndarray) -> dict[int, str]:
     out = {}
     for i in idx:
         rec = records.get(store.path, layout.record_key(layout.DONE, i), DoneRecord)
-        problem = None if rec is None else integrity.check_files(store.path, rec)
+        problem = None if rec is None else integrity.check_files(store.path, rec, deep=deep)
         if problem is not None:
             out[i] = problem
     return out
@@ -179,20 +178,22 @@ def _read_whole(
     return out
 
 
-def compute_stats(store: Store, spec: str | BinSpec | None = None) -> dict[str, Any]:
+def compute_stats(
+    store: Store, spec: BinSpec | None = None, *, deep: bool = True
+) -> dict[str, Any]:
     """The store's statistics as a JSON-serialisable dict.
 
     Sections: ``objects`` (done, failed with reasons, pending, train/test), ``views`` (of done
     objects: with no points, points per view), ``grasps`` (of done objects: count and success
-    fraction), ``label_specs``, and with ``spec`` (e.g. ``"y8p4"``) ``bins``: successful grasps
+    fraction), ``label_specs``, and with ``spec`` (a resolution) ``bins``: successful grasps
     per ``[c_pitch][c_yaw]`` bin summed over views, the empty bins, and per view with points how
     many bins hold successful grasps; ``lineage``: the steps that made a derived store.
     ``bins.labelled`` is False when the store lacks ``spec``.
     """
-    bins = _spec(spec)
+    bins = spec
     done = store.done
     O, V, G = store.n_objects, store.n_views, store.n_grasps  # noqa: E741 - DESIGN.md's names
-    broken = broken_objects(store, done)
+    broken = broken_objects(store, done, deep=deep)
     n_points = _read_whole(store, "views/n_points", (O, V), 0, broken)
     success = _read_whole(store, "grasps/success", (O, G), False, broken)
     bad = np.zeros(O, dtype=bool)

@@ -21,8 +21,10 @@ random generator comes from ``(seed, mesh hash)``: a file does not depend on whi
 objects were built or in which order.
 
 ``judge="physics"`` labels the same candidates with the MuJoCo shake test instead
-(:func:`acbins.sim.judge_grasps`; the candidates are still screened by the oracle's collision
-check); the label is written where Acronym's is, as for the oracle.
+(:func:`acbins.grasps.judges.make_judge`; the candidates are still screened by the oracle's
+collision check). The labels are named for their judge, never FleX's (DESIGN.md):
+``grasps/qualities/oracle/`` or ``grasps/qualities/mujoco/``, with the judge and its parameters
+recorded in the group's attributes (:func:`acbins.sources.acronym.write_grasp_file`).
 
 A failure of one object (unreadable mesh, no faces, ...) is recorded with its error and the
 others go on.
@@ -41,8 +43,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from acbins.errors import SourceError
+from acbins.errors import SourceError, UsageError
 from acbins.grasps.antipodal import SOURCE_NAMES, CandidateMix, sample_candidates
+from acbins.grasps.judges import QUALITY, check_available, make_judge
 from acbins.grasps.oracle import GraspOracle, Reason
 from acbins.outputs import refuse_overlap
 from acbins.seeds import Stream, rng_for
@@ -146,17 +149,16 @@ def synth_folder(
     (only those) are replaced. Raises :class:`SourceError` when ``meshes`` holds no mesh file.
     """
     out = Path(out)
-    if judge not in ("oracle", "physics"):
-        raise ValueError(f"judge must be 'oracle' or 'physics', got {judge!r}")
+    check_available(judge)  # JudgeUnavailable before anything is written
     if grasps < 1:
-        raise ValueError(f"grasps must be >= 1, got {grasps}")
+        raise UsageError(f"grasps must be >= 1, got {grasps}")
     if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+        raise UsageError(f"seed must be >= 0, got {seed}")
     if not (np.isfinite(scale) and scale > 0):
-        raise ValueError(f"scale must be a finite number > 0, got {scale}")
+        raise UsageError(f"scale must be a finite number > 0, got {scale}")
     if meshes is None:
         if objects < 1:
-            raise ValueError(f"objects must be >= 1, got {objects}")
+            raise UsageError(f"objects must be >= 1, got {objects}")
         jobs = [_builtin_job(i, seed) for i in range(objects)]
     else:
         # the two folders written (and, with overwrite, emptied) must not hold the meshes read
@@ -226,15 +228,11 @@ def _synth_object(
     order = rng.permutation(len(cand))
     poses, kind = cand.poses[order], cand.source[order]
     info = object_info(obj_mesh, friction=oracle.friction)
-    if judge == "physics":
-        from acbins.sim import judge_grasps
-
-        judged = judge_grasps(obj_mesh, poses, object_info=info)
-        if judged.error:
-            raise ValueError(f"physics judge: {judged.error}")
-        success = judged.success
-    else:
-        success = oracle.label(poses)
+    quality, params = judge_record(judge, oracle)
+    judged = make_judge(judge, obj_mesh, object_info=info, oracle=oracle).judge(poses)
+    if judged.error:
+        raise ValueError(f"{judge} judge: {judged.error}")
+    success = judged.success
 
     write_grasp_file(
         out / GRASP_DIR / f"{oid}.h5",
@@ -243,6 +241,8 @@ def _synth_object(
         mesh_file,
         scale,
         object_info=info,
+        judge=quality,
+        judge_parameters=params,
     )
     by_kind = {
         name: float(success[kind == k].mean())
@@ -259,6 +259,28 @@ def _synth_object(
         watertight=bool(obj_mesh.is_watertight),
         by_kind=by_kind,
     )
+
+
+
+
+def judge_record(judge: str, oracle: GraspOracle) -> tuple[str, dict]:
+    """The quality group name of ``judge``'s labels and the parameters recorded beside them
+    (the oracle's friction and opening; the physics judge's scene, shake and decomposition
+    defaults, as ``acbins relabel`` records them), with the code version."""
+    import acbins
+
+    params: dict = {"code_version": acbins.__version__, "writer": "acbins synth"}
+    if judge == "physics":
+        from acbins.sim.decompose import DEFAULT_MAX_PIECES, DEFAULT_THRESHOLD
+        from acbins.sim.model import SceneParams
+        from acbins.sim.protocol import ShakeParams
+
+        params.update(scene=asdict(SceneParams()), shake=asdict(ShakeParams()),
+                      coacd={"threshold": DEFAULT_THRESHOLD, "max_pieces": DEFAULT_MAX_PIECES})
+    else:
+        params.update(friction=oracle.friction, opening=oracle.opening,
+                      min_width=oracle.min_width)
+    return QUALITY[judge], params
 
 
 def object_info(mesh: trimesh.Trimesh, friction: float) -> dict[str, np.ndarray | float]:

@@ -25,11 +25,12 @@ from matplotlib.colors import hsv_to_rgb
 from matplotlib.figure import Figure
 
 from acbins import se3
-from acbins.bins import BinSpec
+from acbins.bins import DEFAULT_BINS, BinSpec
 from acbins.conventions import APPROACH_AXIS, CONTROL_POINTS
 from acbins.seeds import Stream, rng_for
 from acbins.store.errors import StoreError
 from acbins.store.reader import Store
+from acbins.viz.plots import bin_degree_axes
 
 # The gripper marker: base -> between the finger bases -> across the fingers -> fingertips
 # (6-DOF GraspNet's control points, grasp frame).
@@ -191,17 +192,14 @@ def _grid_panel(ax: Axes, spec: BinSpec, colours, counts) -> None:
             va="center",
             fontsize=8 if spec.n_bins <= 64 else 6,
         )
-    ax.set_xticks(np.linspace(0, 360, spec.ny + 1)[:: max(1, spec.ny // 8)])
-    ax.set_yticks(np.linspace(0, 180, spec.np + 1))
-    ax.set_xlabel("yaw (deg)")
-    ax.set_ylabel("pitch (deg)")
+    bin_degree_axes(ax, spec.ny, spec.np)
 
 
 def show_view(
     store: Store,
     index: int,
     view: int,
-    spec: BinSpec | str = "y8p4",
+    spec: BinSpec = DEFAULT_BINS,
     out: str | Path | None = None,
     *,
     max_grasps: int = 40,
@@ -213,7 +211,6 @@ def show_view(
     a PNG to ``out`` when given. Draws up to ``max_grasps`` successful grasps (a seeded random
     subset) and, with ``failed``, as many failed ones in grey; the sphere and grid count all
     successful grasps of the view."""
-    spec = BinSpec.parse(spec) if isinstance(spec, str) else spec
     v = store.view(index, view)
     success = store.grasps(index).success
     labels, source = view_labels(store, index, view, spec, v.grasps7)
