@@ -25,7 +25,7 @@ ARGS = ["--views", "8", "--grasps", "50", "--points", "128", "--width", "128", "
 # category (the object id's prefix) -> (stage, what the recorded reason must say)
 EXPECTED = {
     "Truncated": ("plan", "truncated HDF5 file"),
-    "NoKey": ("plan", "missing key 'grasps/qualities/flex/object_in_gripper'"),
+    "NoKey": ("plan", "missing key 'grasps/qualities/"),  # a file with no labels at all
     "NoMesh": ("plan", "mesh file does not exist"),
     "NaN": ("plan", "transforms are not finite (first at index 5)"),
     "Sheared": ("plan", "transforms are not rigid (first at index 3"),
@@ -76,11 +76,12 @@ def bad_source(root: Path) -> Path:
         else:
             data.export(root / rel)
         write_grasp_file(grasps / f"{cat}_0bad{cat.lower()}_1.0.h5", gf.transforms, gf.success,
-                         rel, 1.0)
+                         rel, 1.0, judge="oracle")  # as synth labels its objects
 
     data = good.read_bytes()
     (grasps / "Truncated_0badtruncated_1.0.h5").write_bytes(data[: len(data) // 2])
-    h5("NoKey", lambda f: f.__delitem__("grasps/qualities/flex/object_in_gripper"))
+    # synth names its judge (grasps/qualities/oracle); the file loses its only success labels
+    h5("NoKey", lambda f: f.__delitem__("grasps/qualities/oracle/object_in_gripper"))
     h5("NoMesh", lambda f: _edit(f, "object/file", "meshes/Gone/nowhere.obj"))
     h5("NaN", with_transforms(lambda T: T.__setitem__((5, 0, 3), np.nan)))
     h5("Sheared", with_transforms(lambda T: T.__setitem__((3, slice(0, 3), 0), 2 * T[3, :3, 0])))
