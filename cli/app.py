@@ -25,6 +25,7 @@ from acbins.cli.evaluate import evaluate
 from acbins.cli.export import export
 from acbins.cli.label import label
 from acbins.cli.ls import ls
+from acbins.cli.pick import pick
 from acbins.cli.relabel import relabel
 from acbins.cli.render import render
 from acbins.cli.sample import sample
@@ -96,6 +97,7 @@ app.command("synth")(synth)
 app.command("render")(render)
 app.command("label")(label)
 app.command("relabel")(relabel)
+app.command("pick")(pick)
 app.command("check-labels")(check_labels)
 app.command("validate")(validate)
 app.command("stats")(stats)

@@ -48,6 +48,9 @@ ORDER: dict[str, int] = {
 FORBIDDEN = {
     ("pipeline", "evaluate"), ("evaluate", "pipeline"),
     ("pipeline", "model"), ("pipeline", "data"),
+    # pick sits beside evaluate and reuses its pure helpers (baselines, intervals, the samples
+    # format); the pipeline runs pick's trials as Dask tasks; neither goes back
+    ("evaluate", "pick"), ("pick", "pipeline"),
 }  # fmt: skip
 FOLDERS = {"acbins": "acbins", "pipeline": "acbins.pipeline", "cli": "acbins.cli"}
 
