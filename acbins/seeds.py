@@ -15,6 +15,9 @@ Streams (:class:`Stream`) name what is drawn; a stream's keys follow its name:
   method's samples, all from the evaluation's seed.
 * evaluate (issue 13): the non-learned baselines' draws, refinement's proposals, the
   bootstrap's resamples.
+* evaluate (issue 25): a run's samples are keyed by its identity (a digest of its weights),
+  the object id and the view, never by its position on the command line; the bins asked of a
+  view by resolution and strategy; the evaluator's cloud by the view alone.
 * training: the grasps drawn per view and epoch, the item order per epoch, hard negatives, the
   order of each view's points per epoch, the held-out monitors' views and samples.
 * synth: the built-in shapes and their grasps; pictures (``acbins show``): the grasps drawn.
@@ -56,6 +59,8 @@ class Stream(StrEnum):
     PICTURE = "show/grasps"
     CURATE_GRASPS = "curate/grasps"  # select's re-selection of G grasps after a grasp filter
     VALIDATION = "train/validation"  # the train-split objects a run holds out for validation
+    EVAL_BINS = "evaluate/bins"  # the bins asked of a view, per resolution and strategy (issue 25)
+    EVAL_SCORES = "evaluate/scores"  # the evaluator's resampled cloud of a view (issue 25)
 
 
 def derive_seed(root_seed: int, *keys: str | int) -> int:

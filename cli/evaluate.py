@@ -85,6 +85,23 @@ def evaluate(
             "under OUT/samples/, for `acbins view STORE --evaluation OUT`.",
         ),
     ] = False,
+    strategies: Annotated[
+        str,
+        typer.Option(
+            "--strategies",
+            help="Comma-separated bin selections to evaluate (pca, random, topdown, "
+            "topdown+pca); fewer keep a run small.",
+        ),
+    ] = "pca,random,topdown,topdown+pca",
+    graspnet_draws: Annotated[
+        int,
+        typer.Option(
+            "--graspnet-draws", min=0,
+            help="Draws of each GraspNet run per view (0: --samples). The paper's rows use the "
+            "first --samples; the equal-budget curves of GraspNet filtered use all, so that it "
+            "can reach GoNet's number of kept samples.",
+        ),
+    ] = 0,
     pool_ignore: Annotated[
         list[str] | None,
         typer.Option(
@@ -120,6 +137,8 @@ def evaluate(
         refine=refine,
         save_samples=save_samples,
         pool_ignore=tuple(pool_ignore or ()),
+        strategies=tuple(x.strip() for x in strategies.split(",") if x.strip()),
+        graspnet_draws=graspnet_draws,
     )
     with progress_bar() as bar:
         task = bar.add_task("objects", total=None)

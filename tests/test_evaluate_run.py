@@ -87,8 +87,9 @@ def sourced(tmp_path_factory) -> Path:
 
 def _cfg(setup, **kw) -> R.EvalConfig:
     return R.EvalConfig(
-        store=str(kw.pop("store", setup["store"])), gonet=(str(setup["g84"]), str(setup["g42"])),
-        graspnet=str(setup["gn"]), evaluator=str(setup["ev"]),
+        store=str(kw.pop("store", setup["store"])),
+        gonet=kw.pop("gonet", (str(setup["g84"]), str(setup["g42"]))),
+        graspnet=kw.pop("graspnet", str(setup["gn"])), evaluator=str(setup["ev"]),
         views=kw.pop("views", 2), samples=kw.pop("samples", 60),
         baselines=kw.pop("baselines", False), **kw,
     )  # fmt: skip
@@ -403,3 +404,57 @@ def test_saved_samples_refuse_other_files(tmp_path):
     (tmp_path / "samples" / "object_00003.npz").write_text("not a zip")
     with pytest.raises(SourceError, match=r"object_00003\.npz: cannot read"):
         SS.open_samples(tmp_path).get(7)
+
+
+def _by_run(res: R.EvalResult) -> dict[tuple, dict[str, float]]:
+    """Every trial keyed by what it measured: the run behind it (its checkpoint), the
+    resolution and strategy, the object and view; labels like ``y8p4#2`` say where a run was
+    listed, so they are not part of the key."""
+    ids = res.runs["ids"]
+    out = {}
+    for t in res.trials:
+        m = t["method"]
+        head, _, rest = m.partition("[")
+        lab, _, strategy = rest.partition("]")
+        if head == "gonet":
+            who = ids["gonet"][lab]["checkpoint"]
+        elif head.startswith("graspnet"):
+            who = ids["graspnet"][head]["checkpoint"]
+        else:
+            who = head  # a baseline: learns nothing
+        res_name = lab.split("#", 1)[0]
+        key = (who, head.split("#")[0], res_name, strategy, t["object"], t["view"])
+        assert key not in out, f"{key} measured twice (a run counted more than once)"
+        out[key] = {k: t[k] for k in A.SCALARS if k != "topk_success_physics"}
+    return out
+
+
+def _assert_same_numbers(a: dict, b: dict) -> None:
+    for key, row in b.items():
+        for k, x in row.items():
+            y = a[key][k]
+            assert (math.isnan(x) and math.isnan(y)) or x == pytest.approx(y, abs=1e-9), (key, k)
+
+
+def test_numbers_do_not_depend_on_the_order_or_subset_of_runs(setup, tmp_path):
+    gn2 = tmp_path / "gn2"  # a second GraspNet training seed
+    cfg = TrainConfig(store=str(setup["store"]), model="graspnet", out=str(gn2), seed=1,
+                      batch_size=2, grasps=8, device="cpu", hard_negatives=0)  # fmt: skip
+    mc = ModelConfig("graspnet", None, None, backbone=TINY)
+    Trainer(cfg, model_config=mc, log=lambda s: 0).fit(max_steps=2)
+    g84, g42, gn = (str(setup[k]) for k in ("g84", "g42", "gn"))
+    kw = dict(views=1, samples=30, baselines=True, strategies=("pca", "random"))
+    run = lambda **c: R.run_evaluation(_cfg(setup, **kw, **c), mesh_lookup=sphere)  # noqa: E731
+    a = run(gonet=(g84, g42), graspnet=gn, graspnet_seeds=(str(gn2),))
+    b = run(gonet=(g42, g84), graspnet=str(gn2), graspnet_seeds=(gn,))
+    c = run(gonet=(g84,), graspnet=str(gn2))
+    ka, kb, kc = _by_run(a), _by_run(b), _by_run(c)
+    assert set(ka) == set(kb) and len(ka) == len(a.trials)
+    _assert_same_numbers(ka, kb)  # another order: the same numbers, run by run
+    assert set(kc) < set(ka)
+    _assert_same_numbers(ka, kc)  # a subset: its runs' numbers unchanged
+    # each GraspNet run is filtered once per resolution, not once per GoNet run
+    assert sum(m.startswith("graspnet[") for m in a.methods) == 2 * 2  # resolutions x strategies
+    # the report records what pairs runs across models: their training seeds
+    assert {v["train_seed"] for v in a.runs["ids"]["graspnet"].values()} == {0, 1}
+    assert a.runs["ids"]["gonet"]["y8p4"]["run_id"] == b.runs["ids"]["gonet"]["y8p4"]["run_id"]

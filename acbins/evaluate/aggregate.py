@@ -11,6 +11,7 @@ import numpy as np
 
 from acbins.bins import GROUND_TRUTH
 from acbins.evaluate import metrics as M
+from acbins.evaluate.budget import SCALARS as BUDGET_SCALARS
 
 THRESHOLDS = np.linspace(0.0, 1.0, 51)  # score grid of the averaged success-coverage curves
 
@@ -110,7 +111,7 @@ class Accumulator:
 
 SCALARS = ("ratio_kept", "success", "coverage", "coverage_translation", "auc",
            "auc_translation", "topk_success", "topk_success_physics", "failed_trial",
-           "targets")  # fmt: skip
+           "targets", *BUDGET_SCALARS)  # fmt: skip
 
 
 def aggregate(
@@ -126,12 +127,17 @@ def aggregate(
         per_object[m] = {}
         for o in objs:
             mine = [t for t in rows if t["object"] == o]
-            per_object[m][o] = {k: _nanmean([float(t[k]) for t in mine]) for k in SCALARS}
+            # .get: reports written before a scalar existed lack it (NaN: left out)
+            per_object[m][o] = {k: _nanmean([_num(t.get(k)) for t in mine]) for k in SCALARS}
             per_object[m][o]["trials"] = len(mine)
         summary[m] = {k: _nanmean([per_object[m][o][k] for o in objs]) for k in SCALARS}
         summary[m]["trials"] = len(rows)
         summary[m]["objects"] = len(objs)
     return summary, per_object
+
+
+def _num(x: Any) -> float:
+    return math.nan if x is None else float(x)
 
 
 def _nanmean(x: Sequence[float]) -> float:

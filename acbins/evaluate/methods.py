@@ -7,6 +7,7 @@ Strategies (GoNet): ``pca``, ``random``, ``topdown``, ``topdown+pca`` (see
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,6 +21,10 @@ from acbins.sample import LoadedRun, choose_bins, resample
 STRATEGIES = ("pca", "random", "topdown", "topdown+pca")
 OBJECT_GRAVITY = np.array([0.0, 0.0, -1.0])  # objects stand on their +z (Acronym, built-in)
 SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
+# Scores are rounded to this many decimals before anything ranks them: float-level noise (the
+# chunk a grasp was scored in, another BLAS path) must not reorder samples; ties left by the
+# rounding are broken by draw order (acbins.evaluate.metrics.topk_indices: a stable sort).
+SCORE_DECIMALS = 5
 
 
 def gravity_in_camera(camera_pose: np.ndarray, gravity: np.ndarray = OBJECT_GRAVITY) -> np.ndarray:
@@ -68,7 +73,21 @@ def score_grasps(
     for s in range(0, len(g7), SCORE_CHUNK):
         logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
         out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
-    return out
+    return np.round(out, SCORE_DECIMALS)
+
+
+def run_id(run: LoadedRun) -> str:
+    """A run's identity: the first 16 hex digits of SHA-256 over its weights (names, dtypes,
+    shapes and bytes, in name order). The same weights give the same id wherever the
+    checkpoint lies and whatever else it holds (optimizer state, a weights-only copy), so a
+    run's sample stream can be keyed by what the run *is*, not by where it was listed."""
+    h = hashlib.sha256()
+    state = run.model.state_dict()
+    for name in sorted(state):
+        t = state[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.numpy().tobytes() if t.dtype != torch.bfloat16 else t.float().numpy().tobytes())
+    return h.hexdigest()[:16]
 
 
 def run_labels(runs: Sequence[LoadedRun]) -> list[str]:
@@ -94,17 +113,20 @@ def method_names(
     baselines: bool = False,
     refined: bool = False,
     graspnets: Sequence[str] = ("",),
+    strategies: Sequence[str] = STRATEGIES,
 ) -> list[str]:
     """Every method of a report, in table order: GoNet, GraspNet (one row per run: suffixes
     ``graspnets``), GraspNet filtered, then the non-learned baselines (``bin-mean[R]/S``,
     ``geometric[R]/S``) and, with ``refined``, each of those refined by the evaluator
-    (``+refine`` appended)."""
-    out = [f"gonet[{lab}]/{s}" for lab in labels for s in STRATEGIES]
+    (``+refine`` appended). GraspNet filtered and the baselines do not depend on the GoNet run
+    (every run of a resolution is asked the same bins): one row per resolution, under its
+    first run's label (no ``#n``), so each GraspNet run is counted once."""
+    firsts = [lab for lab in labels if "#" not in lab]
+    out = [f"gonet[{lab}]/{s}" for lab in labels for s in strategies]
     out += [f"graspnet{g}" for g in graspnets]
-    out += [f"graspnet{g}[{lab}]/{s}" for g in graspnets for lab in labels for s in STRATEGIES]
-    if baselines:  # once per resolution: under its first run's label (no "#n")
-        firsts = [lab for lab in labels if "#" not in lab]
-        out += [f"{b}[{lab}]/{s}" for b in BASELINES for lab in firsts for s in STRATEGIES]
+    out += [f"graspnet{g}[{lab}]/{s}" for g in graspnets for lab in firsts for s in strategies]
+    if baselines:
+        out += [f"{b}[{lab}]/{s}" for b in BASELINES for lab in firsts for s in strategies]
     if refined:
         out += [f"{m}+refine" for m in list(out)]
     return out

@@ -61,6 +61,7 @@ import torch
 import trimesh
 
 from acbins import se3
+from acbins.evaluate import budget as Bu
 from acbins.evaluate import metrics as M
 from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
 from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, geometric_grasps
@@ -72,6 +73,7 @@ from acbins.evaluate.methods import (
     gravity_in_camera,
     method_bins,
     method_names,
+    run_id,
     run_labels,
     score_grasps,
 )
@@ -116,6 +118,11 @@ class EvalConfig:
     refine: str = "gradient"  # gradient | metropolis (acbins.evaluate.refine)
     graspnet_seeds: tuple[str, ...] = ()  # more GraspNet runs (other training seeds): #2, #3...
     save_samples: bool = False  # keep every trial's samples (acbins.evaluate.samples)
+    # bin selections to evaluate (a subset of methods.STRATEGIES keeps a run small)
+    strategies: tuple[str, ...] = STRATEGIES
+    # draws of each GraspNet run per view (0: ``samples``); the paper's rows use the first
+    # ``samples`` of them, the equal-budget curves of the filtered rows all of them
+    graspnet_draws: int = 0
     # training settings allowed to differ between runs pooled as seeds of one model (the user
     # says they do not make another model, e.g. "epochs" for runs stopped at the same step
     # count by another rule); besides acbins.evaluate.claims.SEED_FREE
@@ -126,6 +133,7 @@ class EvalConfig:
         d["gonet"] = list(self.gonet)
         d["graspnet_seeds"] = list(self.graspnet_seeds)
         d["pool_ignore"] = list(self.pool_ignore)
+        d["strategies"] = list(self.strategies)
         return d
 
 
@@ -145,6 +153,12 @@ class EvalResult:
     bins: dict[str, dict[str, list[list[int]]]] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
     objects: list[str] = field(default_factory=list)
+    # issue 25: per method the equal-budget curves (acbins.evaluate.budget.method_curves), every
+    # evaluated object's category, and what the test objects are held out by ("objects", or
+    # "categories" when no test category is in the train split)
+    budget: dict[str, dict[str, Any]] = field(default_factory=dict)
+    categories: dict[str, str] = field(default_factory=dict)
+    heldout: str = "objects"
     # with save_samples: (object id, its trials' samples) in object order; not in as_dict
     samples: list[tuple[str, list[TrialSamples]]] = field(default_factory=list, repr=False)
 
@@ -208,6 +222,22 @@ class _Runs:
     graspnet: LoadedRun
     evaluator: LoadedRun
     graspnet_seeds: list[LoadedRun] = field(default_factory=list)
+
+    def identities(self) -> dict[str, Any]:
+        """Every run's identity for the report: checkpoint, run id (a digest of its weights,
+        what its sample stream is keyed by) and training seed (what pairs runs across
+        models: seed s of one model shares its training objects with seed s of another)."""
+        def one(r: LoadedRun) -> dict[str, Any]:
+            return {"checkpoint": str(r.checkpoint), "run_id": run_id(r),
+                    "train_seed": _train_config(r).get("seed")}  # fmt: skip
+
+        gn = [self.graspnet, *self.graspnet_seeds]
+        return {
+            "gonet": {lab: one(r) for lab, r in zip(self.labels, self.gonets, strict=True)},
+            "graspnet": {f"graspnet{sfx}": one(r)
+                         for sfx, r in zip(graspnet_suffixes(len(gn)), gn, strict=True)},
+            "evaluator": one(self.evaluator),
+        }  # fmt: skip
 
 
 def _train_config(run: LoadedRun) -> dict[str, Any]:
@@ -304,8 +334,16 @@ def run_evaluation(
     check_judge(cfg.judge)
     if cfg.refine not in REFINE_METHODS:
         raise ValueError(f"--refine must be one of {', '.join(REFINE_METHODS)}: {cfg.refine!r}")
+    bad = [s for s in cfg.strategies if s not in STRATEGIES]
+    if bad or not cfg.strategies:
+        raise ValueError(f"strategies must be among {', '.join(STRATEGIES)}: "
+                         f"{list(cfg.strategies)}")  # fmt: skip
+    if cfg.graspnet_draws and cfg.graspnet_draws < cfg.samples:
+        raise ValueError(f"graspnet_draws ({cfg.graspnet_draws}) must be 0 or at least "
+                         f"samples ({cfg.samples}): the paper's rows use its first draws")
     suffixes = graspnet_suffixes(1 + len(cfg.graspnet_seeds))
-    methods = method_names(runs.labels, cfg.baselines, cfg.refine_steps > 0, suffixes)
+    methods = method_names(runs.labels, cfg.baselines, cfg.refine_steps > 0, suffixes,
+                           cfg.strategies)  # fmt: skip
     means = _fit_means(cfg, store, runs)
     result = EvalResult(
         config=cfg.as_dict(),
@@ -318,11 +356,14 @@ def run_evaluation(
             "seed_groups": seed_groups(runs.labels, [_train_config(r) for r in runs.gonets],
                                        cfg.pool_ignore),
             "evaluator": str(runs.evaluator.checkpoint),
+            "ids": runs.identities(),
         },
         methods=methods,
     )
     acc = Accumulator(methods)
     indices = select_objects(store, cfg.objects)
+    result.categories = {str(store.objects.id[i]): str(store.objects.category[i]) for i in indices}
+    result.heldout = heldout_kind(store, indices)
     workers = resolve_workers(cfg.workers, len(indices))
     if workers == 1:
         ctx = _Context(cfg, runs.gonets, runs.labels, runs.graspnet, runs.evaluator, means,
@@ -338,7 +379,18 @@ def run_evaluation(
         _run_parallel(cfg, indices, workers, merge, progress, means)
     result.summary, result.per_object = aggregate(result.trials, methods)
     result.curves, result.bins = acc.curves(), acc.bins()
+    result.budget = Bu.method_curves(result.trials, methods)
     return result
+
+
+def heldout_kind(store: Store, indices: Sequence[int]) -> str:
+    """``"categories"`` when none of the evaluated objects' categories is in the store's train
+    split (a split by category: the category is the unit claims generalise over), else
+    ``"objects"``."""
+    table = store.objects
+    train = set(table.category[table.split == "train"].tolist())
+    mine = {str(table.category[i]) for i in indices}
+    return "categories" if train and not (mine & train) else "objects"
 
 
 def _fit_means(cfg: EvalConfig, store: Store, runs: _Runs) -> dict[str, BinMeans]:
@@ -407,6 +459,11 @@ class _Context:
     means: dict[str, BinMeans] = field(default_factory=dict)  # per GoNet label
     graspnet_seeds: Sequence[LoadedRun] = ()
 
+    def __post_init__(self) -> None:
+        # what every run's sample stream is keyed by (acbins.evaluate.methods.run_id)
+        self.gonet_ids = [run_id(r) for r in self.gonets]
+        self.graspnet_ids = [run_id(r) for r in (self.graspnet, *self.graspnet_seeds)]
+
 
 # --- worker processes -------------------------------------------------------------------------
 _WORKER: tuple[_Context, Store] | None = None  # set once per worker process by _init_worker
@@ -465,10 +522,19 @@ def _evaluate_view(
     gt: np.ndarray,
 ) -> None:
     """Every method on one view, recorded into ``out``: ``cam`` its camera pose, ``points`` its
-    cloud and ``gt`` its successful ground-truth grasps (camera frame)."""
+    cloud and ``gt`` its successful ground-truth grasps (camera frame).
+
+    Every draw is keyed by what it is, never by a position in a list (issue 25): a run's
+    samples by its run id (:func:`acbins.evaluate.methods.run_id`), the object id, the view
+    and the strategy; the bins asked of a view by the resolution, the object, the view and the
+    strategy (so every run of one resolution is asked the same bins, and GraspNet filtered to
+    them is one row per GraspNet run and resolution); the evaluator's resampled cloud by the
+    view alone (identical samples get identical scores whichever method drew them)."""
     cfg = ctx.cfg
     n = cfg.samples
+    n_g = max(n, cfg.graspnet_draws)
     gravity = gravity_in_camera(cam)
+    score_seed = seed_for(Stream.EVAL_SCORES, cfg.seed, oid, v)
     sub = np.random.default_rng(seed_for(Stream.EVAL_TOPK, cfg.seed, i, v)).choice(
         n, min(n, cfg.topk_samples), replace=False
     )
@@ -476,13 +542,19 @@ def _evaluate_view(
     in_sub[sub] = True
 
     def record(method: str, samples, kept, success, scores, targets, asked,
-               per_sample=None) -> None:  # fmt: skip
+               per_sample=None, stream=None) -> None:  # fmt: skip
+        """One trial; ``stream`` (poses, kept, success of every draw, in draw order) feeds the
+        equal-budget record when the method drew more than the paper's rows use."""
         row, curve = trial_metrics(
             targets, samples, kept, success, scores, sub, cfg.topk,
             cfg.max_distance, cfg.max_angle_deg,
         )  # fmt: skip
         row["topk_success_physics"] = _topk_physics(judges, cam, samples, kept & in_sub, scores,
                                                     cfg.topk)  # fmt: skip
+        bud = Bu.trial_budget(targets, *(stream or (samples, kept, success)), cfg.max_distance,
+                              cfg.max_angle_deg)  # fmt: skip
+        row.update({k: bud[k] for k in Bu.SCALARS})
+        row["budget"] = bud
         row.update(method=method, object=oid, index=i, view=v, asked=asked)
         out.trials.append(row)
         out.curves.append((method, curve["precision"], curve["coverage"]))
@@ -501,11 +573,11 @@ def _evaluate_view(
             out[mask] = judges.primary(cam @ poses_cam[mask])
         return out
 
-    def scored(poses: np.ndarray, kept: np.ndarray, seed: int) -> np.ndarray:
+    def scored(poses: np.ndarray, kept: np.ndarray) -> np.ndarray:
         # only kept samples enter the curve and top-k: score those alone
         scores = np.full(len(poses), np.nan)
         if kept.any():
-            scores[kept] = score_grasps(ctx.evaluator, points, poses[kept], seed)
+            scores[kept] = score_grasps(ctx.evaluator, points, poses[kept], score_seed)
         return scores
 
     def refined(poses: np.ndarray, kept: np.ndarray, seed: int) -> np.ndarray:
@@ -518,61 +590,79 @@ def _evaluate_view(
     def constrained(method, spec, poses, asked, targets, uniq, seed) -> None:
         """A method asked bin ``asked[j]`` of sample ``j``: kept when it lands there."""
         kept = spec.flat(spec.label_poses(poses)) == asked
-        record(method, poses, kept, verdicts(poses, kept), scored(poses, kept, seed), targets,
+        record(method, poses, kept, verdicts(poses, kept), scored(poses, kept), targets,
                uniq, asked)  # fmt: skip
         if refine:
             r = refined(poses, kept, seed)
             kept_r = kept & (spec.flat(spec.label_poses(r)) == asked)
-            record(f"{method}+refine", r, kept_r, verdicts(r, kept_r), scored(r, kept_r, seed),
+            record(f"{method}+refine", r, kept_r, verdicts(r, kept_r), scored(r, kept_r),
                    targets, uniq, asked)  # fmt: skip
 
     refine = cfg.refine_steps > 0
     every = np.ones(n, dtype=bool)
-    # each GraspNet run once per view, reused by every filtered variant
+    # each GraspNet run once per view (n_g draws; the paper's rows use the first n), reused by
+    # every filtered variant; verdicts past the first n are judged as a filtered row needs them
     gruns = [ctx.graspnet, *ctx.graspnet_seeds]
-    gn = []  # (suffix, poses, scores, success, refined poses, their scores, their success)
-    for j, (suffix, grun) in enumerate(zip(graspnet_suffixes(len(gruns)), gruns, strict=True)):
-        keys = (i, v) if j == 0 else (i, v, j)  # the first run's draws as before seeds existed
-        gseed = seed_for(Stream.EVAL_GRASPNET, cfg.seed, *keys)
-        g = sample_grasps(grun, points, np.zeros(n, dtype=np.int64), seed=gseed)["poses"]
-        g_scores = score_grasps(ctx.evaluator, points, g, gseed)
+    gn = []
+    for suffix, grun, rid in zip(graspnet_suffixes(len(gruns)), gruns, ctx.graspnet_ids,
+                                 strict=True):  # fmt: skip
+        gseed = seed_for(Stream.EVAL_GRASPNET, cfg.seed, rid, oid, v)
+        g_all = sample_grasps(grun, points, np.zeros(n_g, dtype=np.int64), seed=gseed)["poses"]
+        g = g_all[:n]
+        g_scores = score_grasps(ctx.evaluator, points, g, score_seed)
         g_success = verdicts(g, every)
         record(f"graspnet{suffix}", g, every, g_success, g_scores, gt, [])
-        g_r = gr_scores = gr_success = None
+        x = {"sfx": suffix, "g": g, "scores": g_scores, "success": g_success, "all": g_all,
+             "judged": np.arange(n_g) < n,
+             "success_all": np.concatenate([g_success, np.zeros(n_g - n, dtype=bool)])}  # fmt: skip
         if refine:
-            g_r = refined(g, every, gseed)
-            gr_scores = score_grasps(ctx.evaluator, points, g_r, gseed)
-            gr_success = verdicts(g_r, every)
-            record(f"graspnet{suffix}+refine", g_r, every, gr_success, gr_scores, gt, [])
-        gn.append((suffix, g, g_scores, g_success, g_r, gr_scores, gr_success))
+            x["r"] = refined(g, every, gseed)
+            x["r_scores"] = score_grasps(ctx.evaluator, points, x["r"], score_seed)
+            x["r_success"] = verdicts(x["r"], every)
+            record(f"graspnet{suffix}+refine", x["r"], every, x["r_success"], x["r_scores"], gt,
+                   [])  # fmt: skip
+        gn.append(x)
 
-    for k, (run, lab) in enumerate(zip(ctx.gonets, ctx.labels, strict=True)):
+    def judged_all(x: dict, kept_all: np.ndarray) -> np.ndarray:
+        need = kept_all & ~x["judged"]
+        if need.any():
+            x["success_all"][need] = judges.primary(cam @ x["all"][need])
+            x["judged"] |= need
+        return x["success_all"]
+
+    for run, lab, rid in zip(ctx.gonets, ctx.labels, ctx.gonet_ids, strict=True):
         spec = run.spec
-        flats = [(spec.flat(spec.label_poses(x[1])),
-                  spec.flat(spec.label_poses(x[4])) if refine else None) for x in gn]  # fmt: skip
-        for s_i, strategy in enumerate(STRATEGIES):
-            seed = seed_for(Stream.EVAL_GONET, cfg.seed, i, v, k, s_i)
-            asked = method_bins(spec, points, strategy, n, gravity, np.random.default_rng(seed))
+        first = "#" not in lab  # the first run of its resolution: filtered GraspNet, baselines
+        if first:
+            for x in gn:
+                x["flat_all"] = spec.flat(spec.label_poses(x["all"]))
+                x["r_flat"] = spec.flat(spec.label_poses(x["r"])) if refine else None
+        for strategy in cfg.strategies:
+            seed = seed_for(Stream.EVAL_GONET, cfg.seed, rid, oid, v, strategy)
+            bins_rng = rng_for(Stream.EVAL_BINS, cfg.seed, spec.name, oid, v, strategy)
+            asked = method_bins(spec, points, strategy, n, gravity, bins_rng)
             res = sample_grasps(run, points, asked, seed=seed)
             uniq = np.unique(asked)
             targets = gt[M.coverage_targets(gt, uniq, spec)]
             constrained(f"gonet[{lab}]/{strategy}", spec, res["poses"], asked, targets,
                         uniq.tolist(), seed)  # fmt: skip
-            for (sfx, g, g_scores, g_success, g_r, gr_scores, gr_success), (g_flat, gr_flat) in zip(
-                gn, flats, strict=True
-            ):
-                g_kept = M.in_asked_bins(g_flat, uniq)
-                record(f"graspnet{sfx}[{lab}]/{strategy}", g, g_kept, g_success, g_scores,
-                       targets, uniq.tolist())  # fmt: skip
+            if not first:
+                continue
+            for x in gn:
+                kept_all = M.in_asked_bins(x["flat_all"], uniq)
+                g_kept = kept_all[:n]
+                stream = (x["all"], kept_all, judged_all(x, kept_all))
+                record(f"graspnet{x['sfx']}[{lab}]/{strategy}", x["g"], g_kept, x["success"],
+                       x["scores"], targets, uniq.tolist(), stream=stream)  # fmt: skip
                 if refine:
-                    gr_kept = g_kept & M.in_asked_bins(gr_flat, uniq)
-                    record(f"graspnet{sfx}[{lab}]/{strategy}+refine", g_r, gr_kept, gr_success,
-                           gr_scores, targets, uniq.tolist())  # fmt: skip
+                    gr_kept = g_kept & M.in_asked_bins(x["r_flat"], uniq)
+                    record(f"graspnet{x['sfx']}[{lab}]/{strategy}+refine", x["r"], gr_kept,
+                           x["r_success"], x["r_scores"], targets, uniq.tolist())  # fmt: skip
             if lab in ctx.means:
                 constrained(f"bin-mean[{lab}]/{strategy}", spec,
                             bin_mean_grasps(ctx.means[lab], points, asked), asked, targets,
                             uniq.tolist(), seed)  # fmt: skip
-                rng = rng_for(Stream.EVAL_BASELINE, cfg.seed, i, v, k, s_i)
+                rng = rng_for(Stream.EVAL_BASELINE, cfg.seed, spec.name, oid, v, strategy)
                 constrained(f"geometric[{lab}]/{strategy}", spec,
                             geometric_grasps(spec, points, asked, rng), asked, targets,
                             uniq.tolist(), seed)  # fmt: skip

@@ -1,0 +1,199 @@
+"""Equal-budget metrics (issue 25): coverage against the number of draws and against the number
+of kept samples, and the draws a method spends per in-bin (successful) grasp.
+
+The paper's coverage and AUC compare methods at one number of *draws* (400), where GoNet keeps
+~99% and GraspNet filtered to GoNet's bins ~8%: they measure, in good part, how many samples
+were kept. These metrics put the methods on one axis instead. Every trial's samples are i.i.d.
+draws in **draw order** (the order the method produced them), so the first ``d`` draws are a
+``d``-draw run of the method and the draws up to its ``k``-th kept sample are the cheapest run
+that keeps ``k``:
+
+* ``coverage@d draws``: fraction of the trial's targets covered by a kept sample among the
+  first ``d`` draws; NaN when the trial has fewer than ``d`` draws (not measured there);
+* ``coverage@k kept``: the same over the draws up to the ``k``-th kept one; NaN when the trial
+  kept fewer than ``k`` (it did not reach that budget: the report says how many trials did);
+* ``success-coverage``: the same, counting only kept samples the judge says succeed;
+* ``yield`` = kept / draws and ``success yield`` = kept successes / draws; the report shows
+  their inverses, **draws per in-bin grasp** and **draws per successful in-bin grasp**, from
+  the mean yield over objects (a yield is finite where its inverse may not be).
+
+Coverage uses the paper's tolerances (:func:`acbins.evaluate.metrics.match_pairs`). Poses are
+``(n, 4, 4)`` in one frame (the view's camera frame), metres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from acbins.evaluate import metrics as M
+
+# The budget grids of the curves; the stated budgets (the numbers in the claims) are on them.
+DRAW_BUDGETS = (10, 25, 50, 100, 200, 400, 800, 1600, 3200, 4800)
+KEPT_BUDGETS = (5, 10, 20, 30, 50, 100, 200, 300, 400)
+STATED_DRAWS = (400,)  # the paper's draw count
+STATED_KEPT = (30, 300)  # ~ GraspNet filtered's kept of 400 draws (PCA bins), ~ GoNet's
+CURVES = ("coverage_draws", "success_coverage_draws", "coverage_kept", "success_coverage_kept")
+SCALARS = (
+    "yield", "success_yield",
+    *(f"coverage_d{d}" for d in STATED_DRAWS), *(f"success_coverage_d{d}" for d in STATED_DRAWS),
+    *(f"coverage_k{k}" for k in STATED_KEPT), *(f"success_coverage_k{k}" for k in STATED_KEPT),
+)  # fmt: skip
+
+
+def first_cover(
+    targets: np.ndarray,
+    samples: np.ndarray,
+    usable: np.ndarray,
+    max_distance: float = M.MAX_DISTANCE,
+    max_angle_deg: float | None = M.MAX_ANGLE_DEG,
+) -> np.ndarray:
+    """``(T,)`` int64: for each target, the draw index of the first ``usable`` sample that
+    covers it (``len(samples)`` where none does). ``usable (M,)`` bool: kept (for coverage)
+    or kept and successful (for success-coverage)."""
+    usable = np.asarray(usable, dtype=bool)
+    n_t, n_s = len(np.asarray(targets)), len(usable)
+    out = np.full(n_t, n_s, dtype=np.int64)
+    idx = np.flatnonzero(usable)
+    if n_t == 0 or len(idx) == 0:
+        return out
+    ti, si = M.match_pairs(targets, np.asarray(samples)[idx], max_distance, max_angle_deg)
+    np.minimum.at(out, ti, idx[si])
+    return out
+
+
+def coverage_at_draws(first: np.ndarray, n_draws: int, budgets: Sequence[int]) -> np.ndarray:
+    """Coverage after each of ``budgets`` draws (``first``: :func:`first_cover`); NaN past the
+    trial's ``n_draws`` or without targets."""
+    first = np.asarray(first)
+    b = np.asarray(budgets, dtype=np.int64)
+    if len(first) == 0:
+        return np.full(len(b), math.nan)
+    cov = (first[None, :] < b[:, None]).mean(axis=1)
+    return np.where(b <= n_draws, cov, math.nan)
+
+
+def coverage_at_kept(first: np.ndarray, kept: np.ndarray, budgets: Sequence[int]) -> np.ndarray:
+    """Coverage over the draws up to each budget's ``k``-th kept sample; NaN where fewer than
+    ``k`` were kept or without targets."""
+    first = np.asarray(first)
+    pos = np.flatnonzero(np.asarray(kept, dtype=bool))  # draw index of the j-th kept, j = 0..
+    b = np.asarray(budgets, dtype=np.int64)
+    if len(first) == 0:
+        return np.full(len(b), math.nan)
+    reach = b <= len(pos)
+    last = np.where(reach, pos[np.clip(b - 1, 0, max(len(pos) - 1, 0))] if len(pos) else 0, -1)
+    cov = (first[None, :] <= last[:, None]).mean(axis=1)
+    return np.where(reach, cov, math.nan)
+
+
+def trial_budget(
+    targets: np.ndarray,
+    samples: np.ndarray,
+    kept: np.ndarray,
+    success: np.ndarray,
+    max_distance: float = M.MAX_DISTANCE,
+    max_angle_deg: float | None = M.MAX_ANGLE_DEG,
+    draw_budgets: Sequence[int] = DRAW_BUDGETS,
+    kept_budgets: Sequence[int] = KEPT_BUDGETS,
+) -> dict[str, Any]:
+    """One trial's equal-budget record: its draws, kept and kept successes, the curves of
+    :data:`CURVES` on the budget grids (lists, NaN where not measured) and the scalars of
+    :data:`SCALARS`. ``samples (M, 4, 4)`` are every draw in draw order, ``kept`` and
+    ``success`` ``(M,)`` (success only read where kept)."""
+    kept = np.asarray(kept, dtype=bool)
+    good = kept & np.asarray(success, dtype=bool)
+    n = len(kept)
+    f_cov = first_cover(targets, samples, kept, max_distance, max_angle_deg)
+    f_suc = first_cover(targets, samples, good, max_distance, max_angle_deg)
+    curves = {
+        "coverage_draws": coverage_at_draws(f_cov, n, draw_budgets),
+        "success_coverage_draws": coverage_at_draws(f_suc, n, draw_budgets),
+        "coverage_kept": coverage_at_kept(f_cov, kept, kept_budgets),
+        "success_coverage_kept": coverage_at_kept(f_suc, kept, kept_budgets),
+    }
+    out: dict[str, Any] = {
+        "draws": n, "kept": int(kept.sum()), "successes": int(good.sum()),
+        "yield": float(kept.sum() / n) if n else math.nan,
+        "success_yield": float(good.sum() / n) if n else math.nan,
+    }  # fmt: skip
+    for d in STATED_DRAWS:
+        out[f"coverage_d{d}"] = float(coverage_at_draws(f_cov, n, [d])[0])
+        out[f"success_coverage_d{d}"] = float(coverage_at_draws(f_suc, n, [d])[0])
+    for k in STATED_KEPT:
+        out[f"coverage_k{k}"] = float(coverage_at_kept(f_cov, kept, [k])[0])
+        out[f"success_coverage_k{k}"] = float(coverage_at_kept(f_suc, kept, [k])[0])
+    out["curves"] = {k: v.tolist() for k, v in curves.items()}
+    return out
+
+
+def _nan(x: Any) -> Any:
+    if isinstance(x, list):
+        return [math.nan if v is None else v for v in x]
+    return math.nan if x is None else x
+
+
+def _nanmean(a: np.ndarray, axis: int = 0) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    ok = np.isfinite(a)
+    n = ok.sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, np.where(ok, a, 0.0).sum(axis=axis) / np.maximum(n, 1), np.nan)
+
+
+def _per_object(by_obj: dict[str, list[dict[str, Any]]], get: Any) -> np.ndarray:
+    """Each object's mean (NaN left out) of ``get(budget record)`` over its trials; None (NaN
+    in a report.json) is NaN."""
+    return np.array([_nanmean(np.array([_nan(get(b)) for b in recs], dtype=np.float64))
+                     for recs in by_obj.values()])  # fmt: skip
+
+
+def method_curves(
+    trials: Sequence[dict[str, Any]], methods: Sequence[str]
+) -> dict[str, dict[str, Any]]:
+    """Per method: each curve of :data:`CURVES` averaged over an object's trials, then over
+    objects (budgets a trial did not reach left out), with ``objects_reached`` per budget, the
+    grids, and the pooled draws per (successful) in-bin grasp (1 / the mean yield over
+    objects). Trials without a ``budget`` record (reports before issue 25) are skipped."""
+    out: dict[str, dict[str, Any]] = {}
+    for m in methods:
+        rows = [t for t in trials if t["method"] == m and t.get("budget")]
+        if not rows:
+            continue
+        objs = sorted({t["object"] for t in rows})
+        rec: dict[str, Any] = {"draw_budgets": list(DRAW_BUDGETS),
+                               "kept_budgets": list(KEPT_BUDGETS), "objects": len(objs)}
+        by_obj = {o: [t["budget"] for t in rows if t["object"] == o] for o in objs}
+
+
+        for c in CURVES:
+            per_obj = _per_object(by_obj, lambda b, c=c: b["curves"][c])
+            rec[c] = _nanmean(per_obj).tolist()
+            rec[f"{c}_objects"] = np.isfinite(per_obj).sum(axis=0).astype(int).tolist()
+        for y in ("yield", "success_yield"):
+            per_obj = _per_object(by_obj, lambda b, y=y: b[y])
+            mean = float(_nanmean(per_obj))
+            rec[y] = mean
+            rec[f"draws_per_{'success' if y == 'success_yield' else 'kept'}"] = (
+                1.0 / mean if mean > 0 else math.inf
+            )
+        out[m] = rec
+    return out
+
+
+__all__ = [
+    "CURVES",
+    "DRAW_BUDGETS",
+    "KEPT_BUDGETS",
+    "SCALARS",
+    "STATED_DRAWS",
+    "STATED_KEPT",
+    "coverage_at_draws",
+    "coverage_at_kept",
+    "first_cover",
+    "method_curves",
+    "trial_budget",
+]
