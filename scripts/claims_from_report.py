@@ -1,12 +1,18 @@
 """Claims, intervals and verdicts (acbins.evaluate.claims) of an existing report.json.
 
     python scripts/claims_from_report.py docs/evaluation/full/report.json [--out claims.md]
-        [--compare METHOD_A METHOD_B METRIC ...]
+        [--compare METHOD_A METHOD_B METRIC ...] [--held-out objects|categories]
 
 Reads the per-object numbers a report already holds (no model is run, nothing is resampled but
-the objects and seeds of the bootstrap), so a report written before the claims existed gets
-them too. Its runs are pooled the way the runner would pool them: by ``runs["seed_groups"]``
-when the report has it, else every GoNet run is its own model (older reports: one seed each).
+the objects, seeds and categories of the bootstrap), so a report written before the claims
+existed gets them too. Its runs are pooled the way the runner would pool them: by
+``runs["seed_groups"]`` when the report has it, else every GoNet run is its own model (older
+reports: one seed each); each run is counted once (acbins.evaluate.claims.run_key), and runs
+are paired by training seed where the report records them (``runs["ids"]``, since issue 25).
+Every claim gets its interval at every level (acbins.evaluate.design) and the verdict of the
+one that matches the question: two-level, or categories with ``--held-out categories`` (the
+report's own ``heldout`` by default). Reports with equal-budget records (issue 25) also get
+that section.
 """
 
 from __future__ import annotations
@@ -20,7 +26,9 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from acbins.evaluate import claims as C
-    from acbins.evaluate.intervals import paired_bootstrap, verdict
+    from acbins.evaluate.design import LEVELS, compare
+    from acbins.evaluate.intervals import verdict
+    from acbins.evaluate.report import budget_markdown
     from acbins.evaluate.run import EvalResult
     from acbins.seeds import Stream, rng_for
 
@@ -29,14 +37,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the markdown here")
     ap.add_argument("--compare", nargs=3, action="append", default=[],
                     metavar=("A", "B", "METRIC"),
-                    help="also: pooled method A minus B on METRIC, paired interval")  # fmt: skip
+                    help="also: pooled method A minus B on METRIC, every interval")  # fmt: skip
+    ap.add_argument("--held-out", choices=("objects", "categories"), default=None,
+                    help="what the test objects are held out by (default: the report's)")
     args = ap.parse_args(argv)
     try:
         doc = json.loads(args.report.read_text())
         runs = dict(doc["runs"])
         runs.setdefault("seed_groups", {lab: lab for lab in runs.get("gonet", {})})
         res = EvalResult(config=doc["config"], runs=runs, methods=doc["methods"],
-                         per_object=doc["per_object"])  # fmt: skip
+                         per_object=doc["per_object"], budget=doc.get("budget") or {},
+                         categories=doc.get("categories") or {},
+                         heldout=args.held_out or doc.get("heldout") or "objects")  # fmt: skip
     except (OSError, ValueError, KeyError) as e:
         print(f"{args.report}: not an acbins evaluate report.json ({e})", file=sys.stderr)
         return 2
@@ -44,12 +56,15 @@ def main(argv: list[str] | None = None) -> int:
     lines = [f"# Claims of `{args.report}`", "",
              f"Recomputed from its per-object numbers by `python scripts/claims_from_report.py "
              f"{args.report}` (bootstrap seed {seed}).", ""]  # fmt: skip
+    lines += budget_markdown(res)
     lines += C.pooled_markdown(C.pooled_intervals(res, seed))
     lines += C.markdown(C.claims(res, seed))
     if args.compare:
         lines += ["", "## Comparisons asked on the command line", "",
-                  "| a | b | metric | a - b | 95% interval | objects | verdict (a - b > 0) |",
-                  "|---|---|---|---|---|---|---|"]  # fmt: skip
+                  "Every interval (acbins.evaluate.design); the verdict uses the "
+                  f"{'categories' if res.heldout == 'categories' else 'two-level'} one.", "",
+                  "| a | b | metric | a - b | " + " | ".join(LEVELS) + " | objects | runs a/b | "
+                  "verdict (a - b > 0) |", "|---" * (7 + len(LEVELS)) + "|"]  # fmt: skip
         objs = sorted({o for m in res.per_object.values() for o in m})
         pooled = C.groups(res.methods, res.runs.get("seed_groups"))
         for a, b, metric in args.compare:
@@ -59,10 +74,18 @@ def main(argv: list[str] | None = None) -> int:
                 return 2
             va = C.values(res.per_object, pooled[a], metric, objs)
             vb = C.values(res.per_object, pooled[b], metric, objs)
-            ci = paired_bootstrap(va, vb, rng_for(Stream.BOOTSTRAP, seed, "compare", a, b, metric))
-            lines.append(f"| {a} | {b} | {metric} | {ci['estimate']:+.4f} | [{ci['lo']:+.4f}, "
-                         f"{ci['hi']:+.4f}] | {ci['objects']} | "
-                         f"{verdict(ci['lo'], ci['hi'], 0.0, strict=True)} |")  # fmt: skip
+            cats = [res.categories.get(o, o.split("_", 1)[0]) for o in objs]
+            ci = compare(va, vb, rng_for(Stream.BOOTSTRAP, seed, "compare", a, b, metric),
+                         seeds_a=[C.train_seed(res.runs, m) for m in pooled[a]],
+                         seeds_b=[C.train_seed(res.runs, m) for m in pooled[b]],
+                         categories=cats)  # fmt: skip
+            ivs = ci["intervals"]
+            used = ivs["categories" if res.heldout == "categories" else "two_level"]
+            cells = [f"[{x['lo']:+.4f}, {x['hi']:+.4f}]" for x in (ivs[lv] for lv in LEVELS)]
+            lines.append(f"| {a} | {b} | {metric} | {ci['estimate']:+.4f} | "
+                         + " | ".join(cells) + f" | {ci['objects']} | {ci['runs_a']}/"
+                         f"{ci['runs_b']}{' paired' if ci['paired'] else ''} | "
+                         f"{verdict(used['lo'], used['hi'], 0.0, strict=True)} |")  # fmt: skip
     text = "\n".join(lines) + "\n"
     if args.out is not None:
         args.out.write_text(text)

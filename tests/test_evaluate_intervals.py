@@ -78,7 +78,12 @@ def test_seed_groups_pool_runs_of_one_resolution_and_graspnet_seeds():
     g = C.groups(ms)
     assert g["gonet[y8p4]/pca"] == ["gonet[y8p4]/pca", "gonet[y8p4#2]/pca"]
     assert g["graspnet"] == ["graspnet", "graspnet#2"]
-    assert len(g["graspnet[y8p4]/pca"]) == 4  # each GraspNet seed filtered to each GoNet's bins
+    # each GraspNet run once: its filtered rows do not repeat under every GoNet run (issue 25)
+    assert g["graspnet[y8p4]/pca"] == ["graspnet[y8p4]/pca", "graspnet#2[y8p4]/pca"]
+    # a report written before issue 25 repeated them: the copies are counted once
+    old = [*ms, "graspnet[y8p4#2]/pca", "graspnet#2[y8p4#2]/pca"]
+    assert C.groups(old)["graspnet[y8p4]/pca"] == g["graspnet[y8p4]/pca"]
+    assert C.run_key("graspnet#2[y8p4#3]/random+refine") == "graspnet#2[y8p4]/random+refine"
 
 
 def _result(gap: float, n_obj: int = 12) -> EvalResult:
@@ -133,8 +138,7 @@ def test_only_runs_that_differ_in_the_seed_pool():
     g = C.groups(Mth.method_names(labels, graspnets=["", "#2"]), mapping)
     assert g["gonet[y8p4]/pca"] == ["gonet[y8p4]/pca", "gonet[y8p4#2]/pca"]
     assert g["gonet[y8p4#3]/pca"] == ["gonet[y8p4#3]/pca"]  # another model, not a seed
-    assert set(g["graspnet[y8p4]/pca"]) == {"graspnet[y8p4]/pca", "graspnet[y8p4#2]/pca",
-                                            "graspnet#2[y8p4]/pca", "graspnet#2[y8p4#2]/pca"}
+    assert g["graspnet[y8p4]/pca"] == ["graspnet[y8p4]/pca", "graspnet#2[y8p4]/pca"]
 
 
 def test_pool_ignore_pools_runs_that_differ_only_in_the_named_setting():
