@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from acbins.bins import GROUND_TRUTH, BinSpec
+from acbins.evaluate import budget as Bu
 from acbins.evaluate import claims as C
 from acbins.evaluate.methods import STRATEGIES
 from acbins.evaluate.run import EvalResult
@@ -205,7 +206,12 @@ def markdown(result: EvalResult) -> str:
         "(GoNet); the 2 cm only columns are 6-DOF GraspNet's translation-only variant. Metrics "
         "are averaged over each object's views, then over objects.",
         "",
-        "## Summary",
+        "## Summary (the paper's metrics)",
+        "",
+        "The paper's protocol: every method at the same number of draws "
+        f"({cfg['samples']} per view); coverage and AUC count only kept samples, so they grow "
+        "with how many a method keeps (see *Equal budgets* below for the same questions at "
+        "equal draws and equal kept samples).",
         "",
         "| method | " + " | ".join(c[1] for c in COLUMNS) + " | trials | paper (source) |",
         "|---" * (len(COLUMNS) + 3) + "|",
@@ -251,6 +257,7 @@ def markdown(result: EvalResult) -> str:
                 cells.append("-" if not math.isfinite(d) else f"{100 * d:+.1f} points")
             lines.append(f"| {text} ({lab}) | {cells[0]} | {cells[1]} | {100 * paper:+.0f} "
                          f"points ({src}) |")  # fmt: skip
+    lines += budget_markdown(result)
     lines += C.pooled_markdown(C.pooled_intervals(result, cfg.get("seed", 0)))
     lines += C.markdown(C.claims(result, cfg.get("seed", 0)))
     abl = ablation(result)
@@ -281,10 +288,113 @@ def markdown(result: EvalResult) -> str:
         "",
         "Plots: `success_coverage.png`, `ratio_kept.png`, `bin_success.png`"
         + (", `ablation.png`" if abl is not None else "")
+        + (", `budget.png`" if result.budget else "")
         + ". All numbers, per trial too, are in `report.json`.",
         "",
     ]
     return "\n".join(lines)
+
+
+def _budget_rows(result: EvalResult) -> list[tuple[str, dict[str, Any]]]:
+    """Per pooled method (seeds averaged, each run once) its equal-budget record: the mean
+    over its runs of :func:`acbins.evaluate.budget.method_curves`."""
+    out = []
+    for g, members in C.groups(result.methods, result.runs.get("seed_groups")).items():
+        recs = [result.budget[m] for m in members if m in result.budget]
+        if not recs:
+            continue
+        rec: dict[str, Any] = {"runs": len(recs), "draw_budgets": recs[0]["draw_budgets"],
+                               "kept_budgets": recs[0]["kept_budgets"]}  # fmt: skip
+        for c in Bu.CURVES:
+            a = np.array([_arr(r[c]) for r in recs])
+            n = np.isfinite(a).sum(axis=0)
+            rec[c] = np.where(n > 0, np.nansum(a, axis=0) / np.maximum(n, 1), np.nan)
+            rec[f"{c}_objects"] = np.min([r[f"{c}_objects"] for r in recs], axis=0)
+        for y in ("yield", "success_yield"):
+            rec[y] = float(np.mean([r[y] for r in recs]))
+        out.append((g, rec))
+    return out
+
+
+def budget_markdown(result: EvalResult) -> list[str]:
+    """The equal-budget section: per pooled method, draws per (successful) in-bin grasp and
+    coverage / success-coverage at the stated budgets, beside the paper's metrics."""
+    rows = _budget_rows(result)
+    if not rows:
+        return []
+    draws = Bu.DRAW_BUDGETS
+    kept = Bu.KEPT_BUDGETS
+    cols = [(c, "draws", b) for c in ("coverage", "success_coverage") for b in Bu.STATED_DRAWS]
+    cols += [(c, "kept", b) for c in ("coverage", "success_coverage") for b in Bu.STATED_KEPT]
+    head = [f"{'cov' if c == 'coverage' else 'succ-cov'} @{b} {w}" for c, w, b in cols]
+    lines = [
+        "",
+        "## Equal budgets (issue 25)",
+        "",
+        "The paper's coverage and AUC (the summary above, *paper's metrics*) compare methods at "
+        "one number of draws, where GoNet keeps nearly every sample and GraspNet filtered to "
+        "its bins few. Here each method is measured on the same axis: coverage (2 cm, 10 deg) "
+        "and success-coverage (covered by a kept sample the judge says succeeds) after `d` "
+        "draws and after `k` kept samples, in draw order; a trial that kept fewer than `k` "
+        "is left out at `k` (`reached`: objects with at least one such trial, fewest over the "
+        "method's runs). Draws per in-bin grasp = 1 / (mean over objects of kept / draws); "
+        "draws per successful in-bin grasp likewise. Means over each method's runs (seeds); "
+        "intervals in the claims below. Curves: `budget.png`.",
+        "",
+        "| method | runs | draws per in-bin grasp | draws per successful in-bin grasp | "
+        + " | ".join(head) + " |",
+        "|---" * (4 + len(head)) + "|",
+    ]
+    for g, r in rows:
+        cells = []
+        for c, w, b in cols:
+            grid = draws if w == "draws" else kept
+            j = list(grid).index(b)
+            x = r[f"{c}_{w}"][j]
+            n = r[f"{c}_{w}_objects"][j]
+            cells.append("-" if not math.isfinite(x) else f"{100 * x:.1f}% ({n})")
+        per = [("-" if not r[y] > 0 else f"{1.0 / r[y]:.1f}") for y in ("yield", "success_yield")]
+        lines.append(f"| {g} | {r['runs']} | {per[0]} | {per[1]} | " + " | ".join(cells) + " |")
+    lines += ["", "Cells: the mean, and in brackets the objects that reached the budget."]
+    return lines
+
+
+def budget_plot(
+    result: EvalResult, path: Path, families: tuple[str, ...] = ("/pca",)
+) -> Path | None:
+    """``budget.png``: coverage (solid) and success-coverage (dashed) against draws (log axis)
+    and against kept samples, per pooled method whose name ends with one of ``families``
+    (default the PCA rows) and unconstrained GraspNet. None when the result has no budgets."""
+    rows = [(g, r) for g, r in _budget_rows(result) if g.endswith(families) or g == "graspnet"]
+    if not rows:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for k, (g, r) in enumerate(rows):
+        for ax, w in zip(axes, ("draws", "kept"), strict=True):
+            x = np.asarray(r["draw_budgets" if w == "draws" else "kept_budgets"], dtype=float)
+            for c, style in (("coverage", "-"), ("success_coverage", "--")):
+                y = _arr(list(r[f"{c}_{w}"]))
+                what = "coverage" if c == "coverage" else "success-coverage"
+                ax.plot(x, y, style, marker=".", color=f"C{k % 10}", label=f"{g} ({what})")
+    axes[0].set_xscale("log")
+    axes[0].set_xlabel("draws (samples drawn)")
+    axes[1].set_xlabel("kept samples (in the asked bins)")
+    for ax in axes:
+        ax.set_ylabel("fraction of targets (2 cm, 10 deg)")
+        ax.set_ylim(0, None)
+        ax.grid(alpha=0.3)
+    axes[0].set_title("coverage against draws", fontsize=9)
+    axes[1].set_title("coverage against kept samples", fontsize=9)
+    axes[1].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def _plots(result: EvalResult, out: Path) -> list[Path]:
@@ -358,6 +468,9 @@ def _plots(result: EvalResult, out: Path) -> list[Path]:
     abl = ablation(result)
     if abl is not None:
         paths.append(_ablation_plot(plt, abl, out / "ablation.png"))
+    b = budget_plot(result, out / "budget.png")
+    if b is not None:
+        paths.append(b)
     return paths
 
 
