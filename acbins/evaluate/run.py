@@ -38,8 +38,16 @@ rows ``...+refine``; a refined sample that leaves its asked bin(s) is dropped), 
 judges every trial's top-k grasps, ``topk_success_physics``).
 
 Metrics are computed per trial (object, view, method), averaged over an object's views, then
-over objects (coverage over the trials that have targets). Everything is seeded by
-``(seed, object, view, method)``: the numbers do not depend on the order of the objects.
+over objects (coverage over the trials that have targets). Everything is seeded by what it is
+(issue 25): a run's samples by ``(seed, run id, object id, view, strategy)``, the run id a
+digest of its weights (:func:`acbins.evaluate.methods.run_id`); the bins asked of a view by
+``(seed, resolution, object id, view, strategy)``, the same for every run of that resolution;
+the evaluator's cloud by ``(seed, object id, view)``. So the numbers of a run depend neither on
+the order of the objects nor on the order or subset of the runs given; scores are rounded
+(:data:`acbins.evaluate.methods.SCORE_DECIMALS`) and ties broken by draw order. Each trial also
+carries its equal-budget record (:mod:`acbins.evaluate.budget`); with ``graspnet_draws`` above
+``samples`` GraspNet draws more, its filtered rows' budget records use every draw and the
+paper's rows the first ``samples``.
 
 With ``workers > 1`` the objects are spread over that many *spawned* processes, one task per
 object; each returns its trials, its contributions to the averaged curves and bin counts, and
