@@ -306,9 +306,10 @@ def _budget_rows(result: EvalResult) -> list[tuple[str, dict[str, Any]]]:
         rec: dict[str, Any] = {"runs": len(recs), "draw_budgets": recs[0]["draw_budgets"],
                                "kept_budgets": recs[0]["kept_budgets"]}  # fmt: skip
         for c in Bu.CURVES:
+            # a budget some run never reached has no pooled value (a mean over the runs that
+            # did would favour them)
             a = np.array([_arr(r[c]) for r in recs])
-            n = np.isfinite(a).sum(axis=0)
-            rec[c] = np.where(n > 0, np.nansum(a, axis=0) / np.maximum(n, 1), np.nan)
+            rec[c] = np.where(np.isfinite(a).all(axis=0), a.mean(axis=0), np.nan)
             rec[f"{c}_objects"] = np.min([r[f"{c}_objects"] for r in recs], axis=0)
         for y in ("yield", "success_yield"):
             rec[y] = float(np.mean([r[y] for r in recs]))
@@ -337,8 +338,9 @@ def budget_markdown(result: EvalResult) -> list[str]:
         "and success-coverage (covered by a kept sample the judge says succeeds) after `d` "
         "draws and after `k` kept samples, in draw order; a trial that kept fewer than `k` "
         "is left out at `k` (`reached`: objects with at least one such trial, fewest over the "
-        "method's runs). Draws per in-bin grasp = 1 / (mean over objects of kept / draws); "
-        "draws per successful in-bin grasp likewise. Means over each method's runs (seeds); "
+        "method's runs; `-` where one of the runs reached it on no object). Draws per in-bin "
+        "grasp = 1 / (mean over objects of kept / draws); draws per successful in-bin grasp "
+        "likewise. Means over each method's runs (seeds); "
         "intervals in the claims below. Curves: `budget.png`.",
         "",
         "| method | runs | draws per in-bin grasp | draws per successful in-bin grasp | "
