@@ -23,6 +23,26 @@ import sys
 from pathlib import Path
 
 
+def _ids_from_configs(runs: dict, runs_dir: Path) -> dict:
+    """``runs["ids"]`` (training seeds only) of an older report, from the run folders' configs:
+    a checkpoint ``.../NAME/last.pt`` is ``runs_dir/NAME/config.json``'s ``train.seed``."""
+
+    def seed(ckpt: str) -> int | None:
+        cfg = runs_dir / Path(ckpt).parent.name / "config.json"
+        if not cfg.is_file():
+            raise ValueError(f"{cfg}: no config.json for {ckpt}")
+        return json.loads(cfg.read_text()).get("train", {}).get("seed")
+
+    gn = [runs["graspnet"], *runs.get("graspnet_seeds", [])]
+    sfx = [""] + [f"#{j}" for j in range(2, len(gn) + 1)]
+    return {
+        "gonet": {lab: {"checkpoint": p, "train_seed": seed(p)}
+                  for lab, p in runs.get("gonet", {}).items()},
+        "graspnet": {f"graspnet{s}": {"checkpoint": p, "train_seed": seed(p)}
+                     for s, p in zip(sfx, gn, strict=True)},
+    }  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from acbins.evaluate import claims as C
@@ -40,11 +60,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="also: pooled method A minus B on METRIC, every interval")  # fmt: skip
     ap.add_argument("--held-out", choices=("objects", "categories"), default=None,
                     help="what the test objects are held out by (default: the report's)")
+    ap.add_argument("--runs-dir", type=Path, default=None,
+                    help="reports before issue 25 record no training seeds: read each run's "
+                    "seed from DIR/<its folder name>/config.json (pairs runs by seed)")
     args = ap.parse_args(argv)
     try:
         doc = json.loads(args.report.read_text())
         runs = dict(doc["runs"])
         runs.setdefault("seed_groups", {lab: lab for lab in runs.get("gonet", {})})
+        if "ids" not in runs and args.runs_dir is not None:
+            runs["ids"] = _ids_from_configs(runs, args.runs_dir)
         res = EvalResult(config=doc["config"], runs=runs, methods=doc["methods"],
                          per_object=doc["per_object"], budget=doc.get("budget") or {},
                          categories=doc.get("categories") or {},
