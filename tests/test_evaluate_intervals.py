@@ -171,3 +171,33 @@ def test_claims_from_an_existing_report_json(tmp_path, capsys):
     assert "`y8p4#2`" in text and "**holds**" in text  # two models here, not two seeds
     (tmp_path / "bad.json").write_text("{}")
     assert main([str(tmp_path / "bad.json")]) == 2
+
+
+def test_claims_from_report_pairs_an_older_reports_runs_by_their_configs(tmp_path):
+    import json
+    import sys
+
+    from conftest import ROOT
+
+    from acbins.evaluate.report import jsonable
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from claims_from_report import main
+
+    res = _result(0.08)
+    res.runs.update(gonet={"y8p4": "runs/g0/last.pt", "y8p4#2": "runs/g1/last.pt"},
+                    graspnet="runs/n1/last.pt", graspnet_seeds=["runs/n0/last.pt"],
+                    seed_groups={"y8p4": "y8p4", "y8p4#2": "y8p4"})  # fmt: skip
+    res.methods = [*res.methods, "graspnet#2"]
+    for o, v in res.per_object["graspnet"].items():
+        res.per_object.setdefault("graspnet#2", {})[o] = dict(v)
+    for name, seed in (("g0", 0), ("g1", 1), ("n0", 0), ("n1", 1)):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        (tmp_path / "runs" / name / "config.json").write_text(json.dumps({"train": {"seed": seed}}))
+    (tmp_path / "report.json").write_text(json.dumps(jsonable(res.as_dict())))
+    out = tmp_path / "c.md"
+    assert main([str(tmp_path / "report.json"), "--out", str(out)]) == 0
+    assert "2/2 paired" not in out.read_text()  # no seeds recorded: unpaired
+    assert main([str(tmp_path / "report.json"), "--out", str(out),
+                 "--runs-dir", str(tmp_path / "runs")]) == 0  # fmt: skip
+    assert "2/2 paired" in out.read_text()  # GoNet seed s with GraspNet seed s

@@ -12,5 +12,5 @@ nice -n 10 $A evaluate s.zarr \
   --gonet $R/gonet_fb_s0/last.pt --gonet $R/gonet_fb_s1/last.pt --gonet $R/gonet_fb_s2/last.pt \
   --graspnet $R/graspnet_s0/last.pt --graspnet $R/graspnet_s1/last.pt --graspnet $R/graspnet_s2/last.pt \
   --evaluator $R/evaluator/last.pt --objects ${OBJECTS:-test} --views ${VIEWS:-3} --samples 400 \
-  --graspnet-draws 4800 --strategies pca,random --no-baselines --judge oracle --seed 0 \
+  --graspnet-draws 4800 --strategies ${STRATEGIES:-pca} --no-baselines --judge oracle --seed 0 \
   --workers ${WORKERS:-2} --pool-ignore epochs --out $OUT
