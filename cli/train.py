@@ -28,10 +28,12 @@ class Kind(StrEnum):
 
 def train(
     store: Annotated[Path, typer.Argument(help="The acbins store (Zarr) to train from.")],
-    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     out: Annotated[
-        Path, typer.Option("--out", help="Run folder: metrics.jsonl, loss.png, last/best.pt.")
-    ] = Path(_D.out),
+        Path,
+        typer.Option("--out", help="Run folder (required): metrics.jsonl, loss.png, "
+                     "last/best.pt."),
+    ],
+    model: Annotated[Kind, typer.Option("--model", help="Which model to train.")] = Kind(_D.model),
     ny: NyOption = _D.bins.ny,
     np_: NpOption = _D.bins.np,
     epochs: Annotated[int, typer.Option("--epochs", min=1)] = _D.epochs,
@@ -174,6 +176,7 @@ def train(
     import torch
 
     from acbins.cli.console import bin_spec_option, console, progress_bar
+    from acbins.model.config import check_values
     from acbins.model.train import Trainer, TrainError, defaults_text, preset_config
 
     cfg = preset_config(
@@ -186,6 +189,7 @@ def train(
         monitor_views=monitor_views, amp=amp, validation=validation,
         width=width, device=device, workers=workers, seed=seed, hard_negatives=hard_negatives,
     )  # fmt: skip
+    check_values(cfg)  # --lr nan and the like: one sentence, before anything starts
     torch.manual_seed(seed)
     monitor = None
     if model.value != "evaluator" and monitor_views > 0 and select != "loss":
@@ -199,6 +203,8 @@ def train(
         console.print(f"[red]error:[/red] {exc}", highlight=False)
         raise typer.Exit(2) from None
     console.print(defaults_text(cfg), highlight=False)
+    if trainer.sets.warning:
+        console.print(f"[yellow]warning:[/yellow] {trainer.sets.warning}", highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
         f"{len(trainer.val_set)} validation views ({len(trainer.sets.validation)} objects "

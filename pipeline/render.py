@@ -34,7 +34,7 @@ import numpy as np
 from acbins.errors import AcbinsError
 from acbins.outputs import refuse_overlap
 from acbins.pipeline import engine
-from acbins.pipeline.plan import plan_source
+from acbins.pipeline.plan import empty_split_warning, plan_source
 from acbins.pipeline.stages import object_data, render_object, transform_grasps
 from acbins.pipeline.summary import (
     STAGE_PLAN,
@@ -46,7 +46,13 @@ from acbins.pipeline.summary import (
 )
 from acbins.progress import Progress
 from acbins.render.backends import BACKENDS
-from acbins.sources.acronym import load_mesh, read_grasp_file, read_quality
+from acbins.sources.acronym import (
+    legacy_synth_note,
+    load_mesh,
+    read_grasp_file,
+    read_quality,
+    source_quality,
+)
 from acbins.sources.folder import list_grasp_files
 from acbins.store import (
     RenderSettings,
@@ -63,6 +69,7 @@ from acbins.store import (
     write_object,
 )
 from acbins.store.errors import is_store_write_error, stopped
+from acbins.store.swap import finish_interrupted
 from acbins.store.writer import check_output_store
 
 TIMED_STAGES = ("load", "render", "transform", "write")
@@ -132,6 +139,7 @@ class RenderSummary(RunSummary):
     peak_rss_mb: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     redone: list[FailedObject] = field(default_factory=list)  # done, but broken: rendered again
+    splits: dict[str, int] = field(default_factory=dict)  # objects per split, as planned
 
 
 def check_settings(out: Path, settings: RenderSettings) -> None:
@@ -195,6 +203,15 @@ def check_distance(plan: Any, settings: RenderSettings, allow_outside: bool = Fa
         f"bounding boxes (e.g. {oid}: extent {np.round(extents, 4).tolist()} m needs cameras "
         f"at least {need:.3g} m from its centre); choose a larger distance"
     )
+
+
+def _legacy_note(grasp_file: Path) -> str | None:
+    """The note of :func:`acbins.sources.acronym.legacy_synth_note` for the source's first
+    file (a folder an older ``acbins synth`` wrote), or None."""
+    try:
+        return legacy_synth_note(read_grasp_file(grasp_file, allow_outside=True))
+    except Exception:  # an unreadable file fails its object later, with the reason
+        return None
 
 
 def render_task(task: RenderTask) -> TaskResult:
@@ -279,6 +296,9 @@ def run_render(
     out) fails its object unless ``allow_outside_source``. ``progress(done, total, rate)`` is
     called after each object computed in this run.
     """
+    if not isinstance(settings, RenderSettings) and (settings or {}).get("quality") is None:
+        # the labels the files name (flex for Acronym's, oracle/mujoco for synth's)
+        settings = {**(settings or {}), "quality": source_quality(source)}
     settings = RenderSettings.model_validate(settings or {})
     if settings.backend not in BACKENDS:
         raise ValueError(
@@ -289,12 +309,17 @@ def run_render(
     t_start = time.perf_counter()
     out = Path(out).absolute()
     refuse_overlap(out, [source], what="store")  # before anything is read, made or deleted
-    list_grasp_files(source)  # an unusable source is refused before any cluster starts
+    files = list_grasp_files(source)  # an unusable source is refused before any cluster starts
+    note = _legacy_note(files[0])
+    finish_interrupted(out)  # an in-place split killed mid-swap: its store back, not a new one
     exists = check_output_store(out, overwrite=overwrite)  # a user's folder: refused now
     if exists and not overwrite:
         check_settings(out, settings)
         check_arrays(out)
     summary = RenderSummary(store=out, objects=0)
+    if note is not None:
+        summary.warnings.append(note)
+        log.warning("acbins render: %s", note)
     timings = summary.timings
     token = uuid.uuid4().hex[:8]
     with store_lock(out):
@@ -306,7 +331,6 @@ def run_render(
                 for worker, problems in engine.check_workers(c, settings.backend).items():
                     for problem in problems:
                         summary.warnings.append(f"worker {worker}: {problem}")
-                        log.warning("acbins render: worker %s: %s", worker, problem)
 
             t = time.perf_counter()
             plan = plan_source(
@@ -316,6 +340,11 @@ def run_render(
             )
             timings["plan"] = time.perf_counter() - t
             check_distance(plan, settings, allow_outside_source)  # refused now, not per object
+            splits = [o.split for o in plan.objects]
+            summary.splits = {sp: splits.count(sp) for sp in layout.SPLITS}
+            empty = empty_split_warning(splits, settings.split_test)
+            if empty:
+                summary.warnings.append(empty)  # the CLI prints the summary's warnings
 
             t = time.perf_counter()
             create_store(

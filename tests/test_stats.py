@@ -84,16 +84,24 @@ def test_unlabelled_resolution_and_no_spec(fs):
     assert "bins" not in compute_stats(st)
 
 
-def test_reads_neither_points_nor_poses(fs):
-    want = compute_stats(fs.open(), "y8p4")
+def test_quick_reads_neither_points_nor_poses_the_default_checks_their_crc32c(fs, tmp_path):
+    import shutil
+
+    from store_factory import FactoryStore
+
+    fs = FactoryStore(shutil.copytree(fs.path, tmp_path / "c.zarr"), fs.objects)
+    want = compute_stats(fs.open(), "y8p4", deep=False)
     # garbage of the same size (deleting them would now be reported as broken objects): any
     # read of these shards would fail its checksum
     for name in ("views/points", "views/grasps", "views/camera_pose", "grasps/pose"):
         for f in (fs.path / name / "c").rglob("*"):
             if f.is_file():
                 f.write_bytes(bytes(255 - b for b in f.read_bytes()))
-    got = compute_stats(fs.open(), "y8p4")
-    assert got == want
+    got = compute_stats(fs.open(), "y8p4", deep=False)
+    assert got == want  # sizes only: nothing of these shards read
+    deep = compute_stats(fs.open(), "y8p4")  # the default: each listed file's crc32c
+    assert {b["index"] for b in deep["broken"]} == set(np.flatnonzero(fs.open().done).tolist())
+    assert all("crc32c" in b["problem"] for b in deep["broken"])
 
 
 def test_empty_store_has_no_medians(tmp_path):
@@ -131,3 +139,29 @@ def test_cli_plot_without_labels_and_bad_inputs(fs, tmp_path):
     assert r.exit_code == 2 and "yaw bins (--ny)" in r.output
     r = CliRunner().invoke(cli(), [str(tmp_path / "nothing.zarr")])
     assert r.exit_code == 2 and "no zarr store here" in r.output
+
+
+def test_full_views_are_counted_and_ticks_sit_on_bin_edges(fs, tmp_path):
+    s = compute_stats(fs.open(), "y8p4")
+    n = np.concatenate([fs.open().views(i).n_points for i in fs.data])
+    assert s["views"]["full"] == int((n == 64).sum()) and s["views"]["points_max"] == 64
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from acbins.viz.plots import bin_degree_axes
+
+    for ny, n_p in ((16, 8), (8, 4), (12, 3)):
+        fig = Figure()
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
+        ax.imshow(np.zeros((n_p, ny)), extent=(0, 360, 180, 0), aspect="auto")
+        bin_degree_axes(ax, ny, n_p)
+        edges = set(np.round(np.linspace(0, 360, ny + 1), 9))
+        assert set(np.round(ax.get_xticks(), 9)) <= edges  # every label on an edge
+        marked = set(np.round(ax.get_xticks(minor=True), 9)) | set(np.round(ax.get_xticks(), 9))
+        assert marked == edges  # every edge marked (matplotlib drops minors under majors)
+        assert len(ax.get_xticks()) <= 9
+        fig.canvas.draw()
+        labels = [t.get_text() for t in ax.get_xticklabels()]
+        assert all("." not in t for t in labels if t), labels  # 0, 45, 90: whole degrees
