@@ -102,3 +102,18 @@ def test_method_curves_and_the_report_section_give_draws_per_grasp():
     assert rows["graspnet[y8p4]/pca"]["runs"] == 1
     md = "\n".join(budget_markdown(res))
     assert "| graspnet[y8p4]/pca | 1 | 4.0 | 8.0 |" in md and "## Equal budgets" in md
+
+
+def test_draw_order_interleaves_bins_asked_in_blocks():
+    asked = np.array([5, 5, 5, 9, 9, 9])  # PCA: +v2's bin for the first half, -v2's after
+    assert Bu.draw_order(asked).tolist() == [0, 3, 1, 4, 2, 5]
+    assert Bu.draw_order(np.array([7, 7, 7])).tolist() == [0, 1, 2]  # one bin: unchanged
+    assert Bu.draw_order(np.array([1, 2, 2, 2])).tolist() == [0, 1, 2, 3]
+    # two targets, one per bin, each covered by every sample asked its bin: in draw order
+    # the block layout would cover bin 9's target only after half the draws
+    targets = _poses(np.array([0.0, 0.5]))
+    samples = _poses(np.where(asked == 5, 0.0, 0.5))
+    o = Bu.draw_order(asked)
+    keep = np.ones(6, dtype=bool)
+    rec = Bu.trial_budget(targets, samples[o], keep, keep, draw_budgets=(2,), kept_budgets=(2,))
+    assert rec["curves"]["coverage_draws"] == [1.0] == rec["curves"]["coverage_kept"]

@@ -8,6 +8,9 @@ draws in **draw order** (the order the method produced them), so the first ``d``
 ``d``-draw run of the method and the draws up to its ``k``-th kept sample are the cheapest run
 that keeps ``k``:
 
+Samples asked several bins in blocks are put in :func:`draw_order` first (interleaved across
+their bins), so a prefix is a smaller run of the method.
+
 * ``coverage@d draws``: fraction of the trial's targets covered by a kept sample among the
   first ``d`` draws; NaN when the trial has fewer than ``d`` draws (not measured there);
 * ``coverage@k kept``: the same over the draws up to the ``k``-th kept one; NaN when the trial
@@ -42,6 +45,24 @@ SCALARS = (
     *(f"coverage_d{d}" for d in STATED_DRAWS), *(f"success_coverage_d{d}" for d in STATED_DRAWS),
     *(f"coverage_k{k}" for k in STATED_KEPT), *(f"success_coverage_k{k}" for k in STATED_KEPT),
 )  # fmt: skip
+
+
+def draw_order(asked: np.ndarray) -> np.ndarray:
+    """The order in which a method's samples count as draws for the budget curves: its samples
+    interleaved across the bins asked of them (the first of each bin, then the second of
+    each, ...), stable within a bin. A method asked several bins in blocks (GoNet's PCA
+    selection asks +v2's bin for the first half, -v2's for the second) would otherwise reach
+    the second bin only after half its draws, so a prefix would not be a smaller run of the
+    method; samples asked one bin (or none, ``asked`` all equal) keep their order."""
+    asked = np.asarray(asked, dtype=np.int64)
+    if len(asked) == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.argsort(asked, kind="stable")
+    sorted_bins = asked[order]
+    starts = np.r_[0, np.flatnonzero(np.diff(sorted_bins)) + 1]
+    rank = np.empty(len(asked), dtype=np.int64)
+    rank[order] = np.arange(len(asked)) - np.repeat(starts, np.diff(np.r_[starts, len(asked)]))
+    return np.lexsort((np.arange(len(asked)), rank))  # by rank in its bin, then draw index
 
 
 def first_cover(
@@ -193,6 +214,7 @@ __all__ = [
     "STATED_KEPT",
     "coverage_at_draws",
     "coverage_at_kept",
+    "draw_order",
     "first_cover",
     "method_curves",
     "trial_budget",

@@ -598,13 +598,16 @@ def _evaluate_view(
     def constrained(method, spec, poses, asked, targets, uniq, seed) -> None:
         """A method asked bin ``asked[j]`` of sample ``j``: kept when it lands there."""
         kept = spec.flat(spec.label_poses(poses)) == asked
-        record(method, poses, kept, verdicts(poses, kept), scored(poses, kept), targets,
-               uniq, asked)  # fmt: skip
+        ok = verdicts(poses, kept)
+        o = Bu.draw_order(asked)  # budget prefixes: interleaved across the asked bins
+        record(method, poses, kept, ok, scored(poses, kept), targets, uniq, asked,
+               stream=(poses[o], kept[o], ok[o]))  # fmt: skip
         if refine:
             r = refined(poses, kept, seed)
             kept_r = kept & (spec.flat(spec.label_poses(r)) == asked)
-            record(f"{method}+refine", r, kept_r, verdicts(r, kept_r), scored(r, kept_r),
-                   targets, uniq, asked)  # fmt: skip
+            ok_r = verdicts(r, kept_r)
+            record(f"{method}+refine", r, kept_r, ok_r, scored(r, kept_r), targets, uniq,
+                   asked, stream=(r[o], kept_r[o], ok_r[o]))  # fmt: skip
 
     refine = cfg.refine_steps > 0
     every = np.ones(n, dtype=bool)
