@@ -5,7 +5,8 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator
-from typing import Annotated
+from enum import StrEnum
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -18,11 +19,14 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from acbins.conventions import DEFAULT_RESOLUTION
 from acbins.progress import Progress as ProgressCallback
 
 console = Console(stderr=True)
 
-# The --ny/--np options of every command that takes a bin resolution (acbins.bins.BinSpec).
+# The --ny/--np options of every command that takes a bin resolution: ``ny: NyOption =
+# DEFAULT_NY, np_: NpOption = DEFAULT_NP``, read once as a BinSpec by bin_spec_option.
+DEFAULT_NY, DEFAULT_NP = DEFAULT_RESOLUTION
 NY_HELP = "Yaw bins over [0, 2pi), 1-255 (with --np: the resolution, as labels/y{ny}p{np})."
 NP_HELP = "Pitch bins over [0, pi], 1-255."
 NyOption = Annotated[int, typer.Option("--ny", help=NY_HELP)]
@@ -70,8 +74,29 @@ def progress_callback(description: str, disable: bool = False) -> Iterator[Progr
             bar.stop()
 
 
+def choice_option(choices: type[StrEnum], flag: str, help: str, **kwargs: Any) -> Any:
+    """A ``typer.Option`` of one of the names of ``choices`` (an Enum), listed in ``--help`` as
+    ``[a|b]``; anything else is refused as ``FLAG must be one of a, b, got 'x'`` (exit code 2).
+    The command receives the Enum member."""
+    names = [c.value for c in choices]
+
+    def parse(value: Any) -> StrEnum:
+        if isinstance(value, choices):
+            return value
+        try:
+            return choices(value)
+        except ValueError:
+            raise typer.BadParameter(
+                f"{flag} must be one of {', '.join(names)}, got {value!r}"
+            ) from None
+
+    return typer.Option(flag, parser=parse, metavar="[" + "|".join(names) + "]", help=help,
+                        **kwargs)  # fmt: skip
+
+
 def bin_spec_option(ny: int, np_: int):
-    """The ``--ny/--np`` options as a :class:`acbins.bins.BinSpec`, or typer's usage error."""
+    """The ``--ny/--np`` options as a :class:`acbins.bins.BinSpec`, or typer's usage error:
+    the one place a command turns them into the value it passes on."""
     import typer
 
     from acbins.bins import BinSpec

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from acbins.bins import GROUND_TRUTH
-from acbins.evaluate import metrics as M
 from acbins.evaluate.budget import SCALARS as BUDGET_SCALARS
+from acbins.model import grasp_metrics as M
 
 THRESHOLDS = np.linspace(0.0, 1.0, 51)  # score grid of the averaged success-coverage curves
 

@@ -20,7 +20,7 @@ their bins), so a prefix is a smaller run of the method.
   their inverses, **draws per in-bin grasp** and **draws per successful in-bin grasp**, from
   the mean yield over objects (a yield is finite where its inverse may not be).
 
-Coverage uses the paper's tolerances (:func:`acbins.evaluate.metrics.match_pairs`). Poses are
+Coverage uses the paper's tolerances (:func:`acbins.model.grasp_metrics.match_pairs`). Poses are
 ``(n, 4, 4)`` in one frame (the view's camera frame), metres.
 """
 
@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from acbins.evaluate import metrics as M
+from acbins.model import grasp_metrics as M
 
 # The budget grids of the curves; the stated budgets (the numbers in the claims) are on them.
 DRAW_BUDGETS = (10, 25, 50, 100, 200, 400, 800, 1600, 3200, 4800)

@@ -13,17 +13,14 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from acbins import se3
 from acbins.bins import BinSpec
-from acbins.model.evaluator import GraspEvaluator
-from acbins.sample import LoadedRun, choose_bins, resample
+from acbins.model.sample import LoadedRun, choose_bins, score_grasps
 
 STRATEGIES = ("pca", "random", "topdown", "topdown+pca")
 OBJECT_GRAVITY = np.array([0.0, 0.0, -1.0])  # objects stand on their +z (Acronym, built-in)
-SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
 # Scores are rounded to this many decimals before anything ranks them: float-level noise (the
 # chunk a grasp was scored in, another BLAS path) must not reorder samples; ties left by the
-# rounding are broken by draw order (acbins.evaluate.metrics.topk_indices: a stable sort).
+# rounding are broken by draw order (acbins.model.grasp_metrics.topk_indices: a stable sort).
 SCORE_DECIMALS = 5
 
 
@@ -51,29 +48,12 @@ def method_bins(
     return choose_bins(spec, points, strategy, n, gravity, rng)
 
 
-@torch.no_grad()
-def score_grasps(
+def scores_of(
     evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0
 ) -> np.ndarray:
-    """Evaluator success probabilities ``(M,)`` of camera-frame grasps ``poses (M, 4, 4)`` for
-    the camera-frame cloud ``points (N, 3)``; the cloud is resampled and centred as in training,
-    the grasps shifted alike, and scored in chunks of :data:`SCORE_CHUNK` (memory)."""
-    model = evaluator.model
-    if not isinstance(model, GraspEvaluator):
-        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
-    rng = np.random.default_rng(seed)
-    cloud = resample(np.asarray(points, dtype=np.float64), evaluator.n_points, rng)
-    shift = cloud.mean(axis=0)
-    device = next(model.parameters()).device
-    xyz = torch.from_numpy((cloud - shift).astype(np.float32))[None].to(device)
-    g7 = se3.pose_to_7(np.asarray(poses, dtype=np.float64))
-    g7[:, :3] -= shift
-    g7t = torch.from_numpy(g7.astype(np.float32)).to(device)
-    out = np.empty(len(g7))
-    for s in range(0, len(g7), SCORE_CHUNK):
-        logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
-        out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
-    return np.round(out, SCORE_DECIMALS)
+    """:func:`acbins.model.sample.score_grasps` rounded to :data:`SCORE_DECIMALS`: what
+    ``acbins evaluate`` ranks (top-k, the success-coverage curves)."""
+    return np.round(score_grasps(evaluator, points, poses, seed), SCORE_DECIMALS)
 
 
 def run_id(run: LoadedRun) -> str:

@@ -25,7 +25,7 @@ Methods, for every GoNet run (label: its bin resolution, e.g. ``y8p4``):
 A GoNet sample is kept when it lands in the bin asked of it; a filtered GraspNet sample when it
 lands in any bin GoNet was asked. Coverage targets are the view's successful ground-truth
 grasps (the store's, in the camera frame) in the 16 x 8 ground-truth bins that overlap an asked
-bin (:func:`acbins.evaluate.metrics.coverage_targets`). Top-k success uses a seeded subset of
+bin (:func:`acbins.model.grasp_metrics.coverage_targets`). Top-k success uses a seeded subset of
 ``topk_samples`` of the samples (i.i.d. draws, so a subset is a smaller draw), then the ``topk``
 best-scored kept ones.
 
@@ -66,11 +66,9 @@ from typing import Any
 
 import numpy as np
 import torch
-import trimesh
 
 from acbins import se3
 from acbins.evaluate import budget as Bu
-from acbins.evaluate import metrics as M
 from acbins.evaluate.aggregate import Accumulator, aggregate, trial_metrics
 from acbins.evaluate.baselines import BinMeans, bin_mean_grasps, fit_bin_means, geometric_grasps
 from acbins.evaluate.claims import SEED_FREE, seed_groups, seed_key
@@ -83,24 +81,22 @@ from acbins.evaluate.methods import (
     method_names,
     run_id,
     run_labels,
-    score_grasps,
+    scores_of,
 )
 from acbins.evaluate.refine import METHODS as REFINE_METHODS
 from acbins.evaluate.refine import refine_poses
 from acbins.evaluate.samples import TrialSamples
 from acbins.model import checkpoint
+from acbins.model import grasp_metrics as M
 from acbins.model.cvae import GraspCVAE
 from acbins.model.evaluator import GraspEvaluator
-from acbins.model.negatives import find_mesh
+from acbins.model.sample import LoadedRun, load_run, sample_grasps
 from acbins.progress import Progress
-from acbins.sample import LoadedRun, load_run, sample_grasps
 from acbins.seeds import Stream, rng_for, seed_for
+from acbins.store.meshes import MeshLookup
 from acbins.store.reader import Store, open_store
 
 MIN_POINTS = 16  # a view needs this many points for PCA and the networks to mean anything
-
-MeshLookup = Callable[[int], trimesh.Trimesh | None]
-
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -320,7 +316,7 @@ def run_evaluation(
     """Evaluate every method of ``cfg`` on its objects (see the module docstring).
 
     ``mesh_lookup(index)`` gives an object's mesh in the object frame (default
-    :func:`acbins.model.negatives.find_mesh`, through the store's source folder); an object
+    :meth:`acbins.store.reader.Store.mesh`, through the store's source folder); an object
     without one is skipped and listed in ``skipped``. ``progress(done, total, object_id)`` is
     called after each object, in the order objects finish.
 
@@ -337,7 +333,7 @@ def run_evaluation(
             " (worker processes find meshes through the store's source folder)"
         )
     store = open_store(cfg.store)
-    lookup = mesh_lookup or (lambda i: find_mesh(store, i))
+    lookup = mesh_lookup or store.mesh
     runs = _load_runs(cfg)  # in the driver too: bad runs fail before any process starts
     check_judge(cfg.judge)
     if cfg.refine not in REFINE_METHODS:
@@ -493,7 +489,7 @@ def _worker_object(i: int) -> _ObjectOutcome:
     if _WORKER is None:
         raise RuntimeError("_worker_object runs only in a process set up by _init_worker")
     ctx, store = _WORKER
-    return _object_outcome(ctx, store, i, lambda j: find_mesh(store, j))
+    return _object_outcome(ctx, store, i, store.mesh)
 
 
 # --- one object -------------------------------------------------------------------------------
@@ -585,7 +581,7 @@ def _evaluate_view(
         # only kept samples enter the curve and top-k: score those alone
         scores = np.full(len(poses), np.nan)
         if kept.any():
-            scores[kept] = score_grasps(ctx.evaluator, points, poses[kept], score_seed)
+            scores[kept] = scores_of(ctx.evaluator, points, poses[kept], score_seed)
         return scores
 
     def refined(poses: np.ndarray, kept: np.ndarray, seed: int) -> np.ndarray:
@@ -620,7 +616,7 @@ def _evaluate_view(
         gseed = seed_for(Stream.EVAL_GRASPNET, cfg.seed, rid, oid, v)
         g_all = sample_grasps(grun, points, np.zeros(n_g, dtype=np.int64), seed=gseed)["poses"]
         g = g_all[:n]
-        g_scores = score_grasps(ctx.evaluator, points, g, score_seed)
+        g_scores = scores_of(ctx.evaluator, points, g, score_seed)
         g_success = verdicts(g, every)
         record(f"graspnet{suffix}", g, every, g_success, g_scores, gt, [])
         x = {"sfx": suffix, "g": g, "scores": g_scores, "success": g_success, "all": g_all,
@@ -628,7 +624,7 @@ def _evaluate_view(
              "success_all": np.concatenate([g_success, np.zeros(n_g - n, dtype=bool)])}  # fmt: skip
         if refine:
             x["r"] = refined(g, every, gseed)
-            x["r_scores"] = score_grasps(ctx.evaluator, points, x["r"], score_seed)
+            x["r_scores"] = scores_of(ctx.evaluator, points, x["r"], score_seed)
             x["r_success"] = verdicts(x["r"], every)
             record(f"graspnet{suffix}+refine", x["r"], every, x["r_success"], x["r_scores"], gt,
                    [])  # fmt: skip

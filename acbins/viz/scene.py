@@ -6,7 +6,9 @@ view's valid points, its grasps as 4x4 poses, their success labels and their pit
 grippers are drawn as 6-DOF GraspNet's control-point wireframe (:func:`acbins.gripper.
 control_points`): base -> between the finger bases, across the finger bases, each finger to
 its tip. Colours: a bin's colour is :func:`acbins.viz.show.bin_colors`' (hue = yaw bin, shade =
-pitch bin), the same as ``acbins show``'s PNG; by success, green succeeds and red fails.
+pitch bin), the same as ``acbins show``'s PNG; by success, green succeeds and red fails. Samples
+drawn over the dataset's grasps (an ``acbins sample`` overlay, an evaluation trial's samples)
+are achromatic (black / grey / light grey, drawn thicker), since every hue is some bin's hue.
 
 Also here: reading an ``acbins sample`` output (.npz) and the trials of an ``acbins evaluate``
 report (``report.json``; it holds per-trial metrics and asked bins; the samples themselves are
@@ -24,6 +26,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import trimesh
 
 from acbins import se3
 from acbins.bins import BinSpec
@@ -39,7 +42,10 @@ ColourBy = Literal["bin", "success"]
 
 GOOD_RGB = np.array([0.10, 0.70, 0.25])  # a successful grasp / a sample kept in its bin
 BAD_RGB = np.array([0.85, 0.15, 0.15])  # a failed grasp / a sample outside its asked bin
-REJECTED_RGB = np.array([0.95, 0.62, 0.10])  # an evaluation sample outside its asked bin(s)
+# Overlay samples: no hue, so that they never read as a bin's colour (bin hues cover the circle)
+OVERLAY_OK_RGB = np.array([0.05, 0.05, 0.05])  # kept (in its bin) and succeeded: black
+OVERLAY_FAILED_RGB = np.array([0.50, 0.50, 0.50])  # kept and failed: grey
+REJECTED_RGB = np.array([0.78, 0.78, 0.78])  # outside its asked bin(s): light grey
 # wireframe: pairs of indices into [6 control points, finger-base midpoint (index 6)]
 WIRE_SEGMENTS = ((0, 6), (2, 3), (2, 4), (3, 5))
 
@@ -64,9 +70,10 @@ class ObjectInfo:
 
     @property
     def label(self) -> str:
-        """``"3: Mug_1a2b... (test)"``, with the state when the object has no data."""
+        """``"3: Mug_1a2b... (test)"``, with the state when the object has no data; a long id is
+        cut in the middle (:func:`short_id`; the index keeps labels unique)."""
         tail = "" if self.state == "done" else f" [{self.state}]"
-        return f"{self.index}: {self.id} ({self.split}){tail}"
+        return f"{self.index}: {short_id(self.id)} ({self.split}){tail}"
 
 
 def _info(store: Store, i: int, done: bool, failure) -> ObjectInfo:
@@ -128,9 +135,7 @@ def _mask(success: np.ndarray, which: SuccessFilter) -> np.ndarray:
     raise ValueError(f"success filter must be all, success or failed, got {which!r}")
 
 
-def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
-    """View ``view`` of object ``index`` as a :class:`ViewScene`; :class:`SceneError` naming
-    the store when the object failed, has no data yet or the indices are out of range."""
+def _object_with_data(store: Store, index: int) -> ObjectInfo:
     if not 0 <= int(index) < store.n_objects:
         raise SceneError(f"{store.path}: object {index} out of range [0, {store.n_objects})")
     info = object_infos_one(store, int(index))
@@ -138,6 +143,13 @@ def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
         raise SceneError(f"{store.path}: object {info.id} failed ({info.failure}); no data")
     if info.state == "pending":
         raise SceneError(f"{store.path}: object {info.id} has no data yet (no done-record)")
+    return info
+
+
+def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
+    """View ``view`` of object ``index`` as a :class:`ViewScene`; :class:`SceneError` naming
+    the store when the object failed, has no data yet or the indices are out of range."""
+    info = _object_with_data(store, index)
     if not 0 <= int(view) < store.n_views:
         raise SceneError(f"{store.path}: view {view} out of range [0, {store.n_views})")
     try:
@@ -159,6 +171,40 @@ def view_scene(store: Store, index: int, view: int, spec: BinSpec) -> ViewScene:
         label_source=source,
         camera_pose=np.asarray(v.camera_pose, dtype=np.float64),
     )
+
+
+@dataclass(frozen=True)
+class ObjectViews:
+    """Every view of one object in its object frame (metres): ``camera_poses (V, 4, 4)`` (each
+    camera in the object frame, OpenCV axes) and ``points`` (V arrays ``(n_v, 3)``: each view's
+    valid points moved into the object frame)."""
+
+    camera_poses: np.ndarray
+    points: list[np.ndarray]
+
+    @property
+    def centre(self) -> np.ndarray:
+        """The middle of the bounding box of every view's points (the origin without any)."""
+        p = [q for q in self.points if len(q)]
+        if not p:
+            return np.zeros(3)
+        a = np.concatenate(p)
+        return 0.5 * (a.min(axis=0) + a.max(axis=0))
+
+
+def object_views(store: Store, index: int) -> ObjectViews:
+    """:class:`ObjectViews` of object ``index`` (one read of its view arrays);
+    :class:`SceneError` as :func:`view_scene` when it has no data."""
+    _object_with_data(store, index)
+    try:
+        b = store.views(int(index))
+    except StoreError as e:
+        raise SceneError(str(e)) from None
+    poses = np.asarray(b.camera_pose, dtype=np.float64)
+    pts = [se3.transform_points(poses[v], np.asarray(b.points[v][: int(b.n_points[v])],
+                                                      dtype=np.float64))
+           for v in range(len(poses))]  # fmt: skip
+    return ObjectViews(poses, pts)
 
 
 # --- choosing and drawing grasps ----------------------------------------------------------------
@@ -229,6 +275,84 @@ def bin_name(spec: BinSpec, flat: int) -> str:
     iv = np.degrees(spec.intervals(int(flat)))
     cp, cy = divmod(int(flat), spec.ny)
     return f"pitch {cp} [{iv[0, 0]:.0f}-{iv[0, 1]:.0f}°), yaw {cy} [{iv[1, 0]:.0f}-{iv[1, 1]:.0f}°)"
+
+
+def degree_range(lo: float, hi: float) -> str:
+    """``"0-45°"`` of an interval in radians (whole degrees where whole, else one decimal)."""
+    a, b = np.degrees([lo, hi])
+    return f"{round(float(a), 1):g}-{round(float(b), 1):g}°"
+
+
+def bin_headers(spec: BinSpec) -> tuple[list[str], list[str]]:
+    """The grid's column (yaw bins) and row (pitch bins) headers in degrees, as ``acbins
+    show``'s grid reads: ``(["0-45°", ...], ["0-45°", ...])``."""
+    iv = np.stack([spec.intervals(f) for f in range(spec.n_bins)])  # (n_bins, 2, 2) radians
+    yaw = [degree_range(*iv[y, 1]) for y in range(spec.ny)]
+    pitch = [degree_range(*iv[p * spec.ny, 0]) for p in range(spec.np)]
+    return yaw, pitch
+
+
+def short_id(text: str, limit: int = 30) -> str:
+    """``text`` cut to about ``limit`` characters with an ellipsis in the middle (its start and
+    its end kept: long Acronym ids differ in their hash tail)."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    tail = max(limit // 3, 4)
+    return f"{text[: limit - tail - 1]}…{text[-tail:]}"
+
+
+def legend_entries(by: ColourBy, spec: BinSpec) -> list[tuple[str, np.ndarray]]:
+    """``(text, rgb in [0, 1])`` of each colour a grasp drawing coloured ``by`` uses: by bin, one
+    entry per yaw bin (its hue at the lowest pitch bin; lower rows are paler and darker), by
+    success green and red."""
+    if by == "success":
+        return [("succeeded", GOOD_RGB), ("failed", BAD_RGB)]
+    yaw, _ = bin_headers(spec)
+    cols = bin_colors(spec)
+    return [(f"yaw {yaw[y]}", cols[y]) for y in range(spec.ny)]
+
+
+def fit_camera(
+    points: np.ndarray,
+    *,
+    yfov: float,
+    aspect: float,
+    toward: np.ndarray | None = None,
+    hidden_right: float = 0.0,
+    margin: float = 1.15,
+    up: tuple[float, float, float] = (0.0, -1.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A camera that sees all of ``points (N, 3)``: ``(eye, look_at, right)``, same frame and
+    units as the points. It looks at their bounding box's centre from the direction of
+    ``toward`` (a point, e.g. the store's camera; default the origin) at the distance where the
+    box's bounding sphere fits the vertical field ``yfov`` (radians) and the visible width: the
+    screen is ``aspect`` (width / height) wide, its right ``hidden_right`` fraction hidden
+    behind a panel, so the look-at point is moved right by half the hidden part and the object
+    sits in the middle of what is visible. ``up`` is the page's up (camera frame: -y)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        raise ValueError("no points to fit the camera to")
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    c = 0.5 * (lo + hi)
+    r = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
+    to = np.zeros(3) if toward is None else np.asarray(toward, dtype=np.float64)
+    d_dir = to - c
+    n = float(np.linalg.norm(d_dir))
+    d_dir = np.array([0.0, 0.0, -1.0]) if n < 1e-9 else d_dir / n
+    t = math.tan(0.5 * yfov)
+    vis = max(1.0 - float(hidden_right), 0.1)
+    half = min(0.5 * yfov, math.atan(t * aspect * vis))
+    dist = margin * r / math.sin(half)
+    fwd = -d_dir
+    right = np.cross(fwd, np.asarray(up, dtype=np.float64))
+    if np.linalg.norm(right) < 1e-9:
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    # half the hidden width, in tangent units at the centre's depth
+    shift = dist * t * aspect * float(hidden_right)
+    look = c + right * shift
+    return look + d_dir * dist, look, right
 
 
 # --- an `acbins sample` output ------------------------------------------------------------------
@@ -338,7 +462,8 @@ def load_trials(report: str | Path) -> list[Trial]:
 
 # --- an evaluation trial's saved samples --------------------------------------------------------
 SAMPLE_CLASSES = ("kept, succeeded", "kept, failed", "rejected")  # index = class of a sample
-SAMPLE_CLASS_RGB = np.stack([GOOD_RGB, BAD_RGB, REJECTED_RGB])
+SAMPLE_CLASS_RGB = np.stack([OVERLAY_OK_RGB, OVERLAY_FAILED_RGB, REJECTED_RGB])
+SAMPLE_CLASS_NAMES = ("black", "grey", "light grey")  # the colour of each class, for text
 
 
 @dataclass(frozen=True)
@@ -354,8 +479,8 @@ class TrialDrawing:
     counts: np.ndarray
 
     def summary(self) -> str:
-        """``"12 kept, succeeded (green), 3 kept, failed (red), 45 rejected (orange)"``."""
-        names = ("green", "red", "orange")
+        """``"12 kept, succeeded (black), 3 kept, failed (grey), 45 rejected (light grey)"``."""
+        names = SAMPLE_CLASS_NAMES
         return ", ".join(f"{int(n)} {c} ({k})" for n, c, k in
                          zip(self.counts, SAMPLE_CLASSES, names, strict=True))  # fmt: skip
 
@@ -391,3 +516,67 @@ def trial_drawing(
         colours=SAMPLE_CLASS_RGB[cls[idx]],
         counts=np.bincount(cls, minlength=3),
     )
+
+
+# --- an `acbins pick` report's scenes -----------------------------------------------------------
+@dataclass(frozen=True)
+class PickView:
+    """One orientation of an ``acbins pick`` trial, in its camera's frame (OpenCV, metres): the
+    segmented ``cloud (N, 3)`` the methods saw, the support boxes as one mesh
+    (``box_vertices``, ``box_faces``) and the object frame's pose ``object_pose (4, 4)``."""
+
+    cloud: np.ndarray
+    box_vertices: np.ndarray
+    box_faces: np.ndarray
+    object_pose: np.ndarray
+    kind: str
+
+
+class PickScenes:
+    """The ``scenes/`` folder of an ``acbins pick`` report (one ``object_NNNNN.npz`` per object:
+    ``scenes``, a JSON list of each orientation's scene in the world frame, and ``cloud{k}``,
+    its camera-frame cloud), read one file at a time."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self._cache: tuple[int, list[dict], dict[int, np.ndarray]] | None = None
+
+    def get(self, index: int, orientation: int) -> PickView | None:
+        path = self.folder / f"object_{int(index):05d}.npz"
+        if self._cache is None or self._cache[0] != index:
+            if not path.is_file():
+                return None
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    scenes = json.loads(str(z["scenes"]))
+                    clouds = {k: np.asarray(z[f"cloud{k}"]) for k in range(len(scenes))}
+            except (OSError, ValueError, KeyError) as e:
+                raise SourceError(path, f"not an acbins pick scenes file: {e!r}") from None
+            self._cache = (int(index), scenes, clouds)
+        _, scenes, clouds = self._cache
+        if not 0 <= orientation < len(scenes):
+            return None
+        sc = scenes[orientation]
+        inv = np.linalg.inv(np.asarray(sc["camera_pose"], dtype=np.float64))
+        verts, faces = [], []
+        for b in sc["boxes"]:
+            T = np.eye(4)
+            T[:3, 3] = b["centre"]
+            m = trimesh.creation.box(b["extents"], T)
+            faces.append(np.asarray(m.faces) + sum(len(v) for v in verts))
+            verts.append(np.asarray(m.vertices) @ inv[:3, :3].T + inv[:3, 3])
+        return PickView(
+            clouds[orientation].astype(np.float32),
+            np.concatenate(verts).astype(np.float32) if verts else np.zeros((0, 3), np.float32),
+            np.concatenate(faces) if faces else np.zeros((0, 3), np.int64),
+            inv @ np.asarray(sc["object_pose"], dtype=np.float64), str(sc["kind"]),
+        )
+
+
+def open_pick_scenes(report: str | Path) -> PickScenes | None:
+    """The scenes of an ``acbins pick`` output (its folder or ``report.json``), None for a
+    report without them (an ``acbins evaluate`` one)."""
+    folder = Path(report)
+    if folder.suffix == ".json":
+        folder = folder.parent
+    return PickScenes(folder / "scenes") if (folder / "scenes").is_dir() else None

@@ -6,7 +6,8 @@ are drawn from N(0, I) and decoded in the asked bin(s); the grasps are shifted b
 output is in the input's camera frame. Bin selection (GoNet): ``pca`` takes the bins of +v2
 then -v2 (the cloud's second principal axis; half the samples each), ``topdown`` the bin of the
 gravity direction, ``random`` one bin drawn uniformly, ``P,Y`` the bin ``[c_pitch, c_yaw]``.
-An evaluator run, when given, scores each grasp (success probability).
+An evaluator run, when given, scores each grasp (success probability; :func:`score_grasps`
+scores any grasps of a cloud).
 """
 
 from __future__ import annotations
@@ -19,12 +20,13 @@ import torch
 
 from acbins import se3
 from acbins.bins import BinSpec
-from acbins.errors import SourceError
+from acbins.errors import SourceError, UsageError
 from acbins.model import checkpoint
 from acbins.model.cvae import GraspCVAE, ModelConfig, build_model
 from acbins.model.evaluator import GraspEvaluator
 
 DEFAULT_GRAVITY = (0.0, 1.0, 0.0)  # OpenCV camera, level: +y is down
+SCORE_CHUNK = 64  # grasps per evaluator forward pass (each grasp carries its own cloud)
 
 
 @dataclass
@@ -92,9 +94,12 @@ def load_run(run: str | Path, device: str | torch.device = "cpu") -> LoadedRun:
 
 def parse_gravity(text: str | None) -> np.ndarray:
     """``"X,Y,Z"`` -> unit gravity ``(3,)`` in the camera frame (default: +y, a level camera)."""
-    g = np.asarray(DEFAULT_GRAVITY if text is None else [float(v) for v in text.split(",")])
+    try:
+        g = np.asarray(DEFAULT_GRAVITY if text is None else [float(v) for v in text.split(",")])
+    except ValueError:
+        g = np.zeros(0)
     if g.shape != (3,) or not np.isfinite(g).all() or np.linalg.norm(g) == 0:
-        raise ValueError(f"gravity must be three numbers X,Y,Z, not all zero; got {text!r}")
+        raise UsageError(f"gravity must be three numbers X,Y,Z, not all zero; got {text!r}")
     return g / np.linalg.norm(g)
 
 
@@ -120,8 +125,12 @@ def choose_bins(
     try:
         p, y = (int(v) for v in how.split(","))
     except ValueError:
-        raise ValueError(f"--bins must be pca, topdown, random or P,Y; got {how!r}") from None
-    return np.full(n, int(spec.flat(np.array([p, y]))), dtype=np.int64)
+        raise UsageError(f"--bins must be pca, topdown, random or P,Y; got {how!r}") from None
+    try:
+        flat = int(spec.flat(np.array([p, y])))
+    except ValueError as e:  # outside the run's bins
+        raise UsageError(f"--bins {how}: {e}") from None
+    return np.full(n, flat, dtype=np.int64)
 
 
 def resample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -172,3 +181,37 @@ def sample_grasps(
         "in_bin": spec.flat(label) == bins,
         "scores": scores,
     }
+
+
+def save_samples(path: str | Path, run: LoadedRun, samples: dict[str, np.ndarray]) -> Path:
+    """Write :func:`sample_grasps`' output to the ``.npz`` at ``path`` (folders made), with the
+    run's resolution as ``spec`` (``y8p4``): what ``acbins view --sample`` reads."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, spec=run.spec.name, **samples)
+    return path
+
+
+@torch.no_grad()
+def score_grasps(
+    evaluator: LoadedRun, points: np.ndarray, poses: np.ndarray, seed: int = 0
+) -> np.ndarray:
+    """Evaluator success probabilities ``(M,)`` of camera-frame grasps ``poses (M, 4, 4)`` for
+    the camera-frame cloud ``points (N, 3)``; the cloud is resampled and centred as in training,
+    the grasps shifted alike, and scored in chunks of :data:`SCORE_CHUNK` (memory)."""
+    model = evaluator.model
+    if not isinstance(model, GraspEvaluator):
+        raise ValueError(f"{evaluator.checkpoint} is not an evaluator run")
+    rng = np.random.default_rng(seed)
+    cloud = resample(np.asarray(points, dtype=np.float64), evaluator.n_points, rng)
+    shift = cloud.mean(axis=0)
+    device = next(model.parameters()).device
+    xyz = torch.from_numpy((cloud - shift).astype(np.float32))[None].to(device)
+    g7 = se3.pose_to_7(np.asarray(poses, dtype=np.float64))
+    g7[:, :3] -= shift
+    g7t = torch.from_numpy(g7.astype(np.float32)).to(device)
+    out = np.empty(len(g7))
+    for s in range(0, len(g7), SCORE_CHUNK):
+        logits = model(xyz, g7t[None, s : s + SCORE_CHUNK])
+        out[s : s + SCORE_CHUNK] = torch.sigmoid(logits)[0].cpu().double().numpy()
+    return out
