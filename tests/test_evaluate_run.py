@@ -485,3 +485,16 @@ def test_the_store_finds_each_objects_source_file_and_checked_mesh(tmp_path):
     obj = tmp_path / "src" / "meshes" / "Sphere" / "2.obj"
     obj.write_text(obj.read_text() + "\n# edited\n")  # another file than the one rendered
     assert S.open(path).mesh(2) is None
+
+
+def test_heldout_kind_is_categories_only_when_no_test_category_was_trained_on():
+    from types import SimpleNamespace
+
+    def store(cats, splits):
+        return SimpleNamespace(objects=SimpleNamespace(category=np.array(cats),
+                                                       split=np.array(splits)))  # fmt: skip
+
+    by_object = store(["Mug", "Mug", "Can", "Can"], ["train", "test", "train", "test"])
+    assert R.heldout_kind(by_object, [1, 3]) == "objects"
+    by_category = store(["Mug", "Mug", "Can", "Can"], ["train", "train", "test", "test"])
+    assert R.heldout_kind(by_category, [2, 3]) == "categories"
