@@ -78,7 +78,12 @@ def test_seed_groups_pool_runs_of_one_resolution_and_graspnet_seeds():
     g = C.groups(ms)
     assert g["gonet[y8p4]/pca"] == ["gonet[y8p4]/pca", "gonet[y8p4#2]/pca"]
     assert g["graspnet"] == ["graspnet", "graspnet#2"]
-    assert len(g["graspnet[y8p4]/pca"]) == 4  # each GraspNet seed filtered to each GoNet's bins
+    # each GraspNet run once: its filtered rows do not repeat under every GoNet run (issue 25)
+    assert g["graspnet[y8p4]/pca"] == ["graspnet[y8p4]/pca", "graspnet#2[y8p4]/pca"]
+    # a report written before issue 25 repeated them: the copies are counted once
+    old = [*ms, "graspnet[y8p4#2]/pca", "graspnet#2[y8p4#2]/pca"]
+    assert C.groups(old)["graspnet[y8p4]/pca"] == g["graspnet[y8p4]/pca"]
+    assert C.run_key("graspnet#2[y8p4#3]/random+refine") == "graspnet#2[y8p4]/random+refine"
 
 
 def _result(gap: float, n_obj: int = 12) -> EvalResult:
@@ -133,8 +138,7 @@ def test_only_runs_that_differ_in_the_seed_pool():
     g = C.groups(Mth.method_names(labels, graspnets=["", "#2"]), mapping)
     assert g["gonet[y8p4]/pca"] == ["gonet[y8p4]/pca", "gonet[y8p4#2]/pca"]
     assert g["gonet[y8p4#3]/pca"] == ["gonet[y8p4#3]/pca"]  # another model, not a seed
-    assert set(g["graspnet[y8p4]/pca"]) == {"graspnet[y8p4]/pca", "graspnet[y8p4#2]/pca",
-                                            "graspnet#2[y8p4]/pca", "graspnet#2[y8p4#2]/pca"}
+    assert g["graspnet[y8p4]/pca"] == ["graspnet[y8p4]/pca", "graspnet#2[y8p4]/pca"]
 
 
 def test_pool_ignore_pools_runs_that_differ_only_in_the_named_setting():
@@ -167,3 +171,33 @@ def test_claims_from_an_existing_report_json(tmp_path, capsys):
     assert "`y8p4#2`" in text and "**holds**" in text  # two models here, not two seeds
     (tmp_path / "bad.json").write_text("{}")
     assert main([str(tmp_path / "bad.json")]) == 2
+
+
+def test_claims_from_report_pairs_an_older_reports_runs_by_their_configs(tmp_path):
+    import json
+    import sys
+
+    from conftest import ROOT
+
+    from acbins.evaluate.report import jsonable
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from claims_from_report import main
+
+    res = _result(0.08)
+    res.runs.update(gonet={"y8p4": "runs/g0/last.pt", "y8p4#2": "runs/g1/last.pt"},
+                    graspnet="runs/n1/last.pt", graspnet_seeds=["runs/n0/last.pt"],
+                    seed_groups={"y8p4": "y8p4", "y8p4#2": "y8p4"})  # fmt: skip
+    res.methods = [*res.methods, "graspnet#2"]
+    for o, v in res.per_object["graspnet"].items():
+        res.per_object.setdefault("graspnet#2", {})[o] = dict(v)
+    for name, seed in (("g0", 0), ("g1", 1), ("n0", 0), ("n1", 1)):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        (tmp_path / "runs" / name / "config.json").write_text(json.dumps({"train": {"seed": seed}}))
+    (tmp_path / "report.json").write_text(json.dumps(jsonable(res.as_dict())))
+    out = tmp_path / "c.md"
+    assert main([str(tmp_path / "report.json"), "--out", str(out)]) == 0
+    assert "2/2 paired" not in out.read_text()  # no seeds recorded: unpaired
+    assert main([str(tmp_path / "report.json"), "--out", str(out),
+                 "--runs-dir", str(tmp_path / "runs")]) == 0  # fmt: skip
+    assert "2/2 paired" in out.read_text()  # GoNet seed s with GraspNet seed s
