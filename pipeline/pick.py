@@ -32,6 +32,7 @@ import numpy as np
 
 from acbins import __version__
 from acbins.pipeline import engine
+from acbins.pipeline.state import write_json
 from acbins.pipeline.summary import RunSummary
 
 STATE_DIR = ".acbins-pick"
@@ -93,20 +94,6 @@ class PickSummary(RunSummary):
 def _state(out: Path) -> Path:
     return Path(out) / STATE_DIR
 
-
-def _write_json(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=_json_default))
-    os.replace(tmp, path)
-
-
-def _json_default(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(type(x).__name__)
 
 
 def object_stem(index: int) -> str:
@@ -177,10 +164,10 @@ def pick_task(task: PickTask) -> PickResult:
         clouds = folder / f".{stem}.{os.getpid()}.clouds.tmp.npz"
         np.savez_compressed(clouds, **{f"cloud{k}": c for k, c in enumerate(res.clouds)})
         os.replace(clouds, folder / f"{stem}.clouds.npz")
-        _write_json(folder / f"{stem}.json", {"object": task.id, "index": task.index,
+        write_json(folder / f"{stem}.json", {"object": task.id, "index": task.index,
                                               "rows": res.rows, "scenes": res.scenes})
         n_ok = sum(bool(r["success"]) for r in res.rows)
-        _write_json(_state(out) / "done" / f"{task.id}.json",
+        write_json(_state(out) / "done" / f"{task.id}.json",
                     {"id": task.id, "index": task.index, "trials": len(res.rows),
                      "successes": n_ok, "seconds": time.perf_counter() - t0})
         (_state(out) / "failed" / f"{task.id}.json").unlink(missing_ok=True)
@@ -189,7 +176,7 @@ def pick_task(task: PickTask) -> PickResult:
     except Exception as exc:  # one object's failure never stops the others
         err = f"{type(exc).__name__}: {exc}"
         try:
-            _write_json(_state(out) / "failed" / f"{task.id}.json",
+            write_json(_state(out) / "failed" / f"{task.id}.json",
                         {"id": task.id, "stage": stage, "error": err})
         except OSError:
             pass
@@ -216,7 +203,7 @@ def _settings_check(out: Path, job: PickJob, overwrite: bool) -> None:
         for name in ("samples", "scenes"):
             if (out / name).is_dir():
                 shutil.rmtree(out / name)
-    _write_json(path, {**mine, "code_version": __version__})
+    write_json(path, {**mine, "code_version": __version__})
 
 
 def done_ids(out: Path) -> set[str]:
@@ -276,7 +263,7 @@ def run_pick(
             for task, res, exc in engine.run_tasks(c, pick_task, tasks, keys):
                 if res is None:
                     res = PickResult(task.id, False, STAGE_PICK, f"{type(exc).__name__}: {exc}")
-                    _write_json(_state(out) / "failed" / f"{task.id}.json",
+                    write_json(_state(out) / "failed" / f"{task.id}.json",
                                 {"id": task.id, "stage": res.stage, "error": res.error})
                 if res.ok:
                     summary.done += 1

@@ -38,6 +38,7 @@ from acbins.errors import UsageError
 from acbins.grasps.judges import JUDGE_NAMES, QUALITY, JudgeName
 from acbins.outputs import foreign_entries, is_empty_dir, resolved
 from acbins.pipeline import engine
+from acbins.pipeline.state import write_json
 from acbins.pipeline.summary import RunSummary
 from acbins.sources.folder import list_grasp_files, object_id
 from acbins.store.lock import StoreLock
@@ -121,13 +122,6 @@ def _state(out: Path) -> Path:
     return out / STATE_DIR
 
 
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True))
-    os.replace(tmp, path)
-
-
 def _link(src: Path, dst: Path) -> None:
     """``dst`` -> ``src``: a hard link where possible, else a symbolic link (absolute)."""
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -181,7 +175,7 @@ def relabel_object(task: RelabelTask) -> RelabelResult:
         _write_grasp_file(Path(task.grasp_path), dst, task.settings.quality, q)
         _link(source.mesh_path, out / source.mesh_file)
         successes = int(np.count_nonzero(q["object_in_gripper"]))
-        _write_json(_state(out) / "done" / f"{task.id}.json", {
+        write_json(_state(out) / "done" / f"{task.id}.json", {
             "id": task.id, "file": dst.name, "grasps": G, "judged": k, "successes": successes,
             "quality": task.settings.quality,
         })
@@ -192,7 +186,7 @@ def relabel_object(task: RelabelTask) -> RelabelResult:
     except Exception as exc:  # one object's failure never stops the others
         err = f"{type(exc).__name__}: {exc}"
         try:
-            _write_json(_state(out) / "failed" / f"{task.id}.json",
+            write_json(_state(out) / "failed" / f"{task.id}.json",
                         {"id": task.id, "stage": stage, "error": err})
         except OSError:
             pass
@@ -322,14 +316,14 @@ def _settings_check(out: Path, settings: RelabelSettings, overwrite: bool,
             raise RelabelRefused(f"{out} was relabelled with other settings ({', '.join(diff)}); "
                                  "use another --out or --overwrite")
         if source is not None and "source" not in theirs:
-            _write_json(path, {**theirs, "source": str(resolved(source))})
+            write_json(path, {**theirs, "source": str(resolved(source))})
         return
     if overwrite and _state(out).exists():
         shutil.rmtree(_state(out))
     record = {**mine, "code_version": __version__}
     if source is not None:
         record["source"] = str(resolved(source))
-    _write_json(path, record)
+    write_json(path, record)
 
 
 def done_ids(out: Path) -> set[str]:
@@ -389,7 +383,7 @@ def _run_locked(source: Path, out: Path, settings: RelabelSettings, files: list[
                 if res is None:
                     res = RelabelResult(_task.id, False, STAGE_JUDGE,
                                         f"{type(exc).__name__}: {exc}")
-                    _write_json(_state(out) / "failed" / f"{_task.id}.json",
+                    write_json(_state(out) / "failed" / f"{_task.id}.json",
                                 {"id": _task.id, "stage": res.stage, "error": res.error})
                 if res.ok:
                     summary.done += 1
