@@ -275,6 +275,24 @@ def _contacts(scene: Scene, data: mujoco.MjData, state: np.ndarray, layout: _Lay
     return float(max(0.0, -dist.min())), touch_neg, touch_pos
 
 
+def penetration_free(
+    scene, data, poses: np.ndarray, valid: np.ndarray, layout, params, reason: np.ndarray
+) -> np.ndarray:
+    """Indices of the ``valid`` grasps whose open hand starts clear of the object; the others
+    (deeper than ``params.start_penetration``) get reason PENETRATION in ``reason``. One test
+    for every backend, run on the CPU."""
+    idx = np.flatnonzero(valid)
+    run = []
+    if idx.size:
+        states0 = _initial_states(scene, data, poses[idx], layout)
+        for k, g in enumerate(idx):
+            deepest, _, _ = _contacts(scene, data, states0[k], layout)
+            if deepest > params.start_penetration:
+                reason[g] = SimReason.PENETRATION
+            else:
+                run.append(g)
+    return np.asarray(run, int)
+
 def shake_test(
     scene: Scene,
     poses: np.ndarray,
@@ -302,17 +320,7 @@ def shake_test(
     rerun = np.zeros(G, bool)
 
     # 1. refuse grasps whose open hand starts in penetration
-    idx = np.flatnonzero(valid)
-    run = []
-    if idx.size:
-        states0 = _initial_states(scene, data, poses[idx], layout)
-        for k, g in enumerate(idx):
-            deepest, _, _ = _contacts(scene, data, states0[k], layout)
-            if deepest > params.start_penetration:
-                reason[g] = SimReason.PENETRATION
-            else:
-                run.append(g)
-    todo = np.asarray(run, int)
+    todo = penetration_free(scene, data, poses, valid, layout, params, reason)
     model = m
     for attempt in range(params.reruns + 1):
         if attempt:  # the unstable ones again, at a smaller step (the contact time constant

@@ -41,6 +41,7 @@ from acbins.sim.protocol import (
     _rest_relative,
     _rotation_angle,
     hand_trajectory,
+    penetration_free,
     phase_steps,
     shake_test,
 )
@@ -80,17 +81,7 @@ def shake_test_warp(
     motion = np.full((4, G), np.nan)
     steps = np.zeros(G, np.int64)
 
-    idx = np.flatnonzero(valid)
-    run = []
-    if idx.size:  # the penetration test on the CPU, as the CPU judge does it
-        states0 = _initial_states(scene, data, poses[idx], layout)
-        for k, g in enumerate(idx):
-            deepest, _, _ = _contacts(scene, data, states0[k], layout)
-            if deepest > params.start_penetration:
-                reason[g] = SimReason.PENETRATION
-            else:
-                run.append(g)
-    run = np.asarray(run, int)
+    run = penetration_free(scene, data, poses, valid, layout, params, reason)
     unstable = []
     with wp.ScopedDevice(device):
         for start in range(0, run.size, batch):
