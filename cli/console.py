@@ -110,3 +110,19 @@ def bin_spec_option(ny: int, np_: int):
 def fmt_rate(x: float) -> str:
     """A fraction as a percentage with one decimal, or '-' when undefined."""
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}%"
+
+
+MAX_LISTED = 20  # failed objects listed by a command's summary; the rest are in its output
+
+
+def print_failures(failed: list[dict[str, str]], where: str = "the output") -> None:
+    """One line per failed object (``id``, ``stage``, ``error``) of a job's summary, at most
+    :data:`MAX_LISTED`, then how many more there are and where they are recorded."""
+    from rich.markup import escape
+
+    for f in failed[:MAX_LISTED]:
+        console.print("[red]failed[/red] " + escape(f"{f['id']} ({f['stage']}): {f['error']}"),
+                      highlight=False, soft_wrap=True)
+    if len(failed) > MAX_LISTED:
+        console.print(f"... and {len(failed) - MAX_LISTED} more (all are in {where})",
+                      highlight=False)

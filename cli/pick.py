@@ -11,8 +11,6 @@ import typer
 
 from acbins.errors import EXIT_USAGE
 
-MAX_LISTED = 20
-
 
 def pick(
     store: Annotated[Path, typer.Argument(help="The acbins store whose objects are picked.")],
@@ -57,7 +55,7 @@ def pick(
     score, execute the first reachable of the best in MuJoCo with a Panda arm's reach. Writes
     report.md/json, claims.md, trials.png and what `acbins view --evaluation DIR` replays.
     Re-running the same command resumes. Exit 0: all done; 3: some objects failed; 2: refused."""
-    from acbins.cli.console import console
+    from acbins.cli.console import console, print_failures
     from acbins.pipeline.pick import PickRefused, run_pick
 
     if workers is not None and scheduler:
@@ -92,7 +90,5 @@ def pick(
         console.print(f"pick -> {s.store}: {s.objects} objects, {s.done} done, "
                       f"{len(s.failed)} failed, {s.skipped} skipped; {s.trials} trials, "
                       f"{s.successes} picked, {s.seconds:.1f} s; report {s.report}")
-        for f in s.failed[:MAX_LISTED]:
-            console.print(f"[red]failed[/red] {f['id']} ({f['stage']}): {f['error']}",
-                          highlight=False)
+        print_failures(s.failed, "its report")
     raise typer.Exit(summary.exit_code)

@@ -14,8 +14,6 @@ from acbins.cli.console import choice_option
 from acbins.errors import UsageError
 from acbins.grasps.judges import JudgeName
 
-MAX_LISTED = 20
-
 
 def relabel(
     source: Annotated[Path, typer.Argument(help="Acronym-style folder (only read).")],
@@ -59,7 +57,7 @@ def relabel(
 
     Exit status 0: every object is done. 3: some failed (recorded in DIR/.acbins-relabel/failed
     with stage and error; a re-run retries them). 2: refused."""
-    from acbins.cli.console import console
+    from acbins.cli.console import console, print_failures
     from acbins.pipeline.relabel import run_relabel
 
     if workers is not None and scheduler:
@@ -74,7 +72,5 @@ def relabel(
         console.print(f"relabel -> {s.store}: {s.objects} objects, {s.done} done, "
                       f"{len(s.failed)} failed, {s.skipped} skipped, {s.pending} pending; "
                       f"{s.grasps} grasps, {s.successes} successes, {s.seconds:.1f} s")
-        for f in s.failed[:MAX_LISTED]:
-            console.print(f"[red]failed[/red] {f['id']} ({f['stage']}): {f['error']}",
-                          highlight=False)
+        print_failures(s.failed, "its state folder")
     raise typer.Exit(summary.exit_code)
