@@ -40,7 +40,7 @@ ORACLE_NOTE = (
 PAPER = "GoNet paper"
 PAPER_CITATION = (
     "Weng, Lu, Lundell, Kragic: GoNet: An Approach-Constrained Generative Grasp Sampling "
-    "Network (arXiv 2303.07972); numbers as collected in REFERENCES.md"
+    "Network (arXiv 2303.07972), its tables as reported there"
 )
 # The paper's numbers (REFERENCES.md): real-world table picking unless said otherwise.
 PAPER_NUMBERS = {
@@ -174,8 +174,8 @@ def _ablation_markdown(abl: dict[str, Any]) -> list[str]:
         "",
         "## Resolution ablation",
         "",
-        f"GoNet per bin resolution (`yYpP`: Y yaw x P pitch bins). Paper ({PAPER}, "
-        f"REFERENCES.md): {PAPER_ABLATION}.",
+        f"GoNet per bin resolution (`yYpP`: Y yaw x P pitch bins). Paper ({PAPER_CITATION}): "
+        f"{PAPER_ABLATION}.",
     ]
     heads = ["run", "yaw x pitch", "bins", "studied in paper"] + [h for _, h in ABLATION_COLUMNS]
     for strategy, rows in abl["strategies"].items():
