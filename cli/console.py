@@ -126,3 +126,8 @@ def print_failures(failed: list[dict[str, str]], where: str = "the output") -> N
     if len(failed) > MAX_LISTED:
         console.print(f"... and {len(failed) - MAX_LISTED} more (all are in {where})",
                       highlight=False)
+
+
+def count(n: int, noun: str) -> str:
+    """``"1 object"``, ``"3 objects"``: a count with its noun in the right number."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"

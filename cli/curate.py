@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option, count
 from acbins.curate.split import SplitBy
 
 Workers = Annotated[
@@ -52,7 +52,7 @@ def _report(s, json_: bool) -> None:
         return
     b, a = step.counts_before, step.counts_after
     console.print(
-        f"{s.path}: {step.operation}: {a.objects} objects ({a.done} done, "
+        f"{s.path}: {step.operation}: {count(a.objects, 'object')} ({a.done} done, "
         f"{a.views_with_points} views with points) from {b.objects} ({b.done} done, "
         f"{b.views_with_points} views with points); {s.linked} shard files linked, "
         f"{s.copied} copied, {s.rewritten} objects rewritten, in {s.seconds:.1f} s",

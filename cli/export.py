@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import choice_option
+from acbins.cli.console import choice_option, count
 from acbins.cli.curate import Json, Scheduler
 from acbins.curate.formats import ExportFormat
 
@@ -59,7 +59,8 @@ def export(
         ))
         return
     console.print(
-        f"{s.path}: {s.views} views of {s.objects} objects in {s.shards} {s.format} shards "
+        f"{s.path}: {count(s.views, 'view')} of {count(s.objects, 'object')} in "
+        f"{count(s.shards, s.format + ' shard')} "
         f"({s.bytes / 1e6:.1f} MB) in {s.seconds:.1f} s ({s.views_per_s:.0f} views/s)",
         highlight=False,
         soft_wrap=True,

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, count
 from acbins.errors import UsageError
 
 
@@ -70,7 +70,7 @@ def label(
             console.print(f"labels/{s.spec}: all {s.skipped} rendered objects already labelled")
         else:
             console.print(
-                f"labels/{s.spec}: {s.labelled} objects labelled ({s.labels:,} grasps, "
+                f"labels/{s.spec}: {count(s.labelled, 'object')} labelled ({s.labels:,} grasps, "
                 f"{s.labels_per_s / 1e6:.1f} M labels/s, {s.engine} x {s.workers or '?'}), "
                 f"{s.skipped} already done, {s.not_rendered} not rendered (failed)",
                 highlight=False,

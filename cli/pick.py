@@ -55,7 +55,7 @@ def pick(
     score, execute the first reachable of the best in MuJoCo with a Panda arm's reach. Writes
     report.md/json, claims.md, trials.png and what `acbins view --evaluation DIR` replays.
     Re-running the same command resumes. Exit 0: all done; 3: some objects failed; 2: refused."""
-    from acbins.cli.console import console, print_failures
+    from acbins.cli.console import console, count, print_failures
     from acbins.pipeline.pick import PickRefused, run_pick
 
     if workers is not None and scheduler:
@@ -87,7 +87,7 @@ def pick(
         typer.echo(json.dumps(d, indent=2))
     else:
         s = summary
-        console.print(f"pick -> {s.store}: {s.objects} objects, {s.done} done, "
+        console.print(f"pick -> {s.store}: {count(s.objects, 'object')}, {s.done} done, "
                       f"{len(s.failed)} failed, {s.skipped} skipped; {s.trials} trials, "
                       f"{s.successes} picked, {s.seconds:.1f} s; report {s.report}")
         print_failures(s.failed, "its report")

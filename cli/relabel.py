@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import choice_option
+from acbins.cli.console import choice_option, count
 from acbins.errors import UsageError
 from acbins.grasps.judges import JudgeName
 
@@ -69,7 +69,7 @@ def relabel(
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:
         s = summary
-        console.print(f"relabel -> {s.store}: {s.objects} objects, {s.done} done, "
+        console.print(f"relabel -> {s.store}: {count(s.objects, 'object')}, {s.done} done, "
                       f"{len(s.failed)} failed, {s.skipped} skipped, {s.pending} pending; "
                       f"{s.grasps} grasps, {s.successes} successes, {s.seconds:.1f} s")
         print_failures(s.failed, "its state folder")

@@ -9,7 +9,7 @@ from typing import Any
 
 import typer
 
-from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, count
 
 
 def _fmt(x: float | int | None, digits: int = 1) -> str:
@@ -28,7 +28,7 @@ def _print(s: dict[str, Any]) -> None:
     c = s["counts"]
     con.print(
         f"[bold]{s['store']}[/bold]  format {s['format_version']}  "
-        f"{c['objects']} objects x {c['views']} views, {c['grasps']} grasps, "
+        f"{count(c['objects'], 'object')} x {count(c['views'], 'view')}, {c['grasps']} grasps, "
         f"{c['points']} points"
     )
     t = Table(title="objects", show_header=True)

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import choice_option
+from acbins.cli.console import choice_option, count
 from acbins.grasps.judges import JudgeName
 
 
@@ -118,7 +118,7 @@ def synth(
         f = report.success_fractions
         seconds = sum(o.seconds for o in report.objects) / len(report.objects)
         console.print(
-            f"{len(report.objects)} objects written; success fraction median "
+            f"{count(len(report.objects), 'object')} written; success fraction median "
             f"{float(np.median(f)):.1%} (min {f.min():.1%}, max {f.max():.1%}); "
             f"{seconds:.2f} s per object",
             highlight=False,

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option
+from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option, count
 from acbins.model.choices import KLScheduleKind, SelectBy
 from acbins.model.config import TrainConfig
 
@@ -198,7 +198,7 @@ def train(
         console.print(f"[yellow]warning:[/yellow] {trainer.sets.warning}", highlight=False)
     console.print(
         f"device {trainer.device}; {len(trainer.train_set)} train views, "
-        f"{len(trainer.val_set)} validation views ({len(trainer.sets.validation)} objects "
+        f"{len(trainer.val_set)} validation views ({count(len(trainer.sets.validation), 'object')} "
         f"from the {trainer.sets.validation_from} split); "
         f"{sum(p.numel() for p in trainer.model.parameters()):,} parameters"
         + (f"; resumed at epoch {trainer.epoch}, step {trainer.step}" if resume else "")

@@ -23,3 +23,8 @@ def test_the_bar_starts_and_stops_with_the_reports():
     assert "render" in cap.get() and "4/4" in cap.get()
     with C.progress_callback("label", disable=True) as none:
         assert none is None
+
+
+def test_counts_take_the_noun_in_the_right_number():
+    assert C.count(1, "object") == "1 object"
+    assert [C.count(n, "view") for n in (0, 2)] == ["0 views", "2 views"]
