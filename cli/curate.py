@@ -13,7 +13,15 @@ from typing import Annotated
 
 import typer
 
-from acbins.cli.console import DEFAULT_NP, DEFAULT_NY, NpOption, NyOption, choice_option, count
+from acbins.cli.console import (
+    DEFAULT_NP,
+    DEFAULT_NY,
+    NpOption,
+    NyOption,
+    choice_option,
+    console,
+    count,
+)
 from acbins.curate.split import SplitBy
 
 Workers = Annotated[
@@ -174,6 +182,30 @@ def split(
 
     s = split_store(store, test=test, by=by.value, seed=seed, out=out)
     _report(s, json_)
+    if not json_:
+        _print_test_objects(s.path)
+
+
+def _print_test_objects(path: Path) -> None:
+    """Which objects went to the test split (the first 20; `acbins ls` lists them all)."""
+    from rich.markup import escape
+
+    from acbins.store import open_store
+
+    t = open_store(path).objects
+    test = [(str(i), str(c)) for i, c, sp in zip(t.id, t.category, t.split, strict=True)
+            if str(sp) == "test"]
+    cats = sorted({c for _, c in test})
+    console.print(
+        f"test split: {count(len(test), 'object')} of {len(t)}, categories "
+        + escape(", ".join(cats)),
+        highlight=False, soft_wrap=True,
+    )
+    for oid, _ in test[:20]:
+        console.print("  " + escape(oid), highlight=False, soft_wrap=True)
+    if len(test) > 20:
+        console.print(f"  ... and {len(test) - 20} more: acbins ls {path} --split test",
+                      highlight=False, soft_wrap=True)
 
 
 def merge(

@@ -77,4 +77,9 @@ def label(
             )
         for f in s.failed:
             console.print(f"[red]failed[/red] {f.index} {f.id}: {f.error}", highlight=False)
+        console.print(
+            f"next: acbins stats {store} --ny {spec.ny} --np {spec.np}; acbins view {store}; "
+            f"acbins train {store} --model gonet --ny {spec.ny} --np {spec.np} --out RUN",
+            highlight=False, soft_wrap=True,
+        )
     raise typer.Exit(s.exit_code)

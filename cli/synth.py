@@ -123,6 +123,8 @@ def synth(
             f"{seconds:.2f} s per object",
             highlight=False,
         )
+        console.print(f"next: acbins render {out} --out {out}.zarr", highlight=False,
+                      soft_wrap=True)
     if report.failures:
         failed = Table(title=f"{len(report.failures)} failed", title_style="red")
         failed.add_column("object", overflow="fold")

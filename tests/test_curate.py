@@ -265,6 +265,14 @@ def test_split_store_new_and_in_place(tmp_path):
     assert not lock_path(out).exists()  # the writer lock was taken and released
     r = runner.invoke(app, ["split", str(out), "--test", "0.2", "--by", "shape"])
     assert r.exit_code == 2 and "--by must be one of" in r.output
+    # the command says which objects went to the test split
+    r = runner.invoke(app, ["split", str(out), "--test", "0.3", "--seed", "4"],
+                      env={"COLUMNS": "200"})
+    assert r.exit_code == 0, r.output
+    now = S.open(out).objects
+    held = [str(i) for i, sp in zip(now.id, now.split, strict=True) if str(sp) == "test"]
+    assert f"test split: {len(held)} objects of {len(now)}" in r.output
+    assert all(f"  {i}" in r.output for i in held)
 
 
 # --- merge ------------------------------------------------------------------------------------

@@ -57,6 +57,7 @@ def test_render_then_label_from_the_command_line(tmp_path):
     assert (lab["labelled"], lab["not_rendered"], lab["labels"]) == (2, 1, 2 * 4 * 20)
     r = runner.invoke(app, ["label", str(out), "--ny", "4", "--np", "2"])
     assert r.exit_code == 0 and "already labelled" in r.output
+    assert f"next: acbins stats {out} --ny 4 --np 2" in " ".join(r.output.split())
     r = runner.invoke(app, ["label", str(out), "--ny", "0", "--np", "2"])
     assert r.exit_code == 2 and "yaw" in r.output
     r = runner.invoke(app, ["label", str(src), "--ny", "4", "--np", "2"])

@@ -195,6 +195,7 @@ def test_cli_writes_and_summarises(tmp_path):
     assert result.exit_code == 0, result.output
     assert len(list_grasp_files(out)) == 2
     assert "2 objects written" in result.output
+    assert f"next: acbins render {out} --out {out}.zarr" in result.output
     for f in list_grasp_files(out):
         assert f.stem in result.output  # whole ids, not cut short
     # a second run into the same folder is refused without --overwrite
