@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # `benchmarks` is not installed; run from any folder
 
 SECTIONS = [
-    "oracle", "check_labels", "physics", "coacd", "physics_warp", "physics_builtin",
-    "negatives_physics", "synth",
+    "oracle", "check_labels", "physics", "short_protocol", "coacd", "physics_warp",
+    "physics_builtin", "negatives_physics", "synth",
     "render", "pipeline", "label", "reader", "train", "durability", "curate",
 ]
 
