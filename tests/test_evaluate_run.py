@@ -20,6 +20,7 @@ from acbins import se3
 from acbins.bins import BinSpec
 from acbins.cli.app import app
 from acbins.evaluate import aggregate as A
+from acbins.evaluate import judges as J
 from acbins.evaluate import methods as Mth
 from acbins.evaluate import run as R
 from acbins.evaluate.report import ORACLE_NOTE, PAPER_ABLATION, ablation, markdown, write_report
@@ -48,10 +49,12 @@ def setup(tmp_path_factory) -> dict[str, Path]:
     return runs
 
 
-def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] = ()) -> Path:
+def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] = (),
+                       object_info: dict | None = None) -> Path:  # fmt: skip
     """A store with the factory's objects whose meshes (:func:`sphere`) are reachable through
     its Acronym-style source folder, as the default mesh lookup of worker processes needs;
-    objects in ``missing`` have no grasp file there (unreachable)."""
+    objects in ``missing`` have no grasp file there (unreachable); ``object_info``: the
+    ``object/`` group every grasp file gets."""
     src, path = root / "src", root / "sourced.zarr"
     n_views, n_grasps, n_points = 4, 30, 64
     entries, data = [], {}
@@ -62,7 +65,8 @@ def make_sourced_store(root: Path, n_objects: int = 6, missing: tuple[int, ...] 
         sphere(i).export(src / mesh_file)
         oid, category, _, split, scale = object_entry(i)
         if i not in missing:
-            write_grasp_file(src / "grasps" / f"{oid}.h5", d["pose"], d["success"], mesh_file, 1.0)
+            write_grasp_file(src / "grasps" / f"{oid}.h5", d["pose"], d["success"], mesh_file, 1.0,
+                             object_info=object_info)  # fmt: skip
         sha = hashlib.sha256((src / mesh_file).read_bytes()).hexdigest()  # Store.mesh checks it
         entries.append((oid, category, sha, split, scale))
         data[i] = d
@@ -498,3 +502,27 @@ def test_heldout_kind_is_categories_only_when_no_test_category_was_trained_on():
     assert R.heldout_kind(by_object, [1, 3]) == "objects"
     by_category = store(["Mug", "Mug", "Can", "Can"], ["train", "train", "test", "test"])
     assert R.heldout_kind(by_category, [2, 3]) == "categories"
+
+
+def test_the_physics_judge_gets_each_objects_grasp_file_properties(setup, tmp_path, monkeypatch):
+    """`evaluate --judge physics` simulates with the mass and friction the object's grasp file
+    gives, as `synth --judge physics` labelled with and the hard negatives are judged with."""
+    info = {"mass": 0.123, "com": np.zeros(3), "inertia": np.eye(3) * 1e-5, "density": 150.0,
+            "friction": 0.7}  # fmt: skip
+    store = make_sourced_store(tmp_path, n_objects=3, object_info=info)
+    seen: list = []
+
+    def fake():
+        def judge(mesh, poses, object_info=None):
+            seen.append(object_info)
+            return np.ones(len(poses), bool)
+
+        return judge
+
+    monkeypatch.setattr(J, "physics_function", fake)
+    R.run_evaluation(_cfg(setup, store=store, objects="all", views=1, samples=8,
+                          judge="physics"))  # fmt: skip
+    assert seen, "the physics judge was never called"
+    for got in seen:
+        assert got is not None and got["mass"] == pytest.approx(0.123)
+        assert got["friction"] == pytest.approx(0.7)

@@ -516,7 +516,9 @@ def _object_outcome(ctx: _Context, store: Store, i: int, lookup: MeshLookup) -> 
     if len(chosen) == 0:
         return _ObjectOutcome(oid, skipped=f"no view with at least {MIN_POINTS} points")
     out = _ObjectOutcome(oid)
-    judges = make_judges(cfg.judge, mesh)
+    # the grasp file's properties belong to the store's own mesh, not to a lookup's stand-in
+    info = store.object_info(i) if cfg.judge != "oracle" and lookup == store.mesh else None
+    judges = make_judges(cfg.judge, mesh, object_info=info)
     ok_grasps = np.asarray(store.grasps(i).success, dtype=bool)
     for v in chosen.tolist():
         cam = np.asarray(views.camera_pose[v], dtype=np.float64)

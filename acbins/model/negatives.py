@@ -177,15 +177,7 @@ class HardNegatives:
     def _object_info(self, index: int) -> dict[str, Any] | None:
         """The object's physical properties (Acronym's ``object/`` group: density, friction,
         mass, ...) from its grasp file, as ``acbins synth`` judged it with; None without one."""
-        path = self.store.source_file(index)
-        if path is None:
-            return None
-        from acbins.sources.acronym import read_grasp_file
-
-        try:
-            return dict(read_grasp_file(path).object_info) or None
-        except (OSError, ValueError):
-            return None
+        return self.store.object_info(index)
 
     def for_view(
         self,

@@ -2,7 +2,10 @@
 mesh that file names (the one lookup every caller uses, through
 :meth:`acbins.store.reader.Store.source_files`, :meth:`~acbins.store.reader.Store.source_file`
 and :meth:`~acbins.store.reader.Store.mesh`: the evaluator's hard negatives, ``acbins
-evaluate``, the viewer, ``acbins validate`` and ``acbins select --judges``).
+evaluate``, the viewer, ``acbins validate`` and ``acbins select --judges``), and the physical
+properties that file gives (:meth:`~acbins.store.reader.Store.object_info`: what the physics
+judge of ``acbins synth --judge physics``, of the hard negatives and of ``acbins evaluate --judge
+physics`` simulates with).
 
 The store records each object's id and mesh hash, and its source folder
 (``attrs.source.path``, an Acronym-style folder). The grasp file of object id X is the one
@@ -43,5 +46,17 @@ def checked_mesh(grasp_file: Path, mesh_sha256: str) -> trimesh.Trimesh | None:
         if mesh_sha256 and sha256_file(gf.mesh_path) != mesh_sha256:
             return None
         return load_mesh(gf)
+    except (OSError, ValueError):
+        return None
+
+
+def object_info(grasp_file: Path) -> dict | None:
+    """The ``object/`` group of ``grasp_file`` (Acronym's ``mass``, ``com``, ``inertia``,
+    ``density``, ``friction``; SI units, object frame); None when the file gives none or cannot
+    be read."""
+    from acbins.sources.acronym import read_grasp_file
+
+    try:
+        return dict(read_grasp_file(grasp_file).object_info) or None
     except (OSError, ValueError):
         return None

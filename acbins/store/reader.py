@@ -276,6 +276,12 @@ class Store:
             return None
         return meshes.checked_mesh(path, str(self.objects.mesh_sha256[index]))
 
+    def object_info(self, index: int) -> dict | None:
+        """Object ``index``'s physical properties from its grasp file (Acronym's ``object/``
+        group: mass, com, inertia, density, friction); None without a readable file."""
+        path = self.source_file(index)
+        return None if path is None else meshes.object_info(path)
+
     @property
     def done(self) -> np.ndarray:
         """(O,) bool: which objects have a done-record (re-read on every access)."""
