@@ -201,3 +201,45 @@ def test_claims_from_report_pairs_an_older_reports_runs_by_their_configs(tmp_pat
     assert main([str(tmp_path / "report.json"), "--out", str(out),
                  "--runs-dir", str(tmp_path / "runs")]) == 0  # fmt: skip
     assert "2/2 paired" in out.read_text()  # GoNet seed s with GraspNet seed s
+
+
+def _row(key: str, estimate: float, lo: float, hi: float, verdict: str, **kw) -> dict:
+    return {"key": key, "kind": kw.get("kind", "paper"), "resolution": "y8p4",
+            "claim": f"claim {key}", "metric": kw.get("metric", "topk_success"),
+            "stat": kw.get("stat", "diff"), "estimate": estimate, "lo": lo, "hi": hi,
+            "objects": 30, "interval": "two_level",
+            "intervals": {"two_level": {"lo": lo, "hi": hi, "n": 30}}, "verdict": verdict}
+
+
+def test_side_by_side_puts_each_cells_verdict_in_its_column():
+    phys = [_row("a", 0.05, 0.01, 0.09, "holds"), _row("b", 1.5, 1.1, 2.0, "holds", stat="ratio",
+            metric="coverage_k30", kind="fair")]  # fmt: skip
+    orac = [_row("a", -0.02, -0.06, 0.01, "inconclusive"),
+            _row("c", 0.0, -0.1, -0.01, "does not hold")]
+    lines = C.side_by_side({"physics": phys, "oracle": orac})
+    assert lines[0] == "| claim | kind | physics | oracle |"
+    body = {ln.split(" | ")[0]: ln for ln in lines[2:]}
+    assert len(body) == 3  # a, b, c: every claim of either cell once
+    a = body["| claim a (`y8p4`)"].split(" | ")
+    assert a[2] == "+5.0 pt [+1.0 pt, +9.0 pt] (n=30) two-level: **holds**"
+    assert a[3].startswith("-2.0 pt [-6.0 pt, +1.0 pt] (n=30) two-level: **inconclusive**")
+    assert "1.50x [1.10x, 2.00x]" in body["| claim b (`y8p4`)"]
+    assert body["| claim b (`y8p4`)"].endswith("| not measured |")  # no b in the oracle cell
+    assert "| not measured |" in body["| claim c (`y8p4`)"]
+
+
+def test_claims_side_by_side_script(tmp_path, capsys):
+    import json
+    import sys
+
+    from conftest import ROOT
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from claims_side_by_side import main
+
+    (tmp_path / "p.json").write_text(json.dumps({"claims": [_row("a", 0.05, 0.01, 0.09, "holds")]}))
+    assert main([f"phys={tmp_path / 'p.json'}", "--out", str(tmp_path / "s.md")]) == 0
+    assert "**holds**" in (tmp_path / "s.md").read_text()
+    (tmp_path / "bad.json").write_text("{}")
+    assert main([f"x={tmp_path / 'bad.json'}"]) == 2
+    assert "bad.json" in capsys.readouterr().err

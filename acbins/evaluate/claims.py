@@ -320,6 +320,37 @@ def markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def side_by_side(columns: dict[str, Sequence[dict[str, Any]]]) -> list[str]:
+    """One row per claim (key and GoNet label), one column per study cell (``columns``: cell
+    name -> that cell's claim rows, as :func:`claims` returns them): the estimate, the interval
+    the cell's verdict uses, its name, and the verdict; "not measured" where a cell has no such
+    claim (its metric was not measured there)."""
+    order: dict[tuple[str, str], dict[str, Any]] = {}
+    for rows in columns.values():
+        for r in rows:
+            order.setdefault((r["key"], r["resolution"]), r)
+    names = list(columns)
+    lines = ["| claim | kind | " + " | ".join(names) + " |", "|---" * (len(names) + 2) + "|"]
+    for (key, lab), first in order.items():
+        cells = []
+        for name in names:
+            r = next((x for x in columns[name] if x["key"] == key and x["resolution"] == lab),
+                     None)  # fmt: skip
+            if r is None:
+                cells.append("not measured")
+                continue
+            st, me = r["stat"], r["metric"]
+            iv = {"lo": r["lo"], "hi": r["hi"], "n": r["objects"]}
+            if r.get("intervals") and r.get("interval") in r["intervals"]:
+                iv = r["intervals"][r["interval"]]
+            used = _LEVEL_NAMES.get(r.get("interval", ""), r.get("interval", ""))
+            cells.append(f"{_fmt(st, me, r['estimate'])} {_fmt_iv(st, me, iv)} {used}: "
+                         f"**{r['verdict']}**")  # fmt: skip
+        lines.append(f"| {first['claim']} (`{lab}`) | {first.get('kind', 'paper')} | "
+                     + " | ".join(cells) + " |")  # fmt: skip
+    return lines
+
+
 def pooled_markdown(pooled: dict[str, dict[str, dict[str, float]]]) -> list[str]:
     """A table of the pooled methods' means with their 95% intervals."""
     cols = [m for m in POOLED_METRICS if any(m in v for v in pooled.values())]
@@ -348,4 +379,4 @@ def pooled_markdown(pooled: dict[str, dict[str, dict[str, float]]]) -> list[str]
 
 __all__ = ["CLAIMS", "FAIR_CLAIMS", "POOLED_METRICS", "SEED_FREE", "claims", "groups",
            "markdown", "pooled_intervals", "pooled_markdown", "run_key", "seed_group",
-           "seed_groups", "seed_key", "train_seed", "values"]  # fmt: skip
+           "seed_groups", "seed_key", "side_by_side", "train_seed", "values"]  # fmt: skip
