@@ -59,7 +59,13 @@ def rigidity_error(T: np.ndarray) -> np.ndarray:
     return np.where(finite, err, np.inf)
 
 
-def is_rigid(T: np.ndarray, atol: float = 1e-4) -> np.ndarray:
+# Largest rigidity_error of a pose taken as rigid. Acronym's own transforms are rigid to ~1e-10;
+# its older JSON files were written with fewer digits, so the tolerance is loose enough for those
+# and tight enough to catch a scaled or sheared matrix.
+RIGID_ATOL = 1e-4
+
+
+def is_rigid(T: np.ndarray, atol: float = RIGID_ATOL) -> np.ndarray:
     """Boolean ``(...)``: finite, orthonormal rotation with det +1, bottom row ``[0,0,0,1]``."""
     return rigidity_error(T) <= atol
 

@@ -30,8 +30,6 @@ from acbins.sim.decompose import DEFAULT_MAX_PIECES, DEFAULT_THRESHOLD, convex_p
 from acbins.sim.model import SceneParams, build_scene, mass_properties
 from acbins.sim.protocol import REASON_TEXT, ShakeParams, SimReason, shake_test
 
-RIGID_ATOL = 1e-4  # as acbins.sources.acronym: Acronym's own poses are rigid to ~1e-10
-
 
 @dataclass(frozen=True)
 class JudgeResult:
@@ -135,7 +133,7 @@ class PhysicsJudge:
         if poses.ndim != 3 or poses.shape[1:] != (4, 4):
             raise ValueError(f"poses must be (N, 4, 4), got {poses.shape}")
         N = poses.shape[0]
-        valid = se3.rigidity_error(poses) <= RIGID_ATOL
+        valid = se3.rigidity_error(poses) <= se3.RIGID_ATOL
         if self.scene is None:
             reason = np.where(valid, SimReason.NO_MESH, SimReason.INVALID_POSE).astype(np.uint8)
             nan = np.full(N, np.nan)

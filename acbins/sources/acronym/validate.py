@@ -9,14 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from acbins.errors import SourceError
-from acbins.se3 import rigidity_error
+from acbins.se3 import RIGID_ATOL, rigidity_error
 from acbins.sources.acronym.layout import MESH_FILE_KEY, GraspFile, _Raw
 from acbins.sources.folder import object_id
-
-# Acronym's own transforms are rigid to ~1e-10; the older JSON files were written with fewer
-# digits, so the tolerance is loose enough for those and tight enough to catch a scaled or
-# sheared matrix.
-RIGID_ATOL = 1e-4
 
 
 def _check_transforms(path: str | Path, key: str, T: np.ndarray, exc: type[Exception]) -> None:
