@@ -12,7 +12,9 @@ are paired by training seed where the report records them (``runs["ids"]``, sinc
 Every claim gets its interval at every level (acbins.evaluate.design) and the verdict of the
 one that matches the question: two-level, or categories with ``--held-out categories`` (the
 report's own ``heldout`` by default). Reports with equal-budget records (issue 25) also get
-that section.
+that section, recomputed from their trials' records (acbins.evaluate.budget.method_curves), so
+a report gets the current rules of that aggregation; ``--budget-plot PATH`` redraws its
+``budget.png`` from them.
 """
 
 from __future__ import annotations
@@ -45,10 +47,11 @@ def _ids_from_configs(runs: dict, runs_dir: Path) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from acbins.evaluate import budget as Bu
     from acbins.evaluate import claims as C
     from acbins.evaluate.design import LEVELS, compare
     from acbins.evaluate.intervals import verdict
-    from acbins.evaluate.report import budget_markdown, judge_note
+    from acbins.evaluate.report import budget_markdown, budget_plot, judge_note
     from acbins.evaluate.run import EvalResult
     from acbins.seeds import Stream, rng_for
 
@@ -60,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="also: pooled method A minus B on METRIC, every interval")  # fmt: skip
     ap.add_argument("--held-out", choices=("objects", "categories"), default=None,
                     help="what the test objects are held out by (default: the report's)")
+    ap.add_argument("--budget-plot", type=Path, default=None,
+                    help="also redraw the equal-budget curves (budget.png) here")
     ap.add_argument("--runs-dir", type=Path, default=None,
                     help="reports before issue 25 record no training seeds: read each run's "
                     "seed from DIR/<its folder name>/config.json (pairs runs by seed)")
@@ -70,8 +75,11 @@ def main(argv: list[str] | None = None) -> int:
         runs.setdefault("seed_groups", {lab: lab for lab in runs.get("gonet", {})})
         if "ids" not in runs and args.runs_dir is not None:
             runs["ids"] = _ids_from_configs(runs, args.runs_dir)
+        trials = doc.get("trials") or []
+        budget = (Bu.method_curves(trials, doc["methods"])
+                  if any(t.get("budget") for t in trials) else doc.get("budget") or {})
         res = EvalResult(config=doc["config"], runs=runs, methods=doc["methods"],
-                         per_object=doc["per_object"], budget=doc.get("budget") or {},
+                         per_object=doc["per_object"], budget=budget,
                          categories=doc.get("categories") or {},
                          heldout=args.held_out or doc.get("heldout") or "objects")  # fmt: skip
     except (OSError, ValueError, KeyError) as e:
@@ -112,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
                          + " | ".join(cells) + f" | {ci['objects']} | {ci['runs_a']}/"
                          f"{ci['runs_b']}{' paired' if ci['paired'] else ''} | "
                          f"{verdict(used['lo'], used['hi'], 0.0, strict=True)} |")  # fmt: skip
+    if args.budget_plot is not None and budget_plot(res, args.budget_plot) is None:
+        print(f"{args.report}: no equal-budget records to plot", file=sys.stderr)
     text = "\n".join(lines) + "\n"
     if args.out is not None:
         args.out.write_text(text)

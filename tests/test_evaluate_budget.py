@@ -117,3 +117,33 @@ def test_draw_order_interleaves_bins_asked_in_blocks():
     keep = np.ones(6, dtype=bool)
     rec = Bu.trial_budget(targets, samples[o], keep, keep, draw_budgets=(2,), kept_budgets=(2,))
     assert rec["curves"]["coverage_draws"] == [1.0] == rec["curves"]["coverage_kept"]
+
+
+def test_a_success_budget_some_trial_reached_unjudged_is_not_measured():
+    """With a judged subset, a trial that kept more than the judged samples by `d` draws has no
+    success-coverage there; averaging the others would keep only the trials that kept few (a
+    harder subset), so the method has none at `d` either, while coverage stays measured."""
+    targets, samples, kept, success = _toy(keep_every=4)  # 40 draws, 10 kept
+    full = Bu.trial_budget(targets, samples, kept, success)
+    judged = np.zeros(len(kept), bool)
+    judged[:12] = True  # the first 3 kept samples (draws 0, 4, 8) judged
+    part = Bu.trial_budget(targets, samples, kept, success, judged=judged)
+    trials = [{"method": "m", "object": o, "view": 0, "budget": b}
+              for o, b in (("a", full), ("b", part))]  # fmt: skip
+    rec = Bu.method_curves(trials, ["m"])["m"]
+    d10, d25 = Bu.DRAW_BUDGETS.index(10), Bu.DRAW_BUDGETS.index(25)
+    # 10 draws lie within b's judged prefix (draws 0-11): both trials count
+    assert rec["success_coverage_draws_objects"][d10] == 2
+    assert rec["success_coverage_draws"][d10] == pytest.approx(0.2)  # targets 0 and 2 of 3
+    # 25 draws hold 7 kept, 4 of them unjudged in b: not measured; coverage is
+    assert math.isnan(rec["success_coverage_draws"][d25])
+    assert rec["success_coverage_draws_objects"][d25] == 0
+    assert rec["coverage_draws"][d25] == pytest.approx(0.7)
+    assert rec["coverage_draws_objects"][d25] == 2
+    k5 = Bu.KEPT_BUDGETS.index(5)  # 5 kept: b reached it with 2 of them unjudged
+    assert math.isnan(rec["success_coverage_kept"][k5])
+    assert rec["coverage_kept"][k5] == pytest.approx(0.5)
+    # the oracle case (every kept sample judged) is unchanged
+    alone = Bu.method_curves(trials[:1], ["m"])["m"]
+    assert alone["success_coverage_draws"][d25] == pytest.approx(
+        full["curves"]["success_coverage_draws"][d25])

@@ -199,13 +199,30 @@ def _per_object(by_obj: dict[str, list[dict[str, Any]]], get: Any) -> np.ndarray
                      for recs in by_obj.values()])  # fmt: skip
 
 
+# success-coverage curve -> the coverage curve of the same budgets (where a trial reached them)
+_REACHED_BY = {"success_coverage_draws": "coverage_draws",
+               "success_coverage_kept": "coverage_kept"}  # fmt: skip
+
+
+def _unjudged(rows: Sequence[dict[str, Any]], curve: str) -> np.ndarray:
+    """Per budget of ``curve`` (a success-coverage curve): does some trial reach it (its
+    coverage measured) without its success-coverage measured (kept samples left unjudged by
+    ``--judge-subset``)? The mean over the other trials would be over those that kept few
+    samples, a harder subset, so such a budget is not measured for the method."""
+    cov = np.array([_nan(t["budget"]["curves"][_REACHED_BY[curve]]) for t in rows], float)
+    suc = np.array([_nan(t["budget"]["curves"][curve]) for t in rows], float)
+    return (np.isfinite(cov) & ~np.isfinite(suc)).any(axis=0)
+
+
 def method_curves(
     trials: Sequence[dict[str, Any]], methods: Sequence[str]
 ) -> dict[str, dict[str, Any]]:
     """Per method: each curve of :data:`CURVES` averaged over an object's trials, then over
     objects (budgets a trial did not reach left out), with ``objects_reached`` per budget, the
     grids, and the pooled draws per (successful) in-bin grasp (1 / the mean yield over
-    objects). Trials without a ``budget`` record (reports before issue 25) are skipped."""
+    objects). A success-coverage budget that some trial reached with kept samples left
+    unjudged (``--judge-subset``) is not measured (NaN, 0 objects) for the method. Trials
+    without a ``budget`` record (reports before issue 25) are skipped."""
     out: dict[str, dict[str, Any]] = {}
     for m in methods:
         rows = [t for t in trials if t["method"] == m and t.get("budget")]
@@ -219,8 +236,13 @@ def method_curves(
 
         for c in CURVES:
             per_obj = _per_object(by_obj, lambda b, c=c: b["curves"][c])
-            rec[c] = _nanmean(per_obj).tolist()
-            rec[f"{c}_objects"] = np.isfinite(per_obj).sum(axis=0).astype(int).tolist()
+            mean = _nanmean(per_obj)
+            reached = np.isfinite(per_obj).sum(axis=0)
+            if c in _REACHED_BY:  # success-coverage: only where every trial there was judged
+                unjudged = _unjudged(rows, c)
+                mean, reached = np.where(unjudged, np.nan, mean), np.where(unjudged, 0, reached)
+            rec[c] = np.asarray(mean, dtype=np.float64).tolist()
+            rec[f"{c}_objects"] = np.asarray(reached).astype(int).tolist()
         for y in ("yield", "success_yield"):
             per_obj = _per_object(by_obj, lambda b, y=y: b[y])
             mean = float(_nanmean(per_obj))
