@@ -135,7 +135,7 @@ def test_rotation_vectors_become_the_rotations_they_name():
 def test_judges_oracle_physics_and_both():
     mesh = sphere(0)
     poses = random_poses(np.random.default_rng(0), 5)
-    fake = lambda m, p: np.arange(len(p)) % 2 == 0  # noqa: E731
+    fake = lambda m, p, info: np.arange(len(p)) % 2 == 0  # noqa: E731
     o = J.make_judges("oracle", mesh)
     assert o.topk is None and o.primary(poses).dtype == bool
     p = J.make_judges("physics", mesh, physics=fake)
@@ -156,7 +156,7 @@ def test_physics_unavailable_is_refused_clearly(monkeypatch):
 
 # --- in the runner ----------------------------------------------------------------------------
 def test_run_with_baselines_refinement_and_both_judges(setup, monkeypatch):  # noqa: F811
-    monkeypatch.setattr(J, "physics_function", lambda: (lambda m, p: np.ones(len(p), bool)))
+    monkeypatch.setattr(J, "physics_function", lambda: (lambda m, p, info: np.ones(len(p), bool)))
     cfg = _cfg(setup, views=1, samples=24, topk_samples=12, topk=4, baselines=True,
                refine_steps=1, judge="both")  # fmt: skip
     res = R.run_evaluation(cfg, mesh_lookup=sphere)

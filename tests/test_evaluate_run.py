@@ -513,7 +513,7 @@ def test_the_physics_judge_gets_each_objects_grasp_file_properties(setup, tmp_pa
     seen: list = []
 
     def fake():
-        def judge(mesh, poses, object_info=None):
+        def judge(mesh, poses, object_info):
             seen.append(object_info)
             return np.ones(len(poses), bool)
 

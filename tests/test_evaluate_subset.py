@@ -85,7 +85,7 @@ class _Counting:
         self.grasps = 0
 
     def __call__(self):
-        def judge(mesh, poses):
+        def judge(mesh, poses, object_info):
             self.grasps += len(poses)
             return np.asarray(poses)[:, 2, 3] > np.median(np.asarray(poses)[:, 2, 3])
 

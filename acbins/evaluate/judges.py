@@ -54,15 +54,14 @@ Judge = Callable[[np.ndarray], np.ndarray]
 
 
 def physics_function() -> Callable[..., np.ndarray]:
-    """``f(mesh, poses, object_info=None) -> success (N,)`` of the physics judge, building one
+    """``f(mesh, poses, object_info) -> success (N,)`` of the physics judge, building one
     judge per mesh and reusing it (its scene costs ~0.3 s, a grasp ~13 ms), or
     :class:`JudgeUnavailable`. ``object_info``: the object's grasp-file properties (Acronym's
     ``object/`` group), as ``acbins synth --judge physics`` and the hard negatives use them."""
     check_available(JudgeName.physics.value)
     made: dict[int, Any] = {}
 
-    def judge(mesh: trimesh.Trimesh, poses: np.ndarray,
-              object_info: dict | None = None) -> np.ndarray:  # fmt: skip
+    def judge(mesh: trimesh.Trimesh, poses: np.ndarray, object_info: dict | None) -> np.ndarray:
         key = id(mesh)
         if key not in made:
             made.clear()  # one object at a time: keep only the current mesh's scene
@@ -95,8 +94,8 @@ def make_judges(kind: str, mesh: trimesh.Trimesh,
                 physics: Callable[..., np.ndarray] | None = None,
                 object_info: dict | None = None) -> Judges:  # fmt: skip
     """The judges of ``kind`` for ``mesh`` (object frame). ``physics``: the physics function
-    (default :func:`physics_function`; tests pass their own ``f(mesh, poses)``, called with
-    ``object_info`` only when there is one). ``object_info``: the object's grasp-file
+    (default :func:`physics_function`; tests pass their own ``f(mesh, poses, object_info)``).
+    ``object_info``: the object's grasp-file
     properties (:meth:`acbins.store.reader.Store.object_info`), which the physics judge
     simulates with (mass, centre of mass, inertia, friction, density); None: the mesh's own
     mass at Acronym's density and friction."""
@@ -109,8 +108,7 @@ def make_judges(kind: str, mesh: trimesh.Trimesh,
         poses = np.asarray(poses, dtype=np.float64)
         if len(poses) == 0:
             return np.zeros(0, dtype=bool)
-        made = fn(mesh, poses) if object_info is None else fn(mesh, poses, object_info)
-        return np.asarray(made, dtype=bool).reshape(len(poses))
+        return np.asarray(fn(mesh, poses, object_info), dtype=bool).reshape(len(poses))
 
     if kind == "physics":
         return Judges(kind, phys)

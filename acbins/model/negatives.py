@@ -142,7 +142,8 @@ class HardNegatives:
 
     def _make_fixed(self, index: int, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         oid = str(self.store.objects.id[index])
-        info = self._object_info(index)
+        # the object's grasp-file properties, as `acbins synth` judged it with (None without)
+        info = self.store.object_info(index)
         root = self.cache_dir or pool.default_root()
         key = pool.pool_key(
             mesh_sha256=str(self.store.objects.mesh_sha256[index]), object_id=oid,
@@ -173,11 +174,6 @@ class HardNegatives:
         made = poses[known], success[known]
         pool.write_pool(root, key, *made)
         return made
-
-    def _object_info(self, index: int) -> dict[str, Any] | None:
-        """The object's physical properties (Acronym's ``object/`` group: density, friction,
-        mass, ...) from its grasp file, as ``acbins synth`` judged it with; None without one."""
-        return self.store.object_info(index)
 
     def for_view(
         self,
