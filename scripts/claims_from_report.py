@@ -92,7 +92,10 @@ def main(argv: list[str] | None = None) -> int:
              judge_note(res.config), ""]  # fmt: skip
     lines += budget_markdown(res)
     lines += C.pooled_markdown(C.pooled_intervals(res, seed))
-    lines += C.markdown(C.claims(res, seed))
+    rows = C.claims(res, seed)
+    lines += C.markdown(rows)
+    if res.heldout == "categories":
+        lines += C.by_category_markdown(rows)
     if args.compare:
         lines += ["", "## Comparisons asked on the command line", "",
                   "Every interval (acbins.evaluate.design); the verdict uses the "

@@ -10,7 +10,7 @@ import pytest
 
 from acbins.evaluate import claims as C
 from acbins.evaluate import methods as Mth
-from acbins.evaluate.design import compare, pair_seeds
+from acbins.evaluate.design import by_category, compare, pair_seeds
 from acbins.evaluate.run import EvalResult
 
 T_975_2 = 4.302652729911275  # Student t, 97.5% quantile, 2 degrees of freedom
@@ -60,6 +60,28 @@ def test_the_category_bootstrap_resamples_categories():
     assert c["intervals"]["objects"]["hi"] - c["intervals"]["objects"]["lo"] < 0.15  # 30 objects
     assert math.isnan(compare(diff[None], None, np.random.default_rng(0))["intervals"][
         "categories"]["lo"])  # fmt: skip
+
+
+def test_by_category_is_the_statistic_within_each_category():
+    cats = ["A"] * 4 + ["B"] * 6
+    b = np.full((2, 10), 0.5)
+    a = b + np.repeat([0.1, -0.2], [4, 6])[None]  # +10 points in A, -20 in B, both seeds
+    a[1, 0] = np.nan  # an object missing in one run drops out of both models
+    got = by_category(a, b, cats, seeds_a=[0, 1], seeds_b=[1, 0])
+    assert list(got) == ["A", "B"]
+    assert got["A"] == {"estimate": pytest.approx(0.1), "objects": 3}
+    assert got["B"] == {"estimate": pytest.approx(-0.2), "objects": 6}
+    ratio = by_category(a + 0.5, b, cats, stat="ratio")
+    assert ratio["A"]["estimate"] == pytest.approx(1.1 / 0.5)
+    level = by_category(b, None, cats, stat="level")
+    assert level["B"]["estimate"] == pytest.approx(0.5)
+    # pairing: B's second seed is lucky on every object; paired by seed, not by position
+    b2 = np.stack([np.full(10, 0.5), np.full(10, 0.9)])
+    a2 = b2[::-1] + 0.05
+    assert by_category(a2, b2, cats, seeds_a=[1, 0], seeds_b=[0, 1])["B"]["estimate"] == \
+        pytest.approx(0.05)  # fmt: skip
+    with pytest.raises(ValueError, match="one category per object"):
+        by_category(a, b, cats[:-1])
 
 
 def test_pair_seeds():
@@ -126,6 +148,18 @@ def test_claims_count_each_run_once_pair_seeds_and_name_their_interval():
     assert cat["interval"] == "categories" and cat["intervals"]["categories"]["n"] == 2
     md = "\n".join(C.markdown(list(rows.values())))
     assert "| two-level |" in md and "3/3 paired" in md
+    # per category: GoNet's gap is the same in Mug and Bowl (every object), below 0 in both
+    bycat = cat["by_category"]
+    assert set(bycat) == {"Bowl", "Mug"} and bycat["Mug"]["objects"] == 10
+    assert bycat["Bowl"]["estimate"] == pytest.approx(-gaps.mean())
+    table = "\n".join(C.by_category_markdown(list({r["key"]: r for r in C.claims(
+        res, heldout="categories")}.values())))  # fmt: skip
+    line = next(x for x in table.splitlines() if x.startswith("| GoNet (PCA bins) above"))
+    assert "| 0 of 2 |" in line and "(10)" in line
+    line = next(x for x in table.splitlines() if x.startswith("| GoNet keeps more"))
+    assert "| 2 of 2 |" in line
+    assert "3 distinct resamples" in table and "p = 0.25" in table
+    assert C.by_category_markdown([{k: v for k, v in top.items() if k != "by_category"}]) == []
 
 
 def test_new_reports_have_one_filtered_row_per_graspnet_run():

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from acbins.evaluate.design import LEVELS, compare, matched_level
+from acbins.evaluate.design import LEVELS, by_category, compare, matched_level
 from acbins.evaluate.intervals import bootstrap_mean, verdict
 from acbins.seeds import Stream, rng_for
 
@@ -239,11 +239,11 @@ def claims(result: Any, seed: int = 0, heldout: str | None = None) -> list[dict[
                 if not _finite_any(va) or (vb is not None and not _finite_any(vb)):
                     continue
                 rng = rng_for(Stream.BOOTSTRAP, seed, key, lab)
-                c = compare(va, vb, rng, stat=stat if mb is not None else "level",
-                            seeds_a=[train_seed(result.runs, m) for m in pooled[ma]],
-                            seeds_b=None if mb is None else
-                            [train_seed(result.runs, m) for m in pooled[mb]],
-                            categories=cats)  # fmt: skip
+                how = {"stat": stat if mb is not None else "level",
+                       "seeds_a": [train_seed(result.runs, m) for m in pooled[ma]],
+                       "seeds_b": None if mb is None else
+                       [train_seed(result.runs, m) for m in pooled[mb]]}  # fmt: skip
+                c = compare(va, vb, rng, categories=cats, **how)
                 iv = c["intervals"][level]
                 strict = key in STRICT
                 rows.append({
@@ -256,6 +256,7 @@ def claims(result: Any, seed: int = 0, heldout: str | None = None) -> list[dict[
                     "verdicts": {lv: verdict(x["lo"], x["hi"], margin, strict)
                                  for lv, x in c["intervals"].items()},
                     "verdict": verdict(iv["lo"], iv["hi"], margin, strict),
+                    "by_category": by_category(va, vb, cats, **how),
                 })  # fmt: skip
     return rows
 
@@ -320,6 +321,47 @@ def markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def by_category_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The claims' estimates within each category (rows from :func:`claims`), and in how many
+    categories the estimate is on the claim's side of its margin: the section of a report on a
+    split by category. Rows without ``by_category`` (older reports) are left out."""
+    rows = [r for r in rows if r.get("by_category")]
+    if not rows:
+        return []
+    names = sorted({c for r in rows for c in r["by_category"]})
+    n = len(names)
+    lines = [
+        "",
+        "## Per category (point estimates)",
+        "",
+        f"Each claim's statistic within each of the {n} categories alone (the same runs, paired "
+        "by seed, and objects as the claim; no interval), and in how many the estimate is on the "
+        "claim's side of its margin (for \"above\", strictly). With so few categories the "
+        f"**categories** interval is a bootstrap of few units ({n} categories have only "
+        f"{math.comb(2 * n - 1, n)} distinct resamples), which tends to be too narrow for so "
+        "few; this table shows whether the categories agree. "
+        f"All {n} on one side is, as a sign test, one-sided p = {0.5 ** n:.3g}. The verdicts "
+        "above are unchanged by it.",
+        "",
+        "| claim | GoNet | margin | " + " | ".join(f"{c}" for c in names) + " | on its side |",
+        "|---" * (n + 4) + "|",
+    ]
+    for r in rows:
+        st, me, margin = r["stat"], r["metric"], r["margin"]
+        strict = r.get("strict", False)
+        cells, side = [], 0
+        for c in names:
+            x = r["by_category"].get(c)
+            est = math.nan if x is None else x["estimate"]
+            ok = math.isfinite(est) and (est > margin if strict else est >= margin)
+            side += ok
+            cells.append("-" if x is None else f"{_fmt(st, me, est)} ({x['objects']})")
+        mtxt = _fmt(st, me, margin) if st != "level" else f"{100 * margin:.0f}%"
+        lines.append(f"| {r['claim']} | `{r['resolution']}` | {mtxt} | " + " | ".join(cells)
+                     + f" | {side} of {sum(c in r['by_category'] for c in names)} |")  # fmt: skip
+    return lines
+
+
 def side_by_side(columns: dict[str, Sequence[dict[str, Any]]]) -> list[str]:
     """One row per claim (key and GoNet label), one column per study cell (``columns``: cell
     name -> that cell's claim rows, as :func:`claims` returns them): the estimate, the interval
@@ -377,6 +419,7 @@ def pooled_markdown(pooled: dict[str, dict[str, dict[str, float]]]) -> list[str]
     return lines
 
 
-__all__ = ["CLAIMS", "FAIR_CLAIMS", "POOLED_METRICS", "SEED_FREE", "claims", "groups",
-           "markdown", "pooled_intervals", "pooled_markdown", "run_key", "seed_group",
-           "seed_groups", "seed_key", "side_by_side", "train_seed", "values"]  # fmt: skip
+__all__ = ["CLAIMS", "FAIR_CLAIMS", "POOLED_METRICS", "SEED_FREE", "by_category_markdown",
+           "claims", "groups", "markdown", "pooled_intervals", "pooled_markdown", "run_key",
+           "seed_group", "seed_groups", "seed_key", "side_by_side", "train_seed",
+           "values"]  # fmt: skip

@@ -119,6 +119,28 @@ def _category_weights(cats: np.ndarray, n_boot: int, rng: np.random.Generator) -
     return w
 
 
+def _aligned(
+    A: np.ndarray, Bm: np.ndarray | None, seeds_a: Sequence[Any] | None,
+    seeds_b: Sequence[Any] | None,
+) -> tuple[np.ndarray, np.ndarray | None, tuple[list[int], list[int]] | None, np.ndarray]:
+    """The rows of A and B that take part (paired by seed where they can be) and the objects
+    kept (finite in every such row of both): ``(A, B, pairing, keep (O,) bool)``."""
+    if Bm is not None and Bm.shape[1] != A.shape[1]:
+        raise ValueError(f"paired values need the same objects: {A.shape} vs {Bm.shape}")
+    seeds_a = list(seeds_a) if seeds_a is not None else [None] * len(A)
+    if Bm is not None:
+        seeds_b = list(seeds_b) if seeds_b is not None else [None] * len(Bm)
+    if len(seeds_a) != len(A) or (Bm is not None and len(seeds_b) != len(Bm)):
+        raise ValueError("one training seed per row (run) is needed")
+    pairing = pair_seeds(seeds_a, seeds_b) if Bm is not None else None
+    if pairing is not None:
+        A, Bm = A[pairing[0]], Bm[pairing[1]]
+    keep = np.isfinite(A).all(axis=0)
+    if Bm is not None:
+        keep &= np.isfinite(Bm).all(axis=0)
+    return A[:, keep], None if Bm is None else Bm[:, keep], pairing, keep
+
+
 def compare(
     a: np.ndarray,
     b: np.ndarray | None,
@@ -141,21 +163,7 @@ def compare(
     ``categories`` level is NaN without)."""
     A = _rows(a)
     Bm = None if b is None else _rows(b)
-    if Bm is not None and Bm.shape[1] != A.shape[1]:
-        raise ValueError(f"paired values need the same objects: {A.shape} vs {Bm.shape}")
-    seeds_a = list(seeds_a) if seeds_a is not None else [None] * len(A)
-    if Bm is not None:
-        seeds_b = list(seeds_b) if seeds_b is not None else [None] * len(Bm)
-    if len(seeds_a) != len(A) or (Bm is not None and len(seeds_b) != len(Bm)):
-        raise ValueError("one training seed per row (run) is needed")
-    pairing = pair_seeds(seeds_a, seeds_b) if Bm is not None else None
-    if pairing is not None:
-        A, Bm = A[pairing[0]], Bm[pairing[1]]
-    keep = np.isfinite(A).all(axis=0)
-    if Bm is not None:
-        keep &= np.isfinite(Bm).all(axis=0)
-    A = A[:, keep]
-    Bm = None if Bm is None else Bm[:, keep]
+    A, Bm, pairing, keep = _aligned(A, Bm, seeds_a, seeds_b)
     cats = None if categories is None else np.asarray(list(categories), dtype=str)[keep]
     n_obj = A.shape[1]
     out: dict[str, Any] = {
@@ -199,6 +207,38 @@ def compare(
     return out
 
 
+def by_category(
+    a: np.ndarray,
+    b: np.ndarray | None,
+    categories: Sequence[str],
+    *,
+    stat: str = "diff",
+    seeds_a: Sequence[Any] | None = None,
+    seeds_b: Sequence[Any] | None = None,
+) -> dict[str, dict[str, float]]:
+    """The statistic of :func:`compare` within each category alone: ``{category: {"estimate",
+    "objects"}}``, over the same runs (paired by seed where :func:`compare` pairs them) and the
+    same objects (those finite in every run of both models), in sorted category order.
+
+    A point estimate per category, no interval: with few categories (a split by category holds
+    out 3 or 4) it shows whether the categories agree, which the ``categories`` interval alone,
+    a bootstrap of so few units, can hide."""
+    A = _rows(a)
+    Bm = None if b is None else _rows(b)
+    cats = np.asarray(list(categories), dtype=str)
+    if len(cats) != A.shape[1]:
+        raise ValueError(f"one category per object is needed: {len(cats)} for {A.shape[1]}")
+    A, Bm, _, keep = _aligned(A, Bm, seeds_a, seeds_b)
+    cats = cats[keep]
+    out: dict[str, dict[str, float]] = {}
+    for c in np.unique(cats):
+        m = cats == c
+        mb = None if Bm is None else Bm[:, m].mean()
+        out[str(c)] = {"estimate": float(_stat(stat, A[:, m].mean(), mb)),
+                       "objects": int(m.sum())}  # fmt: skip
+    return out
+
+
 def _seed_interval(
     A: np.ndarray, Bm: np.ndarray | None, stat: str, paired: bool,
     rng: np.random.Generator, n_boot: int, level: float,
@@ -236,4 +276,4 @@ def matched_level(heldout: str) -> str:
     return "categories" if heldout == "categories" else "two_level"
 
 
-__all__ = ["LEVELS", "compare", "matched_level", "pair_seeds"]
+__all__ = ["LEVELS", "by_category", "compare", "matched_level", "pair_seeds"]

@@ -290,7 +290,10 @@ def markdown(result: EvalResult) -> str:
                          f"points ({src}) |")  # fmt: skip
     lines += budget_markdown(result)
     lines += C.pooled_markdown(C.pooled_intervals(result, cfg.get("seed", 0)))
-    lines += C.markdown(C.claims(result, cfg.get("seed", 0)))
+    rows = C.claims(result, cfg.get("seed", 0))
+    lines += C.markdown(rows)
+    if getattr(result, "heldout", "objects") == "categories":
+        lines += C.by_category_markdown(rows)
     abl = ablation(result)
     if abl is not None:
         lines += _ablation_markdown(abl)
