@@ -99,8 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.compare:
         lines += ["", "## Comparisons asked on the command line", "",
                   "Every interval (acbins.evaluate.design); the verdict uses the "
-                  f"{'categories' if res.heldout == 'categories' else 'two-level'} one.", "",
-                  "| a | b | metric | a - b | " + " | ".join(LEVELS) + " | objects | runs a/b | "
+                  f"{'categories' if res.heldout == 'categories' else 'two-level'} one. A "
+                  "comparison that is one of the claims above has that claim's numbers.", "",
+                  "| a | b | metric | a - b | " + " | ".join(LEVELS) + " | n objects | runs a/b | "
                   "verdict (a - b > 0) |", "|---" * (7 + len(LEVELS)) + "|"]  # fmt: skip
         objs = sorted({o for m in res.per_object.values() for o in m})
         pooled = C.groups(res.methods, res.runs.get("seed_groups"))
@@ -109,13 +110,21 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"--compare: {a!r} or {b!r} is not a pooled method of the report",
                       file=sys.stderr)  # fmt: skip
                 return 2
-            va = C.values(res.per_object, pooled[a], metric, objs)
-            vb = C.values(res.per_object, pooled[b], metric, objs)
-            cats = [res.categories.get(o, o.split("_", 1)[0]) for o in objs]
-            ci = compare(va, vb, rng_for(Stream.BOOTSTRAP, seed, "compare", a, b, metric),
-                         seeds_a=[C.train_seed(res.runs, m) for m in pooled[a]],
-                         seeds_b=[C.train_seed(res.runs, m) for m in pooled[b]],
-                         categories=cats)  # fmt: skip
+            # the same question as a claim gets the claim's numbers, not a second bootstrap
+            same = next((r for r in rows if (r["a"], r["b"], r["metric"], r["stat"])
+                         == (a, b, metric, "diff")), None)  # fmt: skip
+            if same is not None:
+                ci = {"estimate": same["estimate"], "objects": same["objects"],
+                      "intervals": same["intervals"], "paired": same["paired"],
+                      "runs_a": same["seeds_a"], "runs_b": same["seeds_b"]}  # fmt: skip
+            else:
+                va = C.values(res.per_object, pooled[a], metric, objs)
+                vb = C.values(res.per_object, pooled[b], metric, objs)
+                cats = [res.categories.get(o, o.split("_", 1)[0]) for o in objs]
+                ci = compare(va, vb, rng_for(Stream.BOOTSTRAP, seed, "compare", a, b, metric),
+                             seeds_a=[C.train_seed(res.runs, m) for m in pooled[a]],
+                             seeds_b=[C.train_seed(res.runs, m) for m in pooled[b]],
+                             categories=cats)  # fmt: skip
             ivs = ci["intervals"]
             used = ivs["categories" if res.heldout == "categories" else "two_level"]
             cells = [f"[{x['lo']:+.4f}, {x['hi']:+.4f}]" for x in (ivs[lv] for lv in LEVELS)]

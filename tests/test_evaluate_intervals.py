@@ -173,6 +173,34 @@ def test_claims_from_an_existing_report_json(tmp_path, capsys):
     assert main([str(tmp_path / "bad.json")]) == 2
 
 
+def test_a_comparison_that_is_a_claim_gets_the_claims_numbers(tmp_path):
+    import json
+    import sys
+
+    from conftest import ROOT
+
+    from acbins.evaluate.report import jsonable
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from claims_from_report import main
+
+    res = _result(0.08)
+    res.runs["seed_groups"] = {"y8p4": "y8p4", "y8p4#2": "y8p4"}  # two seeds of one model
+    (tmp_path / "report.json").write_text(json.dumps(jsonable(res.as_dict())))
+    out = tmp_path / "c.md"
+    assert main([str(tmp_path / "report.json"), "--out", str(out), "--compare",
+                 "gonet[y8p4]/pca", "graspnet", "topk_success", "--compare",
+                 "gonet[y8p4]/random", "graspnet", "topk_success"]) == 0  # fmt: skip
+    claim = {r["key"]: r for r in C.claims(res)}["gonet_vs_graspnet"]
+    rows = [x for x in out.read_text().split("## Comparisons asked")[1].splitlines()
+            if x.startswith("| gonet[y8p4]/")]  # fmt: skip
+    two = claim["intervals"]["two_level"]
+    assert f"[{two['lo']:+.4f}, {two['hi']:+.4f}]" in rows[0]  # the claim's, not a new draw
+    assert f"{claim['estimate']:+.4f}" in rows[0]
+    assert rows[1].startswith("| gonet[y8p4]/random | graspnet |")  # no claim: its own bootstrap
+    assert rows[1].endswith("| holds |")
+
+
 def test_claims_from_report_pairs_an_older_reports_runs_by_their_configs(tmp_path):
     import json
     import sys
