@@ -165,3 +165,20 @@ def test_claims_count_each_run_once_pair_seeds_and_name_their_interval():
 def test_new_reports_have_one_filtered_row_per_graspnet_run():
     ms = Mth.method_names(["y8p4", "y8p4#2", "y8p4#3"], graspnets=["", "#2", "#3"])
     assert len(C.groups(ms)["graspnet[y8p4]/pca"]) == 3
+
+
+def test_report_md_has_the_per_category_table_only_on_a_split_by_category():
+    from acbins.evaluate.report import markdown
+
+    res = _old_style_report()
+    res.config.update(store="s.zarr", objects="test", views=1, samples=400, topk=20,
+                      topk_samples=400, max_distance=0.02, max_angle_deg=10.0)  # fmt: skip
+    res.runs["evaluator"] = "e"
+    for po in res.per_object.values():
+        for v in po.values():
+            v.setdefault("success", 0.5)
+            v.setdefault("ratio_kept", 0.5)
+    assert "## Per category" not in markdown(res)
+    res.heldout = "categories"
+    text = markdown(res)
+    assert "## Per category" in text and "| Bowl | Mug |" in text
