@@ -93,9 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     lines += budget_markdown(res)
     lines += C.pooled_markdown(C.pooled_intervals(res, seed))
     rows = C.claims(res, seed)
-    lines += C.markdown(rows)
-    if res.heldout == "categories":
-        lines += C.by_category_markdown(rows)
+    lines += C.markdown(rows) + C.by_category_markdown(rows)
     if args.compare:
         lines += ["", "## Comparisons asked on the command line", "",
                   "Every interval (acbins.evaluate.design); the verdict uses the "

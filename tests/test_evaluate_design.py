@@ -159,7 +159,8 @@ def test_claims_count_each_run_once_pair_seeds_and_name_their_interval():
     line = next(x for x in table.splitlines() if x.startswith("| GoNet keeps more"))
     assert "| 2 of 2 |" in line
     assert "3 distinct resamples" in table and "p = 0.25" in table
-    assert C.by_category_markdown([{k: v for k, v in top.items() if k != "by_category"}]) == []
+    assert C.by_category_markdown([{k: v for k, v in cat.items() if k != "by_category"}]) == []
+    assert C.by_category_markdown(list(rows.values())) == []  # a split by object: no section
 
 
 def test_new_reports_have_one_filtered_row_per_graspnet_run():

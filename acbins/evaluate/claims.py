@@ -324,8 +324,9 @@ def markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
 def by_category_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
     """The claims' estimates within each category (rows from :func:`claims`), and in how many
     categories the estimate is on the claim's side of its margin: the section of a report on a
-    split by category. Rows without ``by_category`` (older reports) are left out."""
-    rows = [r for r in rows if r.get("by_category")]
+    split by category. Only rows read on the categories interval (a split by category) that
+    have ``by_category`` (not older reports) are listed; none: no section."""
+    rows = [r for r in rows if r.get("interval") == "categories" and r.get("by_category")]
     if not rows:
         return []
     names = sorted({c for r in rows for c in r["by_category"]})
@@ -358,7 +359,7 @@ def by_category_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
             cells.append("-" if x is None else f"{_fmt(st, me, est)} ({x['objects']})")
         mtxt = _fmt(st, me, margin) if st != "level" else f"{100 * margin:.0f}%"
         lines.append(f"| {r['claim']} | `{r['resolution']}` | {mtxt} | " + " | ".join(cells)
-                     + f" | {side} of {sum(c in r['by_category'] for c in names)} |")  # fmt: skip
+                     + f" | {side} of {len(r['by_category'])} |")  # fmt: skip
     return lines
 
 

@@ -291,9 +291,7 @@ def markdown(result: EvalResult) -> str:
     lines += budget_markdown(result)
     lines += C.pooled_markdown(C.pooled_intervals(result, cfg.get("seed", 0)))
     rows = C.claims(result, cfg.get("seed", 0))
-    lines += C.markdown(rows)
-    if getattr(result, "heldout", "objects") == "categories":
-        lines += C.by_category_markdown(rows)
+    lines += C.markdown(rows) + C.by_category_markdown(rows)
     abl = ablation(result)
     if abl is not None:
         lines += _ablation_markdown(abl)
